@@ -1,0 +1,44 @@
+cmake_minimum_required(VERSION 3.18...3.31)
+
+# One version source: pyproject.toml. scikit-build-core passes it in; a plain CMake build
+# (for ctest) reads it from the file.
+if(NOT DEFINED SKBUILD_PROJECT_NAME)
+  file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/pyproject.toml" _version_line
+       REGEX "^version *= *\"[^\"]+\"")
+  string(REGEX REPLACE "^version *= *\"([^\"]+)\".*" "\\1" SKBUILD_PROJECT_VERSION
+                       "${_version_line}")
+  set(SKBUILD_PROJECT_NAME ballbeam_cpp)
+endif()
+
+project(${SKBUILD_PROJECT_NAME} VERSION ${SKBUILD_PROJECT_VERSION} LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# Under scikit-build-core (SKBUILD is set) build the module and not the tests; a plain CMake
+# build is for ctest.
+if(SKBUILD)
+  set(BALLBEAM_BUILD_PYTHON ON)
+  set(BALLBEAM_BUILD_TESTS OFF)
+endif()
+option(BALLBEAM_BUILD_PYTHON "Build the pybind11 module ballbeam_cpp._core" OFF)
+option(BALLBEAM_BUILD_TESTS "Build the C++ tests (ctest)" ${PROJECT_IS_TOP_LEVEL})
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(SUNDIALS 6.4 CONFIG REQUIRED COMPONENTS cvodes nvecserial sunmatrixdense
+             sunlinsoldense)
+find_package(PkgConfig REQUIRED)
+# Ipopt 3.11 ships no CMake config on Debian 12; its pkg-config file is the supported way in.
+pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt>=3.11)
+
+add_subdirectory(cpp)
+
+if(BALLBEAM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests/cpp)
+endif()

@@ -1,0 +1,29 @@
+# The Python-free core library.
+add_library(ballbeam_core STATIC
+  src/problem.cpp
+  src/hamiltonian.cpp
+  src/integrator.cpp
+  src/solution.cpp
+  src/shooting.cpp
+)
+target_include_directories(ballbeam_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_features(ballbeam_core PUBLIC cxx_std_17)
+target_compile_definitions(ballbeam_core PUBLIC BALLBEAM_VERSION="${PROJECT_VERSION}")
+target_compile_options(ballbeam_core PRIVATE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic>)
+target_link_libraries(ballbeam_core
+  PUBLIC Eigen3::Eigen
+  PRIVATE SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense
+          SUNDIALS::sunlinsoldense PkgConfig::IPOPT)
+
+if(BALLBEAM_BUILD_PYTHON)
+  find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG REQUIRED)
+  pybind11_add_module(_core MODULE
+    bindings/module.cpp
+    bindings/bind_problem.cpp
+    bindings/bind_shooting.cpp
+  )
+  target_link_libraries(_core PRIVATE ballbeam_core)
+  install(TARGETS _core DESTINATION ballbeam_cpp)
+endif()

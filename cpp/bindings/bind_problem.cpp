@@ -1,0 +1,91 @@
+#include <string>
+
+#include "ballbeam/error.hpp"
+#include "ballbeam/hamiltonian.hpp"
+#include "ballbeam/problem.hpp"
+#include "pybind.hpp"
+
+namespace ballbeam::bindings {
+namespace {
+
+Vec4 to_vec4(const Eigen::Ref<const Eigen::VectorXd>& v, const char* name) {
+  if (v.size() != 4) {
+    throw InvalidArgument(std::string(name) + " must have 4 finite entries, got " +
+                          std::to_string(v.size()));
+  }
+  return Vec4(v);
+}
+
+Vec8 to_vec8(const Eigen::Ref<const Eigen::VectorXd>& v) {
+  if (v.size() != 8) {
+    throw InvalidArgument("z must have 8 entries [x1..x4, lambda1..lambda4], got " +
+                          std::to_string(v.size()));
+  }
+  return Vec8(v);
+}
+
+}  // namespace
+
+void bind_problem(py::module_& m) {
+  py::class_<Problem>(m, "Problem", R"doc(
+Immutable ball-and-beam optimal control problem (validated on construction).
+
+Parameters
+----------
+alpha, beta : float
+    Model constants (> 0), paper eq. (1)-(2).
+T : float
+    Final time, in (0, 1e4].
+x0, xf : array_like, shape (4,)
+    Initial and final states.
+Q : array_like, shape (4,)
+    Diagonal state weights (> 0).
+R : float
+    Control weight (> 0).
+)doc")
+      .def(py::init([](double alpha, double beta, double T,
+                       const Eigen::Ref<const Eigen::VectorXd>& x0,
+                       const Eigen::Ref<const Eigen::VectorXd>& xf,
+                       const Eigen::Ref<const Eigen::VectorXd>& Q, double R) {
+             return Problem(alpha, beta, T, to_vec4(x0, "x0"), to_vec4(xf, "xf"),
+                            to_vec4(Q, "Q"), R);
+           }),
+           py::arg("alpha"), py::arg("beta"), py::arg("T"), py::arg("x0"), py::arg("xf"),
+           py::arg("Q"), py::arg("R"))
+      .def(py::init<>(), "The paper's problem.")
+      .def_property_readonly("alpha", &Problem::alpha)
+      .def_property_readonly("beta", &Problem::beta)
+      .def_property_readonly("T", &Problem::T)
+      .def_property_readonly("x0", [](const Problem& p) { return Eigen::VectorXd(p.x0()); })
+      .def_property_readonly("xf", [](const Problem& p) { return Eigen::VectorXd(p.xf()); })
+      .def_property_readonly("Q", [](const Problem& p) { return Eigen::VectorXd(p.Q()); })
+      .def_property_readonly("R", &Problem::R);
+
+  m.def(
+      "hamiltonian_rhs",
+      [](const Problem& p, const Eigen::Ref<const Eigen::VectorXd>& z) {
+        return Eigen::VectorXd(hamiltonian_rhs(p, to_vec8(z)));
+      },
+      py::arg("problem"), py::arg("z"),
+      "Right-hand side F(z) of the state/costate system (paper eq. 11, general weights).");
+  m.def(
+      "hamiltonian_jacobian",
+      [](const Problem& p, const Eigen::Ref<const Eigen::VectorXd>& z) {
+        return Eigen::MatrixXd(hamiltonian_jacobian(p, to_vec8(z)));
+      },
+      py::arg("problem"), py::arg("z"), "Analytic Jacobian dF/dz, shape (8, 8).");
+  m.def(
+      "hamiltonian",
+      [](const Problem& p, const Eigen::Ref<const Eigen::VectorXd>& z) {
+        return hamiltonian(p, to_vec8(z));
+      },
+      py::arg("problem"), py::arg("z"), "Hamiltonian H at the optimal control.");
+  m.def(
+      "running_cost",
+      [](const Problem& p, const Eigen::Ref<const Eigen::VectorXd>& z) {
+        return running_cost(p, to_vec8(z));
+      },
+      py::arg("problem"), py::arg("z"), "Running cost L at the optimal control.");
+}
+
+}  // namespace ballbeam::bindings

@@ -1,0 +1,138 @@
+#include <string>
+#include <vector>
+
+#include "ballbeam/error.hpp"
+#include "ballbeam/shooting.hpp"
+#include "ballbeam/solution.hpp"
+#include "pybind.hpp"
+
+namespace ballbeam::bindings {
+namespace {
+
+using RowsOf8 = Eigen::Matrix<double, Eigen::Dynamic, 8, Eigen::RowMajor>;
+
+RowsOf8 stack(const std::vector<Vec8>& zs) {
+  RowsOf8 out(static_cast<Eigen::Index>(zs.size()), 8);
+  for (std::size_t i = 0; i < zs.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = zs[i];
+  return out;
+}
+
+Eigen::VectorXd to_array(const std::vector<double>& v) {
+  return Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
+}
+
+py::dict stats_dict(const IntegratorStats& s) {
+  py::dict d;
+  d["steps"] = s.steps;
+  d["rhs_evals"] = s.rhs_evals;
+  d["sens_rhs_evals"] = s.sens_rhs_evals;
+  d["jac_evals"] = s.jac_evals;
+  d["linear_setups"] = s.linear_setups;
+  d["sens_nonlinear_iters"] = s.sens_nonlinear_iters;
+  d["sens_nonlinear_fails"] = s.sens_nonlinear_fails;
+  d["nonlinear_iters"] = s.nonlinear_iters;
+  d["error_test_fails"] = s.error_test_fails;
+  d["integrations"] = s.integrations;
+  return d;
+}
+
+}  // namespace
+
+void bind_shooting(py::module_& m) {
+  py::enum_<Status>(m, "Status", "Algorithmic outcome of a solve.")
+      .value("converged", Status::Converged)
+      .value("max_iterations", Status::MaxIterations)
+      .value("integration_failure", Status::IntegrationFailure)
+      .value("singular_jacobian", Status::SingularJacobian)
+      .value("line_search_failure", Status::LineSearchFailure)
+      .value("continuation_failure", Status::ContinuationFailure);
+
+  py::enum_<Lmm>(m, "Lmm", "CVODES linear multistep family.")
+      .value("adams", Lmm::Adams)
+      .value("bdf", Lmm::Bdf);
+
+  py::enum_<Corrector>(m, "Corrector", "CVODES corrector iteration.")
+      .value("newton", Corrector::Newton)
+      .value("fixed_point", Corrector::FixedPoint);
+
+  py::class_<ShootingOptions>(m, "ShootingOptions", "Options of the multiple-shooting solver.")
+      .def(py::init<>())
+      .def_readwrite("tol", &ShootingOptions::tol, "Newton tolerance, in (0, 1e-2].")
+      .def_readwrite("max_iter", &ShootingOptions::max_iter, "Newton iterations per step.")
+      .def_readwrite("segments", &ShootingOptions::segments, "Shooting segments; 0: automatic.")
+      .def_readwrite("max_steps", &ShootingOptions::max_steps, "CVODES steps per segment.")
+      .def_readwrite("output_points", &ShootingOptions::output_points,
+                     "Trajectory points; 0: automatic.")
+      .def_readwrite("continuation", &ShootingOptions::continuation,
+                     "Fall back to a homotopy in x0 when Newton fails from the LQ guess.")
+      .def_readwrite("max_continuation_steps", &ShootingOptions::max_continuation_steps)
+      .def_readwrite("lmm", &ShootingOptions::lmm)
+      .def_readwrite("corrector", &ShootingOptions::corrector)
+      .def_property(
+          "initial_nodes", [](const ShootingOptions& o) { return stack(o.initial_nodes); },
+          [](ShootingOptions& o, const Eigen::Ref<const Eigen::MatrixXd>& nodes) {
+            if (nodes.size() > 0 && nodes.cols() != 8) {
+              throw InvalidArgument("initial_nodes must have shape (segments, 8), got " +
+                                    std::to_string(nodes.cols()) + " columns");
+            }
+            o.initial_nodes.resize(static_cast<std::size_t>(nodes.rows()));
+            for (Eigen::Index i = 0; i < nodes.rows(); ++i) {
+              o.initial_nodes[static_cast<std::size_t>(i)] = nodes.row(i).transpose();
+            }
+          },
+          "Initial guess z(t_k) at uniform nodes, shape (segments, 8); empty: LQ guess.");
+
+  py::class_<Solution>(m, "ShootingResult", "Result of solve_shooting.")
+      .def_readonly("status", &Solution::status)
+      .def_readonly("message", &Solution::message)
+      .def_property_readonly("converged", &Solution::converged)
+      .def_readonly("problem", &Solution::problem)
+      .def_property_readonly("z0", [](const Solution& s) { return Eigen::VectorXd(s.z0); })
+      .def_readonly("cost", &Solution::cost)
+      .def_readonly("boundary_residual", &Solution::boundary_residual)
+      .def_readonly("hamiltonian_spread", &Solution::hamiltonian_spread)
+      .def_readonly("iterations", &Solution::iterations)
+      .def_readonly("continuation_steps", &Solution::continuation_steps)
+      .def_property_readonly("segments", &Solution::segments)
+      .def_readonly("solve_time_s", &Solution::solve_time_s)
+      .def_property_readonly("node_times", [](const Solution& s) { return to_array(s.node_times); })
+      .def_property_readonly("nodes", [](const Solution& s) { return stack(s.nodes); })
+      .def_property_readonly("t", [](const Solution& s) { return to_array(s.t); })
+      .def_property_readonly("z", [](const Solution& s) { return stack(s.z); })
+      .def_property_readonly("u",
+                             [](const Solution& s) {
+                               Eigen::VectorXd u(static_cast<Eigen::Index>(s.z.size()));
+                               for (std::size_t i = 0; i < s.z.size(); ++i) {
+                                 u[static_cast<Eigen::Index>(i)] = -s.z[i][7] / (2.0 * s.problem.R());
+                               }
+                               return u;
+                             })
+      .def_property_readonly("hamiltonian",
+                             [](const Solution& s) { return to_array(s.hamiltonian); })
+      .def_property_readonly("stats", [](const Solution& s) { return stats_dict(s.stats); })
+      .def(
+          "evaluate",
+          [](const Solution& s, const Eigen::Ref<const Eigen::VectorXd>& t) {
+            std::vector<double> times(t.data(), t.data() + t.size());
+            std::vector<Vec8> z;
+            {
+              py::gil_scoped_release release;
+              z = s.evaluate(times);
+            }
+            return stack(z);
+          },
+          py::arg("t"),
+          "Dense output z(t), shape (len(t), 8), integrated from the nearest shooting node.");
+
+  m.def("solve_shooting", &solve_shooting, py::arg("problem"), py::arg("options"),
+        py::call_guard<py::gil_scoped_release>(),
+        R"doc(
+Solve the state/costate boundary-value problem by multiple shooting (CVODES + Newton).
+
+Returns a ShootingResult whose ``status`` says whether the solve converged.
+)doc");
+  m.def("automatic_segments", &automatic_segments, py::arg("problem"),
+        "Number of shooting segments chosen automatically for a problem.");
+}
+
+}  // namespace ballbeam::bindings

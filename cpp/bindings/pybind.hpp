@@ -1,0 +1,23 @@
+/**
+ * @file pybind.hpp
+ * @brief The one place the bindings include pybind11 from, and the declarations of the
+ *        per-concept binding functions that module.cpp calls.
+ */
+#ifndef BALLBEAM_BINDINGS_PYBIND_HPP
+#define BALLBEAM_BINDINGS_PYBIND_HPP
+
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+namespace py = pybind11;
+
+namespace ballbeam::bindings {
+
+void bind_problem(py::module_& m);
+void bind_shooting(py::module_& m);
+
+}  // namespace ballbeam::bindings
+
+#endif  // BALLBEAM_BINDINGS_PYBIND_HPP

@@ -1,0 +1,71 @@
+/**
+ * @file problem.hpp
+ * @brief The fixed-final-time ball-and-beam optimal control problem (Palmer & Feng, 1999).
+ *
+ * State x = [r, r', theta, theta'], control u (beam angular acceleration), paper eq. (1):
+ *
+ *     x1' = x2,  x2' = alpha (x1 x4^2 - beta sin x3),  x3' = x4,  x4' = u.
+ *
+ * Cost, the general form of paper eqs. (3)-(4):
+ *
+ *     J = int_0^T  sum_i Q_i (x_i - xf_i)^2 + R u^2  dt,   x(0) = x0,  x(T) = xf.
+ *
+ * The paper's case is the default: alpha = 0.7143, beta = 9.81, T = 6, x0 = [2,0,0,0], xf = 0,
+ * Q = 1, R = 1.
+ */
+#ifndef BALLBEAM_PROBLEM_HPP
+#define BALLBEAM_PROBLEM_HPP
+
+#include "ballbeam/types.hpp"
+
+namespace ballbeam {
+
+/// Largest horizon accepted: beyond it the Hamiltonian system's growth over the horizon
+/// (about exp(2 T) for the paper's weights) makes any answer meaningless in double precision
+/// unless the horizon is cut into thousands of segments.
+inline constexpr double kMaxHorizon = 1.0e4;
+
+/**
+ * @brief An immutable description of one optimal control problem.
+ *
+ * The constructor validates every field and throws InvalidArgument with a message that names
+ * the field and the allowed range.
+ */
+class Problem {
+public:
+  /// The paper's problem.
+  Problem();
+
+  /**
+   * @param alpha  mass/inertia factor of the ball, paper eq. (2); > 0
+   * @param beta   gravitational acceleration; > 0
+   * @param T      final time; in (0, kMaxHorizon]
+   * @param x0     initial state; finite
+   * @param xf     final (target) state; finite
+   * @param Q      diagonal state weights; each > 0
+   * @param R      control weight; > 0
+   */
+  Problem(double alpha, double beta, double T, const Vec4& x0, const Vec4& xf, const Vec4& Q,
+          double R);
+
+  double alpha() const { return alpha_; }
+  double beta() const { return beta_; }
+  double T() const { return T_; }
+  const Vec4& x0() const { return x0_; }
+  const Vec4& xf() const { return xf_; }
+  const Vec4& Q() const { return Q_; }
+  double R() const { return R_; }
+
+private:
+  double alpha_;
+  double beta_;
+  double T_;
+  Vec4 x0_;
+  Vec4 xf_;
+  Vec4 Q_;
+  double R_;
+};
+
+}  // namespace ballbeam
+
+#endif  // BALLBEAM_PROBLEM_HPP

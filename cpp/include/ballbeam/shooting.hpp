@@ -1,0 +1,71 @@
+/**
+ * @file shooting.hpp
+ * @brief Indirect multiple shooting for the state/costate boundary-value problem.
+ *
+ * The horizon is cut at nodes 0 = t_0 < t_1 < ... < t_N = T. Unknowns are lambda(0) and
+ * z_k = z(t_k) for k = 1..N-1 (8N - 4 numbers). With phi_k the CVODES flow of z' = F(z)
+ * from t_k to t_{k+1} and z_0 = [x0, lambda(0)], the conditions are
+ *
+ *     phi_k(z_k) - z_{k+1} = 0      k = 0..N-2     (continuity)
+ *     x-part of phi_{N-1}(z_{N-1}) - xf = 0        (terminal state)
+ *
+ * Their Jacobian is block bidiagonal with the sensitivity matrices G_k = d phi_k / d z_k
+ * from CVODES; it is factorised by a sparse LU. The Newton method is damped with
+ * Deuflhard's natural monotonicity test (the simplified Newton correction must shrink),
+ * which is affine invariant and so insensitive to the very different scales of x and lambda.
+ *
+ * The paper (Section 3) warns that single shooting is unreliable because z' = F(z) is
+ * unstable (eigenvalues of both signs, e.g. +-1.88 for its case); segments are chosen so that
+ * the fastest linearised mode grows by at most exp(kGrowthPerSegment) over one of them.
+ *
+ * Initial guess: the solution of the linear-quadratic problem obtained by linearising about
+ * (xf, lambda = 0), computed exactly by multiple shooting with matrix exponentials. When Newton
+ * fails from it, a homotopy x0(s) = xf + s (x0 - xf), s -> 1, is followed, starting where the
+ * LQ guess is accurate.
+ */
+#ifndef BALLBEAM_SHOOTING_HPP
+#define BALLBEAM_SHOOTING_HPP
+
+#include <optional>
+#include <vector>
+
+#include "ballbeam/integrator.hpp"
+#include "ballbeam/problem.hpp"
+#include "ballbeam/solution.hpp"
+
+namespace ballbeam {
+
+struct ShootingOptions {
+  double tol = 1e-10;          ///< Newton tolerance on the scaled correction, in (0, 1e-2]
+  int max_iter = 100;          ///< Newton iterations per continuation step
+  int segments = 0;            ///< 0: automatic
+  long max_steps = 100000;     ///< CVODES steps per segment
+  int output_points = 0;       ///< trajectory points; 0: automatic
+  bool continuation = true;    ///< homotopy in x0 when Newton fails from the LQ guess
+  int max_continuation_steps = 60;
+  Lmm lmm = Lmm::Adams;
+  Corrector corrector = Corrector::Newton;
+  /// Optional initial guess: node values z(t_k), k = 0..N-1, on a uniform grid of N segments
+  /// (overrides `segments`).
+  std::vector<Vec8> initial_nodes;
+
+  /// @throws InvalidArgument naming the field when a value is out of range.
+  void validate() const;
+};
+
+/// The segment count chosen automatically for a problem (see kGrowthPerSegment).
+int automatic_segments(const Problem& problem);
+
+/// Solution of the problem linearised about (xf, 0) at the given nodes (the default guess).
+std::vector<Vec8> lq_guess(const Problem& problem, const std::vector<double>& node_times);
+
+/**
+ * @brief Solve the problem by multiple shooting.
+ * @return a Solution whose status says whether it converged; never throws for an
+ *         algorithmic failure, only for invalid options (InvalidArgument).
+ */
+Solution solve_shooting(const Problem& problem, const ShootingOptions& options = {});
+
+}  // namespace ballbeam
+
+#endif  // BALLBEAM_SHOOTING_HPP

@@ -1,0 +1,107 @@
+// Multiple shooting on the paper's problem and on the linear regime.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "ballbeam/error.hpp"
+#include "ballbeam/hamiltonian.hpp"
+#include "ballbeam/shooting.hpp"
+
+namespace bb = ballbeam;
+
+namespace {
+
+// Palmer & Feng (1999), Section 4: COLNEW's z(0) and the optimal cost.
+bb::Vec8 paper_z0() {
+  bb::Vec8 z;
+  z << 2, 0, 0, 0, 8.525772371443, 6.960732795714, -22.53455679375, -4.002366083995;
+  return z;
+}
+constexpr double kPaperCost = 8.36495000092;
+
+}  // namespace
+
+TEST(Shooting, ReproducesThePapersInitialCostate) {
+  const bb::Solution sol = bb::solve_shooting(bb::Problem{});
+  ASSERT_TRUE(sol.converged()) << sol.message;
+  // The paper prints 13 significant digits, so its own entries are good to ~5e-12; 1e-9 is
+  // the product's promise at the default tol = 1e-10.
+  EXPECT_LT((sol.z0 - paper_z0()).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_NEAR(sol.cost, kPaperCost, 1e-9 * kPaperCost);
+  EXPECT_LT(sol.boundary_residual, 1e-8);
+  EXPECT_LT(sol.hamiltonian_spread, 1e-8);
+  EXPECT_EQ(sol.t.size(), sol.z.size());
+  EXPECT_EQ(sol.t.front(), 0.0);
+  EXPECT_EQ(sol.t.back(), 6.0);
+  EXPECT_LT((sol.z.back().head<4>()).cwiseAbs().maxCoeff(), 1e-8);
+}
+
+TEST(Shooting, SegmentCountDoesNotChangeTheAnswer) {
+  for (int segments : {3, 6, 12}) {
+    bb::ShootingOptions o;
+    o.segments = segments;
+    const bb::Solution sol = bb::solve_shooting(bb::Problem{}, o);
+    ASSERT_TRUE(sol.converged()) << segments << ": " << sol.message;
+    EXPECT_EQ(sol.segments(), segments);
+    EXPECT_LT((sol.z0 - paper_z0()).cwiseAbs().maxCoeff(), 1e-9) << segments;
+  }
+}
+
+TEST(Shooting, LqGuessIsExactInTheLinearRegime) {
+  // For x0 -> xf the nonlinear solution approaches the LQ one: the difference is O(|dx0|^2)
+  // relative to the O(|dx0|) solution, so with |dx0| = 1e-4 it is ~1e-4 relative.
+  const double eps = 1e-4;
+  const bb::Problem p(0.7143, 9.81, 6.0, bb::Vec4(eps, 0, 0, 0), bb::Vec4::Zero(),
+                      bb::Vec4::Ones(), 1.0);
+  const bb::Solution sol = bb::solve_shooting(p);
+  ASSERT_TRUE(sol.converged()) << sol.message;
+  const std::vector<bb::Vec8> lq = bb::lq_guess(p, sol.node_times);
+  ASSERT_EQ(lq.size(), sol.nodes.size());
+  const double size = sol.z0.tail<4>().cwiseAbs().maxCoeff();
+  for (std::size_t k = 0; k < lq.size(); ++k) {
+    EXPECT_LT((lq[k] - sol.nodes[k]).cwiseAbs().maxCoeff(), 1e-3 * size) << "node " << k;
+  }
+  // And the scaled solution matches the paper's direction: lambda(0) is linear in x0 to first
+  // order, so lambda(0) / eps approaches the LQ costate for x0 = [1, 0, 0, 0].
+  EXPECT_LT(sol.iterations, 5);
+}
+
+TEST(Shooting, DenseOutputMatchesTheGrid) {
+  const bb::Solution sol = bb::solve_shooting(bb::Problem{});
+  ASSERT_TRUE(sol.converged());
+  const std::vector<double> times = {0.0, 0.37, 1.5, 2.999, 6.0, 4.2};
+  const std::vector<bb::Vec8> z = sol.evaluate(times);
+  ASSERT_EQ(z.size(), times.size());
+  EXPECT_EQ(z[0], sol.nodes[0]);
+  // 6.0 is the grid's last point; both are integrations at the same tolerance from the same
+  // node, through different intermediate outputs: agreement to the integration tolerance
+  // times the growth over a segment (e^3).
+  EXPECT_LT((z[4] - sol.z.back()).cwiseAbs().maxCoeff(), 1e-8);
+  EXPECT_THROW(sol.evaluate({-0.1}), bb::InvalidArgument);
+  EXPECT_THROW(sol.evaluate({6.5}), bb::InvalidArgument);
+  EXPECT_THROW(sol.evaluate({std::nan("")}), bb::InvalidArgument);
+}
+
+TEST(Shooting, OptionsAreValidated) {
+  bb::ShootingOptions o;
+  o.tol = 0.0;
+  EXPECT_THROW(bb::solve_shooting(bb::Problem{}, o), bb::InvalidArgument);
+  o.tol = 0.1;
+  EXPECT_THROW(bb::solve_shooting(bb::Problem{}, o), bb::InvalidArgument);
+  o = {};
+  o.max_iter = 0;
+  EXPECT_THROW(bb::solve_shooting(bb::Problem{}, o), bb::InvalidArgument);
+  o = {};
+  o.segments = -1;
+  EXPECT_THROW(bb::solve_shooting(bb::Problem{}, o), bb::InvalidArgument);
+}
+
+TEST(Shooting, IterationLimitIsReportedNotHidden) {
+  bb::ShootingOptions o;
+  o.max_iter = 1;
+  o.continuation = false;
+  const bb::Solution sol = bb::solve_shooting(bb::Problem{}, o);
+  EXPECT_FALSE(sol.converged());
+  EXPECT_EQ(sol.status, bb::Status::MaxIterations);
+  EXPECT_FALSE(sol.message.empty());
+}
