@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <limits>
 #include <cmath>
 #include <string>
 #include <utility>
@@ -25,6 +26,17 @@ constexpr double kGrowthPerSegment = 3.0;
 /// alpha x1 x4^2 can grow faster than the linearisation at the target predicts.
 constexpr double kMaxSegmentLength = 1.5;
 constexpr int kMaxSegments = 20000;
+/// The automatic mesh is refined (doubled) up to this factor, and this many segments, before
+/// continuation is tried; beyond, each Newton iteration is too dear for a second chance.
+constexpr int kMeshRefinements = 4;
+constexpr int kMaxRefinedSegments = 2000;
+constexpr int kMaxContinuationSegments = 1000;
+/// Newton iterations allowed per continuation step: a step that needs more is better halved.
+constexpr int kContinuationNewtonIterations = 30;
+/// A Newton iteration whose damping stays below kStallDamping for kStallIterations
+/// consecutive steps has stalled.
+constexpr double kStallDamping = 0.02;
+constexpr int kStallIterations = 5;
 /// Smallest damping factor tried before the Newton method gives up.
 constexpr double kMinDamping = 1e-8;
 /// Loosest integration tolerance used by the inexact Newton iterations far from the solution.
@@ -35,6 +47,7 @@ constexpr double kJacobianTol = 1e-4;
 /// what the initial guess needed, at least kMinStepBudget.
 constexpr long kStepBudgetFactor = 20;
 constexpr long kMinStepBudget = 2000;
+constexpr long kFirstPassSteps = 20000;
 /// An accepted step that contracted less than this takes a fresh Jacobian, not a secant update.
 constexpr double kRefreshContraction = 0.1;
 
@@ -238,6 +251,9 @@ NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
     return Status::Converged;
   };
 
+  // The guess's own integration gets a budget too (kFirstPassSteps per segment): an LQ guess
+  // far from the nonlinear solution can drive the beam into ever faster spinning.
+  flows.plain.set_max_steps(kFirstPassSteps);
   Propagation current;
   if (!residual_at(nodes, current)) {
     return fail(Status::IntegrationFailure,
@@ -256,6 +272,7 @@ NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
   bool fresh = true;
 
   double lambda = 1.0;
+  int small_steps = 0;
   double prev_norm = 0.0, prev_bar_norm = 0.0;
   Vec prev_bar, dx, dx_bar;
   for (int it = 1; it <= max_iter; ++it) {
@@ -323,6 +340,15 @@ NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
     }
 
     const std::vector<Vec8> old_nodes = sys.unpack(S, x0);
+    // Stalled: heavily damped steps, again and again, mean the guess is outside Newton's
+    // region of convergence on this mesh; say so early so that a finer mesh or the
+    // continuation can take over.
+    small_steps = lambda < kStallDamping ? small_steps + 1 : 0;
+    if (small_steps >= kStallIterations) {
+      return fail(Status::LineSearchFailure,
+                  "the Newton iteration stalled (damping below " + std::to_string(kStallDamping) +
+                      " for " + std::to_string(kStallIterations) + " iterations)");
+    }
     S = S_trial;
     F = sys.residual(trial_nodes, trial.ends);
     if (lambda == 1.0 && norm_bar <= tol && itol <= itol_final) {
@@ -495,15 +521,85 @@ std::vector<Vec8> lq_guess(const Problem& p, const std::vector<double>& t) {
   return sys.unpack(sys.pack(nodes) + dS, p.x0());
 }
 
+namespace {
+
+/**
+ * Homotopy x0(s) = xf + s (x0 - xf), s: 0 -> 1, on a fixed mesh. At s = 0 the solution is
+ * z = [xf, 0] everywhere and its tangent in s is the LQ guess's deviation from it, the first
+ * predictor; later the secant through the last two solutions predicts. Intermediate problems
+ * are solved to a loose tolerance, the last one to the requested tolerance.
+ */
+NewtonOutcome continuation(const Problem& problem, const ShootingSystem& sys, Flows& flows,
+                           const std::vector<Vec8>& lq, const ShootingOptions& options,
+                           double itol_final, int& iterations, int& steps) {
+  Vec8 zf = Vec8::Zero();
+  zf.head<4>() = problem.xf();
+  const Vec4 dx0 = problem.x0() - problem.xf();
+  std::vector<Vec8> done(lq.size(), zf), tangent(lq.size());
+  for (std::size_t k = 0; k < lq.size(); ++k) tangent[k] = lq[k] - zf;
+  double s_done = 0.0, ds = 0.25;
+  const double loose_tol = std::max(options.tol, std::min(1e-6, std::sqrt(options.tol)));
+  NewtonOutcome last;
+  while (true) {
+    if (steps >= options.max_continuation_steps || ds < 1e-4) {
+      NewtonOutcome out;
+      out.status = Status::ContinuationFailure;
+      out.message = "continuation in x0 stalled at s = " + std::to_string(s_done) + " after " +
+                    std::to_string(steps) + " steps (last Newton: " + last.message + ")";
+      return out;
+    }
+    ++steps;
+    const double s = std::min(1.0, s_done + ds);
+    std::vector<Vec8> predicted(done.size());
+    for (std::size_t k = 0; k < done.size(); ++k) {
+      predicted[k] = done[k] + (s - s_done) * tangent[k];
+    }
+    const bool final_step = s >= 1.0;
+    last = newton(sys, flows, problem.xf() + s * dx0, predicted,
+                  final_step ? options.tol : loose_tol,
+                  std::min(options.max_iter, kContinuationNewtonIterations),
+                  final_step ? itol_final : integration_tol_for(loose_tol));
+    iterations += last.iterations;
+    if (last.status != Status::Converged) {
+      ds *= 0.5;
+      continue;
+    }
+    if (final_step) return last;
+    for (std::size_t k = 0; k < done.size(); ++k) {
+      tangent[k] = (last.nodes[k] - done[k]) / (s - s_done);
+    }
+    done = last.nodes;
+    s_done = s;
+    // Easy steps lengthen the next one; a hard one (many iterations) keeps it.
+    if (last.iterations <= 5) {
+      ds *= 2.0;
+    } else if (last.iterations <= 10) {
+      ds *= 1.5;
+    }
+  }
+}
+
+/// Least time for a double integrator with |acceleration| <= alpha beta to go from
+/// (x0_1, x0_2) to (xf_1, 0): a lower bound on the time the ball needs when it moves toward the
+/// pivot (xf_1 between 0 and x0_1), since alpha x1 x4^2 then opposes the motion. 0 otherwise.
+double minimum_time_hint(const Problem& p) {
+  const double x1 = p.x0()[0], target = p.xf()[0];
+  const bool inward = (x1 >= 0.0) ? (target >= 0.0 && target <= x1) : (target <= 0.0 && target >= x1);
+  if (!inward) return 0.0;
+  const double a = p.alpha() * p.beta();
+  const double d = x1 - target, v = p.x0()[1];
+  // Bang-bang: decelerate toward the target first if the stopping point overshoots it.
+  if (d + v * std::abs(v) / (2.0 * a) > 0.0) return (v + 2.0 * std::sqrt(v * v / 2.0 + a * d)) / a;
+  return (-v + 2.0 * std::sqrt(v * v / 2.0 - a * d)) / a;
+}
+
+}  // namespace
+
 Solution solve_shooting(const Problem& problem, const ShootingOptions& options) {
   options.validate();
   const auto start = Clock::now();
   Solution sol;
   sol.problem = problem;
-
-  int n_seg = options.segments > 0 ? options.segments : automatic_segments(problem);
-  if (!options.initial_nodes.empty()) n_seg = static_cast<int>(options.initial_nodes.size());
-  const std::vector<double> t = uniform_nodes(problem.T(), n_seg);
 
   IntegratorSettings settings;
   settings.max_steps = options.max_steps;
@@ -517,86 +613,100 @@ Solution solve_shooting(const Problem& problem, const ShootingOptions& options) 
   sens_settings.sensitivities = true;
   Flows flows{Integrator(problem, settings), Integrator(problem, sens_settings)};
 
-  std::vector<Vec8> guess;
+  // Meshes to try, finer each time: shorter segments make the shooting system more nearly
+  // linear in its unknowns, which widens Newton's region of convergence. A user's mesh (or
+  // initial guess) is tried alone.
+  std::vector<int> meshes;
   if (!options.initial_nodes.empty()) {
-    guess = options.initial_nodes;
-    guess[0].head<4>() = problem.x0();
+    meshes = {static_cast<int>(options.initial_nodes.size())};
+  } else if (options.segments > 0) {
+    meshes = {options.segments};
   } else {
-    guess = lq_guess(problem, t);
+    const int n = automatic_segments(problem);
+    meshes.push_back(n);
+    for (int m = 2 * n; m <= std::min(kMeshRefinements * n, kMaxRefinedSegments); m *= 2) {
+      meshes.push_back(m);
+    }
   }
 
-  const ShootingSystem sys(problem, t);
-  NewtonOutcome result =
-      newton(sys, flows, problem.x0(), guess, options.tol, options.max_iter, itol_final);
-  int iterations = result.iterations;
-
-  if (result.status != Status::Converged && options.continuation) {
-    // Homotopy x0(s) = xf + s (x0 - xf). At s = 0 the solution is z = [xf, 0] everywhere and
-    // its tangent in s is the LQ guess's deviation from it, which is the predictor at first;
-    // later the secant through the last two solutions predicts.
-    Vec8 zf = Vec8::Zero();
-    zf.head<4>() = problem.xf();
-    const Vec4 dx0 = problem.x0() - problem.xf();
-    const std::vector<Vec8> lq = options.initial_nodes.empty() ? guess : lq_guess(problem, t);
-    std::vector<Vec8> done(lq.size(), zf), tangent(lq.size());
-    for (std::size_t k = 0; k < lq.size(); ++k) tangent[k] = lq[k] - zf;
-    double s_done = 0.0, ds = 0.25;
-    int steps = 0;
-    const double loose_tol = std::max(options.tol, std::min(1e-6, std::sqrt(options.tol)));
-    bool reached = false;
-    while (!reached) {
-      if (steps >= options.max_continuation_steps || ds < 1e-4) {
-        result.status = Status::ContinuationFailure;
-        result.message = "continuation in x0 stalled at s = " + std::to_string(s_done) +
-                         " after " + std::to_string(steps) + " steps (last Newton: " +
-                         result.message + ")";
-        break;
-      }
-      ++steps;
-      const double s = std::min(1.0, s_done + ds);
-      std::vector<Vec8> predicted(done.size());
-      for (std::size_t k = 0; k < done.size(); ++k) predicted[k] = done[k] + (s - s_done) * tangent[k];
-      const Vec4 x0s = problem.xf() + s * dx0;
-      const bool last = s >= 1.0;
-      NewtonOutcome step = newton(sys, flows, x0s, predicted, last ? options.tol : loose_tol,
-                                  options.max_iter, last ? itol_final : integration_tol_for(loose_tol));
-      iterations += step.iterations;
-      if (step.status == Status::Converged) {
-        for (std::size_t k = 0; k < done.size(); ++k) tangent[k] = (step.nodes[k] - done[k]) / (s - s_done);
-        done = step.nodes;
-        s_done = s;
-        if (step.iterations <= 4) ds *= 2.0;
-        if (last) {
-          result = step;
-          reached = true;
-        }
-      } else {
-        ds *= 0.5;
-        result = step;
-      }
+  NewtonOutcome result;
+  int iterations = 0;
+  std::vector<double> t;
+  std::vector<Vec8> guess;
+  for (int n_seg : meshes) {
+    t = uniform_nodes(problem.T(), n_seg);
+    if (!options.initial_nodes.empty()) {
+      guess = options.initial_nodes;
+      guess[0].head<4>() = problem.x0();
+    } else {
+      guess = lq_guess(problem, t);
     }
+    const ShootingSystem sys(problem, t);
+    result = newton(sys, flows, problem.x0(), guess, options.tol, options.max_iter, itol_final);
+    iterations += result.iterations;
+    if (result.status == Status::Converged) break;
+  }
+
+  // Continuation costs tens of Newton solves: on meshes beyond kMaxContinuationSegments (very
+  // long horizons with very fast modes) a failure is reported instead of taking minutes.
+  const int n_final = static_cast<int>(t.size()) - 1;
+  if (result.status != Status::Converged && options.continuation &&
+      n_final <= kMaxContinuationSegments) {
+    const ShootingSystem sys(problem, t);
+    const std::vector<Vec8> lq = lq_guess(problem, t);
+    int steps = 0;
+    result = continuation(problem, sys, flows, lq, options, itol_final, iterations, steps);
     sol.continuation_steps = steps;
   }
 
   sol.status = result.status;
   sol.message = result.message;
   sol.iterations = iterations;
-  sol.node_times = t;
-  sol.nodes = result.nodes;
   sol.integrator = settings;
   IntegratorStats final_stats;
-  if (!sol.nodes.empty()) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  if (sol.converged()) {
+    sol.node_times = t;
+    sol.nodes = result.nodes;
     sol.z0 = sol.nodes[0];
-    if (sol.converged()) {
-      IntegratorSettings cost_settings = settings;
-      cost_settings.quadrature = true;
-      Integrator flow(problem, cost_settings);
-      finish(sol, flow, options);
-      final_stats = flow.stats();
+    IntegratorSettings cost_settings = settings;
+    cost_settings.quadrature = true;
+    Integrator flow(problem, cost_settings);
+    finish(sol, flow, options);
+    final_stats = flow.stats();
+    if (sol.continuation_steps > 0) {
+      sol.message += " after " + std::to_string(sol.continuation_steps) + " continuation steps";
+    }
+    // An independent check of what the Newton method claims: the defects of the final
+    // integration, relative to the solution's size, must be of the integration tolerance's
+    // order (they are ~1e-11 for the paper's case at tol 1e-10). sqrt(tol) only flags a
+    // wrong answer, never a merely imprecise one.
+    double size = 1.0;
+    for (const Vec8& z : sol.z) size = std::max(size, z.cwiseAbs().maxCoeff());
+    if (sol.converged() && !(sol.boundary_residual <= std::sqrt(options.tol) * size)) {
+      sol.status = Status::IntegrationFailure;
+      sol.message = "the converged nodes do not integrate to a continuous trajectory "
+                    "(boundary residual " + std::to_string(sol.boundary_residual) + ")";
     }
   }
-  if (sol.converged() && sol.continuation_steps > 0) {
-    sol.message += " after " + std::to_string(sol.continuation_steps) + " continuation steps";
+  if (!sol.converged()) {
+    if (const double tmin = minimum_time_hint(problem); problem.T() < 1.5 * tmin) {
+      sol.message += "; note: T = " + std::to_string(problem.T()) +
+                     " is close to or below " + std::to_string(tmin) +
+                     " s, the least time in which gravity alone (acceleration <= alpha beta) can "
+                     "bring the ball to rest at xf1; the centrifugal term only pushes the ball "
+                     "away from the pivot, so the target may be unreachable";
+    }
+  }
+  if (!sol.converged()) {
+    // No trajectory of this problem to show: the numbers say so rather than look perfect.
+    sol.z0.setConstant(nan);
+    sol.cost = sol.boundary_residual = sol.hamiltonian_spread = nan;
+    sol.node_times.clear();
+    sol.nodes.clear();
+    sol.t.clear();
+    sol.z.clear();
+    sol.hamiltonian.clear();
   }
   sol.stats = flows.plain.stats() + flows.sensitivity.stats() + final_stats;
   sol.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();

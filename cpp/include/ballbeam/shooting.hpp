@@ -42,7 +42,7 @@ struct ShootingOptions {
   long max_steps = 100000;     ///< CVODES steps per segment
   int output_points = 0;       ///< trajectory points; 0: automatic
   bool continuation = true;    ///< homotopy in x0 when Newton fails from the LQ guess
-  int max_continuation_steps = 60;
+  int max_continuation_steps = 40;
   Lmm lmm = Lmm::Adams;
   Corrector corrector = Corrector::Newton;
   /// Optional initial guess: node values z(t_k), k = 0..N-1, on a uniform grid of N segments
