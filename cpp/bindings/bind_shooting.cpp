@@ -68,6 +68,9 @@ void bind_shooting(py::module_& m) {
       .def_readwrite("max_continuation_steps", &ShootingOptions::max_continuation_steps)
       .def_readwrite("lmm", &ShootingOptions::lmm)
       .def_readwrite("corrector", &ShootingOptions::corrector)
+      .def_readwrite("jacobian_tol", &ShootingOptions::jacobian_tol,
+                     "Tolerance of the sensitivity integrations.")
+      .def_readwrite("verbose", &ShootingOptions::verbose, "Log the Newton iterations to stderr.")
       .def_property(
           "initial_nodes", [](const ShootingOptions& o) { return stack(o.initial_nodes); },
           [](ShootingOptions& o, const Eigen::Ref<const Eigen::MatrixXd>& nodes) {

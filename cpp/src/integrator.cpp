@@ -237,6 +237,7 @@ SegmentResult Integrator::integrate(const SegmentRequest& req) {
   if (req.t1 == req.t0) {
     // Nothing to integrate (CVODES would reject tout == t0): the flow is the identity.
     res.z1 = req.z0;
+    res.t_reached = req.t1;
     res.outputs.assign(static_cast<std::size_t>(std::max(0, req.n_output)), req.z0);
     res.ok = true;
     return res;
@@ -300,6 +301,7 @@ SegmentResult Integrator::integrate(const SegmentRequest& req) {
   stats_.integrations += 1;
 
   if (callback_.error) std::rethrow_exception(callback_.error);
+  res.t_reached = t;
   if (flag < 0) {
     res.message = std::string("CVODES ") + CVodeGetReturnFlagName(flag) + " on [" +
                   std::to_string(req.t0) + ", " + std::to_string(req.t1) + "]";

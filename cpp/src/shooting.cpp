@@ -11,6 +11,7 @@
 #include <cmath>
 #include <string>
 #include <utility>
+#include <cstdio>
 
 #include "ballbeam/error.hpp"
 #include "ballbeam/hamiltonian.hpp"
@@ -26,9 +27,9 @@ constexpr double kGrowthPerSegment = 3.0;
 /// alpha x1 x4^2 can grow faster than the linearisation at the target predicts.
 constexpr double kMaxSegmentLength = 1.5;
 constexpr int kMaxSegments = 20000;
-/// The automatic mesh is refined (doubled) up to this factor, and this many segments, before
-/// continuation is tried; beyond, each Newton iteration is too dear for a second chance.
-constexpr int kMeshRefinements = 4;
+/// The automatic mesh is refined at most kMeshAttempts - 1 times, and to at most
+/// kMaxRefinedSegments segments, before continuation is tried.
+constexpr int kMeshAttempts = 5;
 constexpr int kMaxRefinedSegments = 2000;
 constexpr int kMaxContinuationSegments = 1000;
 /// Newton iterations allowed per continuation step: a step that needs more is better halved.
@@ -41,13 +42,11 @@ constexpr int kStallIterations = 5;
 constexpr double kMinDamping = 1e-8;
 /// Loosest integration tolerance used by the inexact Newton iterations far from the solution.
 constexpr double kLoosestIntegrationTol = 1e-6;
-/// Tolerance of the sensitivity (Jacobian) integrations; see newton().
-constexpr double kJacobianTol = 1e-4;
 /// Step budget of the Newton iterations' integrations per segment: kStepBudgetFactor times
 /// what the initial guess needed, at least kMinStepBudget.
 constexpr long kStepBudgetFactor = 20;
 constexpr long kMinStepBudget = 2000;
-constexpr long kFirstPassSteps = 20000;
+constexpr long kFirstPassSteps = 10000;
 /// An accepted step that contracted less than this takes a fresh Jacobian, not a secant update.
 constexpr double kRefreshContraction = 0.1;
 
@@ -158,6 +157,7 @@ struct Propagation {
   std::vector<Vec8> ends;
   std::vector<Mat8> G;
   long max_steps = 0;  ///< most CVODES steps any one segment took
+  double survived = 0.0;  ///< on failure: how long the failing segment's integration lasted
 };
 
 Propagation propagate(Integrator& flow, const std::vector<double>& t,
@@ -175,6 +175,7 @@ Propagation propagate(Integrator& flow, const std::vector<double>& t,
     SegmentResult res = flow.integrate(req);
     if (!res.ok) {
       out.message = res.message;
+      out.survived = res.t_reached - t[k];
       return out;
     }
     out.ends[k] = res.z1;
@@ -191,6 +192,8 @@ struct NewtonOutcome {
   int iterations = 0;
   int jacobians = 0;
   std::vector<Vec8> nodes;
+  /// When the guess itself could not be integrated: how long its failing segment lasted.
+  double guess_survived = -1.0;
 };
 
 /**
@@ -215,12 +218,13 @@ struct Flows {
 };
 
 NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
-                     std::vector<Vec8> nodes, double tol, int max_iter, double itol_final) {
+                     std::vector<Vec8> nodes, double tol, int max_iter, double itol_final,
+                     double jacobian_tol, bool verbose) {
   NewtonOutcome out;
   NewtonMatrix lu;
   Vec S = sys.pack(nodes);
   double itol = kLoosestIntegrationTol;
-  const double jtol = std::max(itol_final, kJacobianTol);
+  const double jtol = std::max(itol_final, jacobian_tol);
   std::vector<Mat8> G;
   std::string message;
 
@@ -256,6 +260,7 @@ NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
   flows.plain.set_max_steps(kFirstPassSteps);
   Propagation current;
   if (!residual_at(nodes, current)) {
+    out.guess_survived = current.survived;
     return fail(Status::IntegrationFailure,
                 "integration from the initial guess failed: " + current.message);
   }
@@ -303,12 +308,23 @@ NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
       S_trial = S + lambda * dx;
       trial_nodes = sys.unpack(S_trial, x0);
       const bool integrated = residual_at(trial_nodes, trial);
+      if (!integrated && verbose) {
+        std::fprintf(stderr, "  newton %3d  segments %4d  lambda %.3g  integration failed: %s\n",
+                     it, sys.segments(), lambda, trial.message.c_str());
+      }
       if (integrated) {
         if (!lu.correction(sys.residual(trial_nodes, trial.ends), dx_bar)) {
           return fail(Status::SingularJacobian, "the Newton matrix became singular");
         }
         norm_bar = scaled_norm(dx_bar, scale);
         const double theta = norm_bar / norm_dx;
+        if (verbose) {
+          std::fprintf(stderr,
+                       "  newton %3d  segments %4d  |dx| %.3e  lambda %.3g  |dx_bar| %.3e  "
+                       "theta %.3f  %s  itol %.0e\n",
+                       it, sys.segments(), norm_dx, lambda, norm_bar, theta,
+                       fresh ? "fresh " : "secant", itol);
+        }
         if (theta <= 1.0 - lambda / 4.0 || (lambda == 1.0 && norm_bar <= tol)) {
           accepted = true;
           break;
@@ -558,7 +574,11 @@ NewtonOutcome continuation(const Problem& problem, const ShootingSystem& sys, Fl
     last = newton(sys, flows, problem.xf() + s * dx0, predicted,
                   final_step ? options.tol : loose_tol,
                   std::min(options.max_iter, kContinuationNewtonIterations),
-                  final_step ? itol_final : integration_tol_for(loose_tol));
+                  final_step ? itol_final : integration_tol_for(loose_tol), options.jacobian_tol,
+                  options.verbose);
+    if (options.verbose) {
+      std::fprintf(stderr, "continuation s = %.6f: %s\n", s, last.message.c_str());
+    }
     iterations += last.iterations;
     if (last.status != Status::Converged) {
       ds *= 0.5;
@@ -614,26 +634,19 @@ Solution solve_shooting(const Problem& problem, const ShootingOptions& options) 
   Flows flows{Integrator(problem, settings), Integrator(problem, sens_settings)};
 
   // Meshes to try, finer each time: shorter segments make the shooting system more nearly
-  // linear in its unknowns, which widens Newton's region of convergence. A user's mesh (or
-  // initial guess) is tried alone.
-  std::vector<int> meshes;
-  if (!options.initial_nodes.empty()) {
-    meshes = {static_cast<int>(options.initial_nodes.size())};
-  } else if (options.segments > 0) {
-    meshes = {options.segments};
-  } else {
-    const int n = automatic_segments(problem);
-    meshes.push_back(n);
-    for (int m = 2 * n; m <= std::min(kMeshRefinements * n, kMaxRefinedSegments); m *= 2) {
-      meshes.push_back(m);
-    }
-  }
+  // linear in its unknowns, which widens Newton's region of convergence (in the limit it is
+  // a collocation method's). The mesh doubles after a failed Newton iteration; when the guess
+  // itself cannot be integrated over a segment (it spins the beam ever faster), the next mesh
+  // has segments of half the time it lasted. A user's mesh (or initial guess) is tried alone.
+  const int n_auto = options.segments > 0 ? options.segments : automatic_segments(problem);
+  const bool user_mesh = options.segments > 0 || !options.initial_nodes.empty();
+  int n_seg = options.initial_nodes.empty() ? n_auto : static_cast<int>(options.initial_nodes.size());
 
   NewtonOutcome result;
   int iterations = 0;
   std::vector<double> t;
   std::vector<Vec8> guess;
-  for (int n_seg : meshes) {
+  for (int attempt = 0;; ++attempt) {
     t = uniform_nodes(problem.T(), n_seg);
     if (!options.initial_nodes.empty()) {
       guess = options.initial_nodes;
@@ -642,9 +655,20 @@ Solution solve_shooting(const Problem& problem, const ShootingOptions& options) 
       guess = lq_guess(problem, t);
     }
     const ShootingSystem sys(problem, t);
-    result = newton(sys, flows, problem.x0(), guess, options.tol, options.max_iter, itol_final);
+    result = newton(sys, flows, problem.x0(), guess, options.tol, options.max_iter, itol_final,
+                    options.jacobian_tol, options.verbose);
     iterations += result.iterations;
-    if (result.status == Status::Converged) break;
+    if (options.verbose) {
+      std::fprintf(stderr, "mesh of %d segments: %s\n", n_seg, result.message.c_str());
+    }
+    if (result.status == Status::Converged || user_mesh || attempt + 1 >= kMeshAttempts) break;
+    int next = 2 * n_seg;
+    if (result.guess_survived > 0.0) {
+      const double wanted = std::ceil(2.0 * problem.T() / result.guess_survived);
+      next = std::max(next, static_cast<int>(std::min(wanted, 1e9)));
+    }
+    if (next > kMaxRefinedSegments) break;
+    n_seg = next;
   }
 
   // Continuation costs tens of Newton solves: on meshes beyond kMaxContinuationSegments (very

@@ -199,6 +199,11 @@ def _build_parser() -> argparse.ArgumentParser:
         action="store_false",
         help="do not fall back to a homotopy in x0 when Newton fails",
     )
+    solver.add_argument(
+        "--verbose",
+        action="store_true",
+        help="log each mesh, continuation step and Newton iteration to stderr",
+    )
 
     output = cmd.add_argument_group("output")
     output.add_argument(
@@ -257,6 +262,7 @@ def _solve_command(args: argparse.Namespace) -> int:
             segments=args.segments,
             output_points=args.output_points,
             continuation=args.continuation,
+            verbose=args.verbose,
         )
     except ValueError as error:
         return _fail(str(error))

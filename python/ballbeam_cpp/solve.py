@@ -31,6 +31,7 @@ OPTION_RULES: Final[dict[str, str]] = {
     "segments": f"must be None (automatic) or an integer in [1, {_MAX_INT}]",
     "output_points": f"must be None (automatic) or an integer in [2, {_MAX_INT}]",
     "continuation": "must be True or False",
+    "verbose": "must be True or False",
 }
 
 
@@ -68,6 +69,7 @@ def solve(
     segments: int | None = None,
     output_points: int | None = None,
     continuation: bool = True,
+    verbose: bool = False,
 ) -> Solution:
     """Solve the ball-and-beam optimal control problem.
 
@@ -89,6 +91,8 @@ def solve(
     continuation : bool, default True
         Fall back to a homotopy in ``x0`` when Newton from the linear-quadratic initial
         guess fails.
+    verbose : bool, default False
+        Log each mesh, continuation step and Newton iteration to stderr.
 
     Returns
     -------
@@ -123,6 +127,8 @@ def solve(
     n_points = _integer("output_points", output_points, 2, optional=True)
     if not isinstance(continuation, (bool, np.bool_)):
         raise _invalid("continuation", continuation)
+    if not isinstance(verbose, (bool, np.bool_)):
+        raise _invalid("verbose", verbose)
 
     options = _core.ShootingOptions()
     options.tol = tolerance
@@ -130,6 +136,7 @@ def solve(
     options.segments = n_segments
     options.output_points = n_points
     options.continuation = bool(continuation)
+    options.verbose = bool(verbose)
 
     result = _core.solve_shooting(problem.to_core(), options)
     return Solution(

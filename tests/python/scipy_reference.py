@@ -108,10 +108,10 @@ CASES = {
     ),
 }
 
-# Gauss-Legendre rule used for the cost quadrature on each mesh interval.  The
-# dense output is a cubic on each interval, so the integrand is smooth there and
-# 8 points integrate it to rounding error for the mesh sizes solve_bvp produces.
-_GAUSS_POINTS = 8
+# Gauss-Legendre rule used for the cost quadrature on each mesh interval. The
+# dense output is a cubic on each interval, so the running cost there is a polynomial
+# of degree 6, which 4 points integrate exactly.
+_GAUSS_POINTS = 4
 
 
 class _Model:

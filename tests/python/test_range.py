@@ -48,6 +48,10 @@ ONE_FACTOR = (
         {"T": 60.0, "x0": (4.0, 1.0, 0.5, 1.0)},
         {"T": 60.0, "R": 0.01},
         {"T": 0.5, "x0": (0.1, 0.0, 0.0, 0.0)},
+        # Far initial state with heavy weights: the LQ guess spins the beam ever faster and
+        # cannot be integrated for more than 0.22 s, so the mesh must be refined to match.
+        {"x0": (-3.0, 0.5, 0.3, -0.5), "Q": (10.0, 1.0, 10.0, 1.0), "R": 0.1},
+        {"T": 20.0, "x0": (-3.0, 0.5, 0.3, -0.5), "Q": (10.0, 1.0, 10.0, 1.0), "R": 0.1},
     ]
 )
 

@@ -82,6 +82,7 @@ struct SegmentResult {
   double cost = 0.0;          ///< int_{t0}^{t1} L dt, when requested
   std::vector<Vec8> outputs;  ///< z at the output times
   long steps = 0;             ///< CVODES steps taken
+  double t_reached = 0.0;     ///< how far the integration got (t1 when ok)
 };
 
 class Integrator {

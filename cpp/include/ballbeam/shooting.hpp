@@ -45,6 +45,10 @@ struct ShootingOptions {
   int max_continuation_steps = 40;
   Lmm lmm = Lmm::Adams;
   Corrector corrector = Corrector::Newton;
+  /// Tolerance of the sensitivity (Jacobian) integrations: an error e in the Jacobian slows
+  /// the Newton contraction by about e times the conditioning, and costs nothing in accuracy.
+  double jacobian_tol = 1e-4;
+  bool verbose = false;        ///< log the Newton iterations to stderr
   /// Optional initial guess: node values z(t_k), k = 0..N-1, on a uniform grid of N segments
   /// (overrides `segments`).
   std::vector<Vec8> initial_nodes;
