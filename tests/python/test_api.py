@@ -13,33 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from paper import COST_RTOL, DIAGNOSTIC_BOUND, PAPER_COST, PAPER_Z0, SUMMARY_KEYS, Z0_ATOL
 from scipy.integrate import solve_ivp
 
 import ballbeam_cpp
 from ballbeam_cpp import Problem, Solution, Status, _core, solve
 from ballbeam_cpp.io import CSV_HEADER, write_output
 from ballbeam_cpp.problem import FIELD_RULES
-
-#: z(0) = [x(0), lambda(0)] returned by COLNEW in the paper (Section 4).
-PAPER_Z0 = np.array(
-    [2.0, 0.0, 0.0, 0.0, 8.525772371443, 6.960732795714, -22.53455679375, -4.002366083995]
-)
-#: Optimal cost J* of the paper's problem (project reference value, 12 significant digits).
-PAPER_COST = 8.36495000092
-
-# The paper prints z(0) to 13 significant digits (rounding <= 5e-12 for |lambda3| = 22.5)
-# and says its trajectories need z(0) "accurate to about nine digits" (Section 4); the
-# shooting solve at tol = 1e-10 is measured to agree to ~1e-11. 1e-9 absolute asks for
-# those nine-plus digits with a margin for both solvers' own errors.
-Z0_ATOL = 1e-9
-# J* is given to 12 significant digits (rounding <= 5e-12, relative 6e-13); the solve's
-# cost differs from it by ~1e-11 across segment counts (measured). Relative 1e-9 leaves
-# ample margin while checking nine digits.
-COST_RTOL = 1e-9
-# The solve's tolerance is 1e-10 on the boundary and matching defects; the residual and
-# the Hamiltonian's variation on the grid come out at a few 1e-11 (measured). 1e-8 is
-# the bound asked of any converged reference solve.
-DIAGNOSTIC_BOUND = 1e-8
 
 
 @pytest.fixture(scope="module")
@@ -524,24 +504,6 @@ def test_solve_rejects_a_non_problem() -> None:
 
 
 # -- export -------------------------------------------------------------------------------
-
-SUMMARY_KEYS = {
-    "method",
-    "converged",
-    "status",
-    "message",
-    "problem",
-    "z0",
-    "costate0",
-    "cost",
-    "boundary_residual",
-    "hamiltonian_spread",
-    "iterations",
-    "segments",
-    "solve_time_s",
-    "stats",
-    "tol",
-}
 
 
 def test_to_dict_is_the_json_document(paper: Solution) -> None:

@@ -16,39 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from paper import COST_RTOL, PAPER_COST, PAPER_Z0, SUMMARY_KEYS, Z0_ATOL
 
 import ballbeam_cpp
 from ballbeam_cpp import _core, cli
 from ballbeam_cpp.cli import main
-
-#: z(0) returned by COLNEW in the paper (Section 4), as printed there.
-PAPER_Z0 = np.array(
-    [2.0, 0.0, 0.0, 0.0, 8.525772371443, 6.960732795714, -22.53455679375, -4.002366083995]
-)
-#: Optimal cost J* of the paper's problem (project reference value).
-PAPER_COST = 8.36495000092
-# The same tolerances as in test_api.py, where they are justified: nine-plus digits of z(0)
-# (what the paper says its trajectories need), relative 1e-9 on J*.
-Z0_ATOL = 1e-9
-COST_RTOL = 1e-9
-
-SUMMARY_KEYS = {
-    "method",
-    "converged",
-    "status",
-    "message",
-    "problem",
-    "z0",
-    "costate0",
-    "cost",
-    "boundary_residual",
-    "hamiltonian_spread",
-    "iterations",
-    "segments",
-    "solve_time_s",
-    "stats",
-    "tol",
-}
 
 # The child processes get the package from wherever this interpreter imports it.
 _PACKAGE_ROOT = str(Path(ballbeam_cpp.__file__).parent.parent)

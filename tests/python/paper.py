@@ -1,0 +1,46 @@
+"""Reference values shared by the Python tests: the paper's answer and the tolerances
+with which the tests compare against it (each justified where it is defined)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: z(0) = [x(0), lambda(0)] returned by COLNEW in the paper (Section 4).
+PAPER_Z0 = np.array(
+    [2.0, 0.0, 0.0, 0.0, 8.525772371443, 6.960732795714, -22.53455679375, -4.002366083995]
+)
+#: Optimal cost J* of the paper's problem (project reference value, 12 significant digits).
+PAPER_COST = 8.36495000092
+
+# The paper prints z(0) to 13 significant digits (rounding <= 5e-12 for |lambda3| = 22.5)
+# and says its trajectories need z(0) "accurate to about nine digits" (Section 4); the
+# shooting solve at tol = 1e-10 is measured to agree to ~1e-11. 1e-9 absolute asks for
+# those nine-plus digits with a margin for both solvers' own errors.
+Z0_ATOL = 1e-9
+# J* is given to 12 significant digits (rounding <= 5e-12, relative 6e-13); the solve's
+# cost differs from it by ~1e-11 across segment counts (measured). Relative 1e-9 leaves
+# ample margin while checking nine digits.
+COST_RTOL = 1e-9
+# The solve's tolerance is 1e-10 on the boundary and matching defects; the residual and
+# the Hamiltonian's variation on the grid come out at a few 1e-11 (measured). 1e-8 is
+# the bound asked of any converged reference solve.
+DIAGNOSTIC_BOUND = 1e-8
+
+#: Keys the JSON document of a solve must have: the documented ones and the solve's settings.
+SUMMARY_KEYS = {
+    "method",
+    "converged",
+    "status",
+    "message",
+    "problem",
+    "z0",
+    "costate0",
+    "cost",
+    "boundary_residual",
+    "hamiltonian_spread",
+    "iterations",
+    "segments",
+    "solve_time_s",
+    "stats",
+    "tol",
+}
