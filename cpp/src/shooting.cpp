@@ -7,11 +7,11 @@
 
 #include <algorithm>
 #include <chrono>
-#include <limits>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <string>
 #include <utility>
-#include <cstdio>
 
 #include "ballbeam/error.hpp"
 #include "ballbeam/hamiltonian.hpp"

@@ -20,8 +20,10 @@
  *
  * Initial guess: the solution of the linear-quadratic problem obtained by linearising about
  * (xf, lambda = 0), computed exactly by multiple shooting with matrix exponentials. When Newton
- * fails from it, a homotopy x0(s) = xf + s (x0 - xf), s -> 1, is followed, starting where the
- * LQ guess is accurate.
+ * fails from it, the mesh is refined (doubled; or, when the guess cannot even be integrated over
+ * a segment, cut to segments of half the time it lasted) and Newton restarts from the LQ guess
+ * on the finer mesh, up to five meshes. Last, a homotopy x0(s) = xf + s (x0 - xf), s -> 1, is
+ * followed from s = 0, where the LQ guess is exact.
  */
 #ifndef BALLBEAM_SHOOTING_HPP
 #define BALLBEAM_SHOOTING_HPP

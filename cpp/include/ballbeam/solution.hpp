@@ -33,7 +33,9 @@ struct Solution {
   std::string message;
   Problem problem;
 
-  Vec8 z0 = Vec8::Zero();       ///< [x(0), lambda(0)]
+  /// [x(0), lambda(0)]. When the solve did not converge, z0, cost, boundary_residual and
+  /// hamiltonian_spread are NaN and there are no nodes or trajectory.
+  Vec8 z0 = Vec8::Zero();
   double cost = 0.0;            ///< J, integrated as a CVODES quadrature
   /// max |.| of x(0) - x0, x(T) - xf and the matching defects between segments, from the
   /// final, sensitivity-free integration at the solve tolerance
