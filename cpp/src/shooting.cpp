@@ -47,6 +47,10 @@ constexpr double kLoosestIntegrationTol = 1e-6;
 constexpr long kStepBudgetFactor = 20;
 constexpr long kMinStepBudget = 2000;
 constexpr long kFirstPassSteps = 10000;
+/// Convergence also asks the scaled defects to be below kResidualFactor * tol: each G_k
+/// amplifies a node error by up to exp(kGrowthPerSegment) ~ 20, so defects of a few tol
+/// are what an error of tol in the nodes leaves.
+constexpr double kResidualFactor = 20.0;
 /// An accepted step that contracted less than this takes a fresh Jacobian, not a secant update.
 constexpr double kRefreshContraction = 0.1;
 
@@ -367,9 +371,12 @@ NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
     }
     S = S_trial;
     F = sys.residual(trial_nodes, trial.ends);
-    if (lambda == 1.0 && norm_bar <= tol && itol <= itol_final) {
+    if (lambda == 1.0 && norm_bar <= tol && itol <= itol_final &&
+        scaled_norm(F, scale) <= kResidualFactor * tol) {
       // The simplified correction is within tolerance: apply it and stop (what remains is
-      // of the order of the contraction factor times norm_bar).
+      // of the order of the contraction factor times norm_bar). The defects themselves must
+      // be small too: a secant-updated Jacobian can make a correction look smaller than the
+      // error it leaves.
       S += dx_bar;
       out.status = Status::Converged;
       out.message = "converged in " + std::to_string(it) + " Newton iterations";
