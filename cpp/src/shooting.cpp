@@ -47,9 +47,9 @@ constexpr double kLoosestIntegrationTol = 1e-6;
 constexpr long kStepBudgetFactor = 20;
 constexpr long kMinStepBudget = 2000;
 constexpr long kFirstPassSteps = 10000;
-/// Convergence also asks the scaled defects to be below kResidualFactor * tol: each G_k
-/// amplifies a node error by up to exp(kGrowthPerSegment) ~ 20, so defects of a few tol
-/// are what an error of tol in the nodes leaves.
+/// Convergence also asks the scaled defects to be below kResidualFactor times the correction
+/// (or tol): each G_k amplifies a node error by up to exp(kGrowthPerSegment) ~ 20, so defects
+/// of up to 20 times the node error are what a correct linearisation predicts.
 constexpr double kResidualFactor = 20.0;
 /// An accepted step that contracted less than this takes a fresh Jacobian, not a secant update.
 constexpr double kRefreshContraction = 0.1;
@@ -371,12 +371,16 @@ NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
     }
     S = S_trial;
     F = sys.residual(trial_nodes, trial.ends);
-    if (lambda == 1.0 && norm_bar <= tol && itol <= itol_final &&
-        scaled_norm(F, scale) <= kResidualFactor * tol) {
-      // The simplified correction is within tolerance: apply it and stop (what remains is
-      // of the order of the contraction factor times norm_bar). The defects themselves must
-      // be small too: a secant-updated Jacobian can make a correction look smaller than the
-      // error it leaves.
+    // Converged when what remains after applying the simplified correction is within
+    // tolerance: about theta * norm_bar for an iteration contracting by theta (Deuflhard's a
+    // posteriori estimate), asked to be a tenth of tol, or norm_bar itself below tol. The
+    // defects must agree with the correction's size too: a secant-updated Jacobian could
+    // otherwise make a correction look smaller than the error it leaves.
+    const double theta = norm_bar / norm_dx;
+    const bool small_correction =
+        norm_bar <= tol || (theta <= 0.5 && theta / (1.0 - theta) * norm_bar <= 0.1 * tol);
+    if (lambda == 1.0 && small_correction && itol <= itol_final &&
+        scaled_norm(F, scale) <= kResidualFactor * std::max(tol, norm_bar)) {
       S += dx_bar;
       out.status = Status::Converged;
       out.message = "converged in " + std::to_string(it) + " Newton iterations";
