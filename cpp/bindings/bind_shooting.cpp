@@ -45,7 +45,8 @@ void bind_shooting(py::module_& m) {
       .value("integration_failure", Status::IntegrationFailure)
       .value("singular_jacobian", Status::SingularJacobian)
       .value("line_search_failure", Status::LineSearchFailure)
-      .value("continuation_failure", Status::ContinuationFailure);
+      .value("continuation_failure", Status::ContinuationFailure)
+      .value("infeasible", Status::Infeasible);
 
   py::enum_<Lmm>(m, "Lmm", "CVODES linear multistep family.")
       .value("adams", Lmm::Adams)

@@ -17,6 +17,7 @@ const char* status_name(Status status) {
     case Status::SingularJacobian: return "singular_jacobian";
     case Status::LineSearchFailure: return "line_search_failure";
     case Status::ContinuationFailure: return "continuation_failure";
+    case Status::Infeasible: return "infeasible";
   }
   return "unknown";
 }

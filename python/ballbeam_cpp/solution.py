@@ -30,6 +30,7 @@ class Status(str, enum.Enum):
     singular_jacobian = "singular_jacobian"
     line_search_failure = "line_search_failure"
     continuation_failure = "continuation_failure"
+    infeasible = "infeasible"
 
     def __str__(self) -> str:
         return self.value

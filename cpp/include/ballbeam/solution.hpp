@@ -23,6 +23,7 @@ enum class Status {
   SingularJacobian,      ///< the Newton matrix could not be factorised
   LineSearchFailure,     ///< no damped Newton step reduced the error
   ContinuationFailure,   ///< the homotopy in x0 stalled before reaching the problem's x0
+  Infeasible,            ///< the constraints cannot be met (collocation with state bounds)
 };
 
 /// Name of a status, as used in the Python API and the JSON output ("converged", ...).

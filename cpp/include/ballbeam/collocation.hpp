@@ -1,0 +1,130 @@
+/**
+ * @file collocation.hpp
+ * @brief The direct method: Hermite-Simpson collocation solved by Ipopt.
+ *
+ * Uniform mesh t_k = k h, h = T / N, k = 0..N, with midpoints t_{k+1/2}. The unknowns are the
+ * state and control at every mesh point and midpoint (separated Hermite-Simpson, Betts,
+ * Practical Methods for Optimal Control, 2nd ed., Sec. 4.6.2): x_k, u_k, x_{k+1/2}, u_{k+1/2},
+ * 5 (2N + 1) numbers. With f_k = f(x_k, u_k) (paper eq. 1) the constraints are, for k = 0..N-1,
+ *
+ *     zeta_k = x_{k+1} - x_k - h/6 (f_k + 4 f_{k+1/2} + f_{k+1})            = 0   (Simpson)
+ *     xi_k   = x_{k+1/2} - (x_k + x_{k+1})/2 - h/8 (f_k - f_{k+1})          = 0   (Hermite)
+ *
+ * plus x_0 - x0 = 0 and x_N - xf = 0 as equality constraints (not bounds, so that a state
+ * bound that x0 or xf violates is an infeasible problem rather than inconsistent bounds, and
+ * so that their multipliers are available for the costate at the ends). The objective
+ * J = int_0^T L dt, L = sum_i Q_i (x_i - xf_i)^2 + R u^2, is integrated by Simpson's rule:
+ *
+ *     J_h = sum_k h/6 (L_k + 4 L_{k+1/2} + L_{k+1}).
+ *
+ * Optional bounds |u| <= umax on every control unknown, |x3| <= theta_max and |x1| <= r_max
+ * on every state unknown (mesh points and midpoints).
+ *
+ * Costate estimate. Ipopt's Lagrangian is J + sum_k (nu_k^T zeta_k + mu_k^T xi_k)
+ * + pi_0^T (x_0 - x0) + pi_N^T (x_N - xf). Its stationarity in x_{k+1/2} gives
+ * mu_k = (2h/3) (A_{k+1/2}^T nu_k - Lx_{k+1/2}) = O(h), and in an interior x_k it splits
+ * into one part from interval k-1 and one from interval k that must be equal; the part from
+ * interval k is, with A = df/dx and Lx = 2 diag(Q) (x - xf) at x_k,
+ *
+ *     lambda_k = -nu_k - mu_k / 2 + h/6 (Lx_k - A_k^T nu_k) - h/8 A_k^T mu_k,  k = 0..N-1,
+ *     lambda_N = pi_N,    and at k = 0 the same stationarity gives lambda_0 = -pi_0 exactly.
+ *
+ * So the costate of H = L + lambda^T f is, to leading order, MINUS the multiplier of the
+ * Simpson defect (no 1/h, since the defects are not divided by h; the sign comes from Ipopt's
+ * f + g^T lambda and the defect orientation x_{k+1} - x_k, i.e. a multiplier of x' - f), and
+ * lambda_0 = -pi_0, lambda_N = pi_N are the continuous transversality relations. The
+ * O(h) end corrections matter: -nu_k alone is an O(h^2) estimate at the midpoint and O(h) at
+ * the mesh points. Because the tail of the NLP from any t_k with x_k fixed has the same
+ * multipliers, lambda_k is the "initial costate" of that tail and inherits the accuracy of
+ * lambda_0 (cf. Betts, Practical Methods for Optimal Control, 2nd ed., Sec. 4.11; W. W. Hager,
+ * Numer. Math. 87 (2000) for the Runge-Kutta (Lobatto IIIA) view of the scheme).
+ * Verified numerically against the shooting solution on the paper's problem: the max error of
+ * lambda_k over the mesh falls like h^4 (0.59, 6.4e-2, 4.7e-3, 3.1e-4 for N = 10, 20, 40, 80).
+ *
+ * First derivatives and the Hessian of the Lagrangian are exact and sparse.
+ */
+#ifndef BALLBEAM_COLLOCATION_HPP
+#define BALLBEAM_COLLOCATION_HPP
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "ballbeam/problem.hpp"
+#include "ballbeam/solution.hpp"
+#include "ballbeam/types.hpp"
+
+namespace ballbeam {
+
+/// Largest mesh accepted (and the cap of the automatic one): 5 (2N + 1) unknowns.
+inline constexpr int kMaxCollocationIntervals = 200000;
+
+struct CollocationOptions {
+  int intervals = 0;        ///< mesh intervals N; 0: automatic (see automatic_intervals)
+  double tol = 1e-10;       ///< Ipopt "tol", in (0, 1e-2]
+  int max_iter = 3000;      ///< Ipopt "max_iter", in [0, 100000]
+  int print_level = 0;      ///< Ipopt "print_level", in [0, 12]; 0 prints nothing at all
+  std::string linear_solver = "mumps";  ///< Ipopt "linear_solver"
+  std::optional<double> umax;       ///< |u| <= umax, > 0
+  std::optional<double> theta_max;  ///< |x3| <= theta_max, > 0
+  std::optional<double> r_max;      ///< |x1| <= r_max, > 0
+
+  /// @throws InvalidArgument naming the field when a value is out of range.
+  void validate() const;
+};
+
+/// The mesh chosen when CollocationOptions::intervals is 0: max(50, 80 T), capped at
+/// kMaxCollocationIntervals. For the paper's problem (T = 6) it is 480 intervals; the h^4
+/// error of J there is about 2e-9 relative (2e-7 at 25 T = 150 intervals, measured).
+int automatic_intervals(const Problem& problem);
+
+struct CollocationResult {
+  Status status = Status::MaxIterations;
+  std::string message;
+  int ipopt_status = 0;          ///< Ipopt::ApplicationReturnStatus as an int
+  std::string ipopt_status_name; ///< e.g. "Solve_Succeeded"
+  int ipopt_iterations = 0;
+  double solve_time_s = 0.0;
+  int intervals = 0;
+
+  std::vector<double> t;        ///< mesh t_0 .. t_N
+  std::vector<Vec4> x;          ///< x at the mesh points (N + 1)
+  std::vector<double> u;        ///< u at the mesh points (N + 1)
+  std::vector<double> t_mid;    ///< midpoints t_{k+1/2} (N)
+  std::vector<Vec4> x_mid;      ///< x at the midpoints (N)
+  std::vector<double> u_mid;    ///< u at the midpoints (N)
+  std::vector<Vec4> lambda;     ///< costate estimates at the mesh points (N + 1), see above
+
+  double cost = 0.0;            ///< J by Simpson's rule
+  double max_defect = 0.0;      ///< max |.| of zeta_k, xi_k, x_0 - x0, x_N - xf
+  Vec8 z0 = Vec8::Zero();       ///< [x_0, lambda(t_0)]
+
+  bool converged() const { return status == Status::Converged; }
+};
+
+/**
+ * @brief Solve the problem by Hermite-Simpson collocation and Ipopt.
+ * @return a result whose status says whether Ipopt converged; never throws for an algorithmic
+ *         failure, only for invalid options (InvalidArgument) or a failure to set Ipopt up
+ *         (Error).
+ */
+CollocationResult solve_collocation(const Problem& problem,
+                                    const CollocationOptions& options = {});
+
+/**
+ * @brief Run Ipopt's second-order derivative checker on the transcription (at a perturbed
+ *        starting point, no iterations) and report what it found.
+ * @param intervals    mesh intervals, >= 1
+ * @param output_file  Ipopt's log is written there (file_print_level 5); nothing is printed
+ * @param tol          Ipopt "derivative_test_tol": relative error above which an entry counts
+ * @param options      bounds and linear solver are taken from here; intervals, tol, max_iter
+ *                     and print_level are ignored
+ * @return the number of errors the checker reported (0: "No errors detected"), or -1 when its
+ *         summary line is missing from the log.
+ */
+int check_derivatives(const Problem& problem, int intervals, const std::string& output_file,
+                      double tol = 1e-6, const CollocationOptions& options = {});
+
+}  // namespace ballbeam
+
+#endif  // BALLBEAM_COLLOCATION_HPP

@@ -1,0 +1,534 @@
+#include "ballbeam/collocation.hpp"
+
+#include <coin/IpIpoptApplication.hpp>
+#include <coin/IpSolveStatistics.hpp>
+#include <coin/IpTNLP.hpp>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <utility>
+
+#include "ballbeam/error.hpp"
+#include "ballbeam/hamiltonian.hpp"
+#include "ballbeam/shooting.hpp"
+
+namespace ballbeam {
+namespace {
+
+using Ipopt::Index;
+using Ipopt::Number;
+using Clock = std::chrono::steady_clock;
+
+/// Ipopt's default nlp_upper_bound_inf is 1e19: anything beyond it is "no bound".
+constexpr double kInf = 2e19;
+constexpr int kVarsPerPoint = 5;   // x1..x4, u
+constexpr int kDefectRows = 8;     // 4 Simpson + 4 Hermite rows per interval
+
+/// Structural non-zeros of row i of [df/dx | df/du | I] for one point, the same pattern for
+/// every (defect, point) pair so the Jacobian code is one loop; entries that happen to be
+/// zero for a given pair (e.g. the identity at a midpoint of a Simpson row) are stored as 0.
+constexpr std::array<std::pair<int, int>, 10> kJacPattern{{
+    {0, 0}, {0, 1}, {1, 0}, {1, 1}, {1, 2}, {1, 3}, {2, 2}, {2, 3}, {3, 3}, {3, 4}}};
+/// Lower-triangle non-zeros of one point's Hessian block: the diagonal of the objective and
+/// the second derivatives of f2 = alpha (x1 x4^2 - beta sin x3), the only nonlinear component.
+constexpr std::array<std::pair<int, int>, 6> kHessPattern{{
+    {0, 0}, {1, 1}, {2, 2}, {3, 0}, {3, 3}, {4, 4}}};
+
+std::string format(double v) {
+  std::ostringstream os;
+  os.precision(17);
+  os << v;
+  return os.str();
+}
+
+const char* return_status_name(Ipopt::ApplicationReturnStatus s) {
+  switch (s) {
+    case Ipopt::Solve_Succeeded: return "Solve_Succeeded";
+    case Ipopt::Solved_To_Acceptable_Level: return "Solved_To_Acceptable_Level";
+    case Ipopt::Infeasible_Problem_Detected: return "Infeasible_Problem_Detected";
+    case Ipopt::Search_Direction_Becomes_Too_Small: return "Search_Direction_Becomes_Too_Small";
+    case Ipopt::Diverging_Iterates: return "Diverging_Iterates";
+    case Ipopt::User_Requested_Stop: return "User_Requested_Stop";
+    case Ipopt::Feasible_Point_Found: return "Feasible_Point_Found";
+    case Ipopt::Maximum_Iterations_Exceeded: return "Maximum_Iterations_Exceeded";
+    case Ipopt::Restoration_Failed: return "Restoration_Failed";
+    case Ipopt::Error_In_Step_Computation: return "Error_In_Step_Computation";
+    case Ipopt::Maximum_CpuTime_Exceeded: return "Maximum_CpuTime_Exceeded";
+    case Ipopt::Not_Enough_Degrees_Of_Freedom: return "Not_Enough_Degrees_Of_Freedom";
+    case Ipopt::Invalid_Problem_Definition: return "Invalid_Problem_Definition";
+    case Ipopt::Invalid_Option: return "Invalid_Option";
+    case Ipopt::Invalid_Number_Detected: return "Invalid_Number_Detected";
+    case Ipopt::Unrecoverable_Exception: return "Unrecoverable_Exception";
+    case Ipopt::NonIpopt_Exception_Thrown: return "NonIpopt_Exception_Thrown";
+    case Ipopt::Insufficient_Memory: return "Insufficient_Memory";
+    case Ipopt::Internal_Error: return "Internal_Error";
+  }
+  return "Unknown_Ipopt_Status";
+}
+
+/// The Hermite-Simpson NLP of collocation.hpp. Point q = 0..2N is mesh point k = q/2 for even
+/// q and midpoint k + 1/2 = (q-1)/2 + 1/2 for odd q; its unknowns are x[5q .. 5q+3], u[5q+4].
+/// Rows 8k..8k+3 are zeta_k, 8k+4..8k+7 xi_k, then x_0 - x0 (4 rows) and x_N - xf (4 rows).
+class HermiteSimpsonNlp : public Ipopt::TNLP {
+public:
+  HermiteSimpsonNlp(const Problem& problem, int intervals, const CollocationOptions& options)
+      : p_(problem), opt_(options), N_(intervals), h_(problem.T() / intervals) {}
+
+  int points() const { return 2 * N_ + 1; }
+  int n() const { return kVarsPerPoint * points(); }
+  int m() const { return kDefectRows * N_ + 8; }
+
+  /// An exception thrown inside a callback, rethrown by the caller after OptimizeTNLP.
+  std::exception_ptr error;
+
+  // Results, filled by finalize_solution.
+  Ipopt::SolverReturn solver_return = Ipopt::UNASSIGNED;
+  std::vector<double> x_sol, lambda_sol, g_sol;
+  double obj = 0.0;
+
+  bool get_nlp_info(Index& n, Index& m, Index& nnz_jac_g, Index& nnz_h_lag,
+                    IndexStyleEnum& index_style) override {
+    n = this->n();
+    m = this->m();
+    nnz_jac_g = N_ * 2 * 3 * static_cast<Index>(kJacPattern.size()) + 8;
+    nnz_h_lag = points() * static_cast<Index>(kHessPattern.size());
+    index_style = C_STYLE;
+    return true;
+  }
+
+  bool get_bounds_info(Index n, Number* x_l, Number* x_u, Index m, Number* g_l,
+                       Number* g_u) override {
+    return guard([&] {
+      std::fill(x_l, x_l + n, -kInf);
+      std::fill(x_u, x_u + n, kInf);
+      for (int q = 0; q < points(); ++q) {
+        const int o = kVarsPerPoint * q;
+        if (opt_.r_max) { x_l[o] = -*opt_.r_max; x_u[o] = *opt_.r_max; }
+        if (opt_.theta_max) { x_l[o + 2] = -*opt_.theta_max; x_u[o + 2] = *opt_.theta_max; }
+        if (opt_.umax) { x_l[o + 4] = -*opt_.umax; x_u[o + 4] = *opt_.umax; }
+      }
+      std::fill(g_l, g_l + m, 0.0);
+      std::fill(g_u, g_u + m, 0.0);
+    });
+  }
+
+  bool get_starting_point(Index, bool init_x, Number* x, bool init_z, Number*, Number*,
+                          Index, bool init_lambda, Number*) override {
+    if (!init_x || init_z || init_lambda) return false;
+    return guard([&] { starting_point(x); });
+  }
+
+  bool eval_f(Index, const Number* v, bool, Number& obj_value) override {
+    return guard([&] {
+      double J = 0.0;
+      for (int q = 0; q < points(); ++q) J += weight(q) * running(v, q);
+      obj_value = J;
+    });
+  }
+
+  bool eval_grad_f(Index, const Number* v, bool, Number* grad) override {
+    return guard([&] {
+      const Vec4& Q = p_.Q();
+      const Vec4& xf = p_.xf();
+      for (int q = 0; q < points(); ++q) {
+        const int o = kVarsPerPoint * q;
+        const double w = weight(q);
+        for (int i = 0; i < 4; ++i) grad[o + i] = w * 2.0 * Q[i] * (v[o + i] - xf[i]);
+        grad[o + 4] = w * 2.0 * p_.R() * v[o + 4];
+      }
+    });
+  }
+
+  bool eval_g(Index, const Number* v, bool, Index, Number* g) override {
+    return guard([&] {
+      for (int k = 0; k < N_; ++k) {
+        const int a = 2 * k, mid = a + 1, b = a + 2;
+        const Vec4 fa = f(v, a), fm = f(v, mid), fb = f(v, b);
+        const Vec4 zeta = state(v, b) - state(v, a) - h_ / 6.0 * (fa + 4.0 * fm + fb);
+        const Vec4 xi =
+            state(v, mid) - 0.5 * (state(v, a) + state(v, b)) - h_ / 8.0 * (fa - fb);
+        for (int i = 0; i < 4; ++i) {
+          g[kDefectRows * k + i] = zeta[i];
+          g[kDefectRows * k + 4 + i] = xi[i];
+        }
+      }
+      const Vec4 e0 = state(v, 0) - p_.x0();
+      const Vec4 eN = state(v, 2 * N_) - p_.xf();
+      for (int i = 0; i < 4; ++i) {
+        g[kDefectRows * N_ + i] = e0[i];
+        g[kDefectRows * N_ + 4 + i] = eN[i];
+      }
+    });
+  }
+
+  bool eval_jac_g(Index, const Number* v, bool, Index, Index nele, Index* iRow, Index* jCol,
+                  Number* values) override {
+    return guard([&] {
+      Index e = 0;
+      if (values == nullptr) {
+        for (int k = 0; k < N_; ++k) {
+          for (int type = 0; type < 2; ++type) {
+            for (int role = 0; role < 3; ++role) {
+              const int q = 2 * k + role;
+              for (const auto& [i, c] : kJacPattern) {
+                iRow[e] = kDefectRows * k + 4 * type + i;
+                jCol[e] = kVarsPerPoint * q + c;
+                ++e;
+              }
+            }
+          }
+        }
+        for (int i = 0; i < 8; ++i) {
+          iRow[e] = kDefectRows * N_ + i;
+          jCol[e] = i < 4 ? i : kVarsPerPoint * 2 * N_ + (i - 4);
+          ++e;
+        }
+      } else {
+        for (int k = 0; k < N_; ++k) {
+          std::array<Eigen::Matrix<double, 4, 5>, 3> D;
+          for (int role = 0; role < 3; ++role) D[role] = fjac(v, 2 * k + role);
+          for (int type = 0; type < 2; ++type) {
+            for (int role = 0; role < 3; ++role) {
+              const auto [cid, cf] = coefficients(type, role);
+              for (const auto& [i, c] : kJacPattern) {
+                values[e++] = cf * D[role](i, c) + (i == c ? cid : 0.0);
+              }
+            }
+          }
+        }
+        for (int i = 0; i < 8; ++i) values[e++] = 1.0;
+      }
+      if (e != nele) throw Error("internal: Jacobian entry count mismatch");
+    });
+  }
+
+  bool eval_h(Index, const Number* v, bool, Number sigma, Index, const Number* lam, bool,
+              Index nele, Index* iRow, Index* jCol, Number* values) override {
+    return guard([&] {
+      Index e = 0;
+      if (values == nullptr) {
+        for (int q = 0; q < points(); ++q) {
+          for (const auto& [r, c] : kHessPattern) {
+            iRow[e] = kVarsPerPoint * q + r;
+            jCol[e] = kVarsPerPoint * q + c;
+            ++e;
+          }
+        }
+      } else {
+        // Weight of f2 at each point in the Lagrangian: sum over the defect rows 2 (the x2'
+        // rows) that evaluate f at that point of multiplier times the coefficient of f.
+        std::vector<double> w2(static_cast<std::size_t>(points()), 0.0);
+        for (int k = 0; k < N_; ++k) {
+          for (int type = 0; type < 2; ++type) {
+            const double l = lam[kDefectRows * k + 4 * type + 1];
+            for (int role = 0; role < 3; ++role) {
+              w2[static_cast<std::size_t>(2 * k + role)] += coefficients(type, role).second * l;
+            }
+          }
+        }
+        const double a = p_.alpha(), ab = p_.alpha() * p_.beta();
+        const Vec4& Q = p_.Q();
+        for (int q = 0; q < points(); ++q) {
+          const int o = kVarsPerPoint * q;
+          const double so = sigma * weight(q) * 2.0;
+          const double w = w2[static_cast<std::size_t>(q)];
+          values[e++] = so * Q[0];
+          values[e++] = so * Q[1];
+          values[e++] = so * Q[2] + w * ab * std::sin(v[o + 2]);
+          values[e++] = w * 2.0 * a * v[o + 3];
+          values[e++] = so * Q[3] + w * 2.0 * a * v[o];
+          values[e++] = so * p_.R();
+        }
+      }
+      if (e != nele) throw Error("internal: Hessian entry count mismatch");
+    });
+  }
+
+  void finalize_solution(Ipopt::SolverReturn status, Index n, const Number* x, const Number*,
+                         const Number*, Index m, const Number* g, const Number* lambda,
+                         Number obj_value, const Ipopt::IpoptData*,
+                         Ipopt::IpoptCalculatedQuantities*) override {
+    guard([&] {
+      solver_return = status;
+      x_sol.assign(x, x + n);
+      g_sol.assign(g, g + m);
+      lambda_sol.assign(lambda, lambda + m);
+      obj = obj_value;
+    });
+  }
+
+  double weight(int q) const {
+    if (q % 2 == 1) return 4.0 * h_ / 6.0;
+    return (q == 0 || q == 2 * N_) ? h_ / 6.0 : h_ / 3.0;
+  }
+
+  static Vec4 state(const Number* v, int q) {
+    return Eigen::Map<const Vec4>(v + kVarsPerPoint * q);
+  }
+
+private:
+  template <class Body>
+  bool guard(Body&& body) {
+    try {
+      body();
+      return true;
+    } catch (...) {
+      if (!error) error = std::current_exception();
+      return false;
+    }
+  }
+
+  /// (coefficient of the identity, coefficient of f) of point `role` (0: t_k, 1: midpoint,
+  /// 2: t_{k+1}) in the Simpson (type 0) or Hermite (type 1) defect.
+  std::pair<double, double> coefficients(int type, int role) const {
+    if (type == 0) {
+      static constexpr std::array<double, 3> id{-1.0, 0.0, 1.0};
+      static constexpr std::array<double, 3> cf{-1.0 / 6.0, -4.0 / 6.0, -1.0 / 6.0};
+      return {id[role], cf[role] * h_};
+    }
+    static constexpr std::array<double, 3> id{-0.5, 1.0, -0.5};
+    static constexpr std::array<double, 3> cf{-1.0 / 8.0, 0.0, 1.0 / 8.0};
+    return {id[role], cf[role] * h_};
+  }
+
+  Vec4 f(const Number* v, int q) const {
+    return dynamics(p_, state(v, q), v[kVarsPerPoint * q + 4]);
+  }
+
+  /// [df/dx | df/du] at point q.
+  Eigen::Matrix<double, 4, 5> fjac(const Number* v, int q) const {
+    Eigen::Matrix<double, 4, 5> D = Eigen::Matrix<double, 4, 5>::Zero();
+    D.leftCols<4>() = dynamics_jacobian(p_, state(v, q));
+    D(3, 4) = 1.0;
+    return D;
+  }
+
+  double running(const Number* v, int q) const {
+    const double u = v[kVarsPerPoint * q + 4];
+    return (p_.Q().array() * (state(v, q) - p_.xf()).array().square()).sum() +
+           p_.R() * u * u;
+  }
+
+  /// The linear-quadratic solution about (xf, 0) (exact for the linearised problem, cheap);
+  /// linear interpolation from x0 to xf with u = 0 if it cannot be formed.
+  void starting_point(Number* v) const {
+    std::vector<double> t(static_cast<std::size_t>(points()));
+    for (std::size_t q = 0; q < t.size(); ++q) t[q] = 0.5 * h_ * static_cast<double>(q);
+    t.back() = p_.T();
+    std::vector<Vec8> lq;
+    try {
+      lq = lq_guess(p_, t);  // values at t[0 .. points()-2]
+    } catch (const Error&) {
+      lq.clear();  // a singular LQ system: fall back to the straight line
+    }
+    const bool use_lq = lq.size() + 1 == static_cast<std::size_t>(points()) &&
+                        std::all_of(lq.begin(), lq.end(), [](const Vec8& z) {
+                          return z.allFinite();
+                        });
+    for (int q = 0; q < points(); ++q) {
+      const int o = kVarsPerPoint * q;
+      const double s = static_cast<double>(q) / (points() - 1);
+      Vec4 x = (1.0 - s) * p_.x0() + s * p_.xf();
+      double u = 0.0;
+      if (use_lq && q + 1 < points()) {
+        x = lq[static_cast<std::size_t>(q)].head<4>();
+        u = optimal_control(p_, lq[static_cast<std::size_t>(q)]);
+      } else if (use_lq) {
+        x = p_.xf();
+        u = optimal_control(p_, lq.back());
+      }
+      for (int i = 0; i < 4; ++i) v[o + i] = x[i];
+      v[o + 4] = u;
+    }
+  }
+
+  Problem p_;
+  CollocationOptions opt_;
+  int N_;
+  double h_;
+};
+
+std::pair<Status, std::string> map_status(Ipopt::ApplicationReturnStatus s) {
+  const std::string name = return_status_name(s);
+  switch (s) {
+    case Ipopt::Solve_Succeeded:
+      return {Status::Converged, "Ipopt converged (" + name + ")"};
+    case Ipopt::Solved_To_Acceptable_Level:
+      return {Status::Converged, "Ipopt converged to its acceptable tolerance (" + name + ")"};
+    case Ipopt::Infeasible_Problem_Detected:
+      return {Status::Infeasible,
+              "Ipopt converged to a point of local infeasibility: the bounds cannot be met "
+              "together with x(0) = x0, x(T) = xf and the dynamics (" + name + ")"};
+    case Ipopt::Maximum_Iterations_Exceeded:
+    case Ipopt::Maximum_CpuTime_Exceeded:
+      return {Status::MaxIterations, "Ipopt stopped at its iteration limit (" + name + ")"};
+    case Ipopt::Search_Direction_Becomes_Too_Small:
+    case Ipopt::Restoration_Failed:
+    case Ipopt::Diverging_Iterates:
+      return {Status::LineSearchFailure, "Ipopt failed: " + name};
+    case Ipopt::Error_In_Step_Computation:
+      return {Status::SingularJacobian, "Ipopt failed: " + name};
+    default:
+      return {Status::LineSearchFailure, "Ipopt failed: " + name};
+  }
+}
+
+/// A fresh application per solve (re-entrant); with print_level 0 no console journal is
+/// created at all, so neither the banner nor derivative-checker output reach stdout.
+Ipopt::SmartPtr<Ipopt::IpoptApplication> make_app(const CollocationOptions& o) {
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = new Ipopt::IpoptApplication(o.print_level > 0);
+  app->Options()->SetNumericValue("tol", o.tol);
+  app->Options()->SetIntegerValue("max_iter", o.max_iter);
+  app->Options()->SetIntegerValue("print_level", o.print_level);
+  app->Options()->SetStringValue("sb", "yes");
+  app->Options()->SetStringValue("linear_solver", o.linear_solver);
+  return app;
+}
+
+void initialize(Ipopt::IpoptApplication& app) {
+  const Ipopt::ApplicationReturnStatus s = app.Initialize();
+  if (s != Ipopt::Solve_Succeeded) {
+    throw Error(std::string("Ipopt initialisation failed: ") + return_status_name(s));
+  }
+}
+
+}  // namespace
+
+void CollocationOptions::validate() const {
+  if (intervals < 0 || intervals > kMaxCollocationIntervals) {
+    throw InvalidArgument("intervals must be 0 (automatic) or in [1, " +
+                          std::to_string(kMaxCollocationIntervals) + "], got " +
+                          std::to_string(intervals));
+  }
+  if (!(tol > 0.0 && tol <= 1e-2)) {
+    throw InvalidArgument("tol must be in (0, 1e-2], got " + format(tol));
+  }
+  if (max_iter < 0 || max_iter > 100000) {
+    throw InvalidArgument("max_iter must be in [0, 100000], got " + std::to_string(max_iter));
+  }
+  if (print_level < 0 || print_level > 12) {
+    throw InvalidArgument("print_level must be in [0, 12], got " + std::to_string(print_level));
+  }
+  if (linear_solver.empty()) throw InvalidArgument("linear_solver must not be empty");
+  const auto positive = [](const char* name, const std::optional<double>& v) {
+    if (v && !(std::isfinite(*v) && *v > 0.0)) {
+      throw InvalidArgument(std::string(name) + " must be a finite number > 0, got " +
+                            format(*v));
+    }
+  };
+  positive("umax", umax);
+  positive("theta_max", theta_max);
+  positive("r_max", r_max);
+}
+
+int automatic_intervals(const Problem& problem) {
+  const double n = std::ceil(80.0 * problem.T());
+  return static_cast<int>(std::clamp(n, 50.0, static_cast<double>(kMaxCollocationIntervals)));
+}
+
+CollocationResult solve_collocation(const Problem& problem, const CollocationOptions& options) {
+  options.validate();
+  const auto start = Clock::now();
+  const int N = options.intervals > 0 ? options.intervals : automatic_intervals(problem);
+
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = make_app(options);
+  initialize(*app);
+  Ipopt::SmartPtr<HermiteSimpsonNlp> nlp = new HermiteSimpsonNlp(problem, N, options);
+  const Ipopt::ApplicationReturnStatus s = app->OptimizeTNLP(GetRawPtr(nlp));
+  if (nlp->error) std::rethrow_exception(nlp->error);
+
+  CollocationResult res;
+  res.intervals = N;
+  res.ipopt_status = static_cast<int>(s);
+  res.ipopt_status_name = return_status_name(s);
+  std::tie(res.status, res.message) = map_status(s);
+  if (Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics(); IsValid(stats)) {
+    res.ipopt_iterations = stats->IterationCount();
+  }
+
+  const std::vector<double>& v = nlp->x_sol;
+  const std::vector<double>& lam = nlp->lambda_sol;
+  if (static_cast<int>(v.size()) == nlp->n() && static_cast<int>(lam.size()) == nlp->m()) {
+    const double h = problem.T() / N;
+    for (int k = 0; k <= N; ++k) {
+      res.t.push_back(k == N ? problem.T() : k * h);
+      res.x.push_back(HermiteSimpsonNlp::state(v.data(), 2 * k));
+      res.u.push_back(v[static_cast<std::size_t>(kVarsPerPoint * 2 * k + 4)]);
+    }
+    for (int k = 0; k < N; ++k) {
+      res.t_mid.push_back((k + 0.5) * h);
+      res.x_mid.push_back(HermiteSimpsonNlp::state(v.data(), 2 * k + 1));
+      res.u_mid.push_back(v[static_cast<std::size_t>(kVarsPerPoint * (2 * k + 1) + 4)]);
+    }
+    // Costate estimates, see collocation.hpp.
+    const auto block = [&](int row) { return Eigen::Map<const Vec4>(lam.data() + row); };
+    for (int k = 0; k < N; ++k) {
+      const Vec4 nu = block(kDefectRows * k);
+      const Vec4 mu = block(kDefectRows * k + 4);
+      const Mat4 A = dynamics_jacobian(problem, res.x[static_cast<std::size_t>(k)]);
+      const Vec4 Lx = 2.0 * problem.Q().cwiseProduct(res.x[static_cast<std::size_t>(k)] -
+                                                      problem.xf());
+      res.lambda.push_back(-nu - 0.5 * mu + h / 6.0 * (Lx - A.transpose() * nu) -
+                           h / 8.0 * (A.transpose() * mu));
+    }
+    res.lambda.push_back(block(kDefectRows * N + 4));
+    res.cost = nlp->obj;
+    res.max_defect = 0.0;
+    for (double g : nlp->g_sol) res.max_defect = std::max(res.max_defect, std::abs(g));
+    res.z0.head<4>() = res.x.front();
+    res.z0.tail<4>() = res.lambda.front();
+  }
+  res.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
+  return res;
+}
+
+int check_derivatives(const Problem& problem, int intervals, const std::string& output_file,
+                      double tol, const CollocationOptions& options) {
+  if (intervals < 1 || intervals > kMaxCollocationIntervals) {
+    throw InvalidArgument("intervals must be in [1, " +
+                          std::to_string(kMaxCollocationIntervals) + "], got " +
+                          std::to_string(intervals));
+  }
+  if (!(tol > 0.0)) throw InvalidArgument("tol must be > 0, got " + format(tol));
+  if (output_file.empty()) throw InvalidArgument("output_file must not be empty");
+  CollocationOptions o = options;
+  o.print_level = 0;
+  o.max_iter = 0;
+  o.validate();
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = make_app(o);
+  app->Options()->SetStringValue("derivative_test", "second-order");
+  app->Options()->SetNumericValue("derivative_test_tol", tol);
+  // The check runs at the starting point perturbed by up to this much per entry (generic, not
+  // a special point); Ipopt's default 10 inflates the objective to O(1e3), whose rounding
+  // error over a 1e-8 forward-difference step (about 1e3 eps / 1e-8 = 2e-5) would then mask a
+  // 1e-6 test. States of order one keep the finite differences accurate to about 1e-7
+  // (measured: largest relative deviation 1.5e-7 over all entries, N = 10).
+  app->Options()->SetNumericValue("point_perturbation_radius", 1.0);
+  app->Options()->SetStringValue("output_file", output_file);
+  app->Options()->SetIntegerValue("file_print_level", 5);
+  initialize(*app);
+  Ipopt::SmartPtr<HermiteSimpsonNlp> nlp = new HermiteSimpsonNlp(problem, intervals, o);
+  app->OptimizeTNLP(GetRawPtr(nlp));
+  if (nlp->error) std::rethrow_exception(nlp->error);
+  app = nullptr;  // closes the output file
+
+  std::ifstream in(output_file);
+  if (!in) throw Error("cannot read Ipopt's output file " + output_file);
+  const std::regex errors(R"(Derivative checker detected (\d+) error)");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.find("No errors detected by derivative checker") != std::string::npos) return 0;
+    std::smatch m;
+    if (std::regex_search(line, m, errors)) return std::stoi(m[1].str());
+  }
+  return -1;
+}
+
+}  // namespace ballbeam

@@ -1,0 +1,249 @@
+// Hermite-Simpson collocation + Ipopt: exact derivatives, the paper's answer, the scheme's
+// order, bounds and an infeasible problem.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "ballbeam/collocation.hpp"
+#include "ballbeam/error.hpp"
+#include "ballbeam/shooting.hpp"
+
+namespace bb = ballbeam;
+
+namespace {
+
+// Palmer & Feng (1999), Section 4: COLNEW's lambda(0).
+bb::Vec4 paper_lambda0() {
+  return bb::Vec4(8.525772371443, 6.960732795714, -22.53455679375, -4.002366083995);
+}
+
+// A problem off the paper's special case: a non-zero, non-equilibrium target, unequal weights.
+bb::Problem general_problem() {
+  return bb::Problem(0.7143, 9.81, 3.0, bb::Vec4(1.0, 0.5, -0.2, 0.1),
+                     bb::Vec4(0.5, -0.1, 0.05, 0.2), bb::Vec4(2.0, 0.5, 3.0, 1.5), 0.7);
+}
+
+// The shooting optimum of a problem, computed once per process (the reference for J and lambda).
+const bb::Solution& paper_shooting() {
+  static const bb::Solution sol = bb::solve_shooting(bb::Problem{});
+  return sol;
+}
+
+bb::CollocationResult solve_with(int intervals, const bb::CollocationOptions& base = {}) {
+  bb::CollocationOptions o = base;
+  o.intervals = intervals;
+  return bb::solve_collocation(bb::Problem{}, o);
+}
+
+double max_abs(const std::vector<double>& v) {
+  double m = 0.0;
+  for (double x : v) m = std::max(m, std::abs(x));
+  return m;
+}
+
+std::string temp_log(const std::string& tag) {
+  return (std::filesystem::temp_directory_path() /
+          ("ballbeam_" + tag + "_" + std::to_string(::getpid()) + ".log"))
+      .string();
+}
+
+}  // namespace
+
+// Ipopt's checker compares every gradient, Jacobian and Hessian entry with a forward difference
+// (step 1e-8, derivative_test_perturbation) of the function or of the analytic first
+// derivatives. For correct derivatives the largest relative deviation measured is 1.5e-7 (a
+// rounding effect), so 1e-6 leaves a margin of about 7, while a wrong term (sign, factor,
+// missing entry) errs by O(1). The check is at a randomly perturbed starting point
+// (point_perturbation_radius 1, see check_derivatives), so states are generic.
+TEST(Collocation, DerivativeCheckerFindsNoErrors) {
+  struct Case {
+    const char* tag;
+    bb::Problem problem;
+  };
+  for (const Case& c : {Case{"paper", bb::Problem{}}, Case{"general", general_problem()}}) {
+    const std::string log = temp_log(std::string("derivcheck_") + c.tag);
+    bb::CollocationOptions o;
+    o.umax = 5.0;  // bounds must not disturb the check
+    const int errors = bb::check_derivatives(c.problem, 10, log, 1e-6, o);
+    std::filesystem::remove(log);
+    EXPECT_EQ(errors, 0) << c.tag;
+  }
+}
+
+TEST(Collocation, ReproducesTheShootingCostAndThePapersCostate) {
+  const bb::Solution& sh = paper_shooting();
+  ASSERT_TRUE(sh.converged()) << sh.message;
+  const bb::CollocationResult r = bb::solve_collocation(bb::Problem{});
+  ASSERT_TRUE(r.converged()) << r.message;
+  EXPECT_EQ(r.intervals, bb::automatic_intervals(bb::Problem{}));
+  ASSERT_EQ(r.t.size(), static_cast<std::size_t>(r.intervals) + 1);
+  ASSERT_EQ(r.x.size(), r.t.size());
+  ASSERT_EQ(r.u.size(), r.t.size());
+  ASSERT_EQ(r.lambda.size(), r.t.size());
+  ASSERT_EQ(r.x_mid.size(), r.t.size() - 1);
+  ASSERT_EQ(r.u_mid.size(), r.t.size() - 1);
+  EXPECT_EQ(r.t.back(), 6.0);
+  // Measured 2e-9 relative on the automatic mesh (h^4 error, see automatic_intervals).
+  EXPECT_NEAR(r.cost, sh.cost, 1e-8 * sh.cost);
+  // Ipopt stops at tol = 1e-10 on the scaled KKT error; the defects are then at rounding level.
+  EXPECT_LT(r.max_defect, 1e-9);
+  EXPECT_LT((r.x.back() - bb::Problem{}.xf()).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT((r.z0.head<4>() - bb::Problem{}.x0()).cwiseAbs().maxCoeff(), 1e-12);
+  const bb::Vec4 lam0 = r.z0.tail<4>();
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_NEAR(lam0[i], paper_lambda0()[i], 1e-4 * std::abs(paper_lambda0()[i])) << i;
+  }
+  EXPECT_EQ(lam0, r.lambda.front());
+}
+
+// The costate estimates at all mesh points, and the control u = -lambda4 / (2R) they imply,
+// against the shooting trajectory: the estimates converge at the scheme's order too.
+TEST(Collocation, CostateEstimatesMatchShootingOnTheWholeMesh) {
+  const bb::Solution& sh = paper_shooting();
+  ASSERT_TRUE(sh.converged()) << sh.message;
+  std::vector<double> err;
+  for (int N : {20, 40, 80}) {
+    const bb::CollocationResult r = solve_with(N);
+    ASSERT_TRUE(r.converged()) << r.message;
+    const std::vector<bb::Vec8> z = sh.evaluate(r.t);
+    double e = 0.0;
+    for (std::size_t k = 0; k < z.size(); ++k) {
+      e = std::max(e, (r.lambda[k] - z[k].tail<4>()).cwiseAbs().maxCoeff());
+      e = std::max(e, (r.x[k] - z[k].head<4>()).cwiseAbs().maxCoeff());
+    }
+    err.push_back(e);
+  }
+  // Measured 6.4e-2, 4.7e-3, 3.1e-4: orders 3.8 and 3.9.
+  for (std::size_t i = 0; i + 1 < err.size(); ++i) {
+    const double order = std::log2(err[i] / err[i + 1]);
+    EXPECT_GT(order, 3.5) << i;
+    EXPECT_LT(order, 4.5) << i;
+  }
+  EXPECT_LT(err.back(), 1e-3);
+}
+
+// Hermite-Simpson is fourth order, and Simpson's rule on its nodes keeps J at that order.
+// Measured errors 4.5e-3, 3.3e-4, 2.1e-5 for N = 20, 40, 80 (orders 3.77, 3.94); N = 10 is
+// not yet asymptotic (order 3.2 from 10 to 20), so it is left out.
+TEST(Collocation, CostErrorFallsAtFourthOrder) {
+  const bb::Solution& sh = paper_shooting();
+  ASSERT_TRUE(sh.converged()) << sh.message;
+  std::vector<double> err;
+  for (int N : {20, 40, 80}) {
+    const bb::CollocationResult r = solve_with(N);
+    ASSERT_TRUE(r.converged()) << r.message;
+    err.push_back(std::abs(r.cost - sh.cost));
+  }
+  for (std::size_t i = 0; i + 1 < err.size(); ++i) {
+    const double order = std::log2(err[i] / err[i + 1]);
+    EXPECT_GT(order, 3.5) << i;
+    EXPECT_LT(order, 4.5) << i;
+  }
+}
+
+TEST(Collocation, ControlBoundIsActiveAndMet) {
+  constexpr int kN = 100;
+  const bb::CollocationResult free = solve_with(kN);
+  ASSERT_TRUE(free.converged()) << free.message;
+  constexpr double kUmax = 1.5;
+  ASSERT_GT(std::max(max_abs(free.u), max_abs(free.u_mid)), kUmax) << "bound would be inactive";
+  bb::CollocationOptions o;
+  o.umax = kUmax;
+  const bb::CollocationResult r = solve_with(kN, o);
+  ASSERT_TRUE(r.converged()) << r.message;
+  // Ipopt projects its final point into the original bounds (honor_original_bounds), so
+  // only rounding may exceed them.
+  EXPECT_LE(max_abs(r.u), kUmax + 1e-8);
+  EXPECT_LE(max_abs(r.u_mid), kUmax + 1e-8);
+  EXPECT_GT(r.cost, free.cost);
+  EXPECT_LT((r.x.back() - bb::Problem{}.xf()).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT(r.max_defect, 1e-9);
+}
+
+TEST(Collocation, BeamAngleBoundIsActiveAndMet) {
+  constexpr int kN = 100;
+  const bb::CollocationResult free = solve_with(kN);
+  ASSERT_TRUE(free.converged()) << free.message;
+  constexpr double kThetaMax = 0.1;
+  double theta = 0.0;
+  for (const bb::Vec4& x : free.x) theta = std::max(theta, std::abs(x[2]));
+  ASSERT_GT(theta, kThetaMax) << "bound would be inactive";
+  bb::CollocationOptions o;
+  o.theta_max = kThetaMax;
+  const bb::CollocationResult r = solve_with(kN, o);
+  ASSERT_TRUE(r.converged()) << r.message;
+  for (const auto* xs : {&r.x, &r.x_mid}) {
+    for (const bb::Vec4& x : *xs) EXPECT_LE(std::abs(x[2]), kThetaMax + 1e-8);
+  }
+  EXPECT_GT(r.cost, free.cost);
+  EXPECT_LT((r.x.back() - bb::Problem{}.xf()).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT(r.max_defect, 1e-9);
+}
+
+TEST(Collocation, BallPositionBoundBelowX0IsInfeasible) {
+  bb::CollocationOptions o;
+  o.r_max = 1.5;  // |x1(0)| = 2
+  const bb::CollocationResult r = solve_with(40, o);
+  EXPECT_EQ(r.status, bb::Status::Infeasible) << r.message;
+  EXPECT_EQ(std::string(bb::status_name(r.status)), "infeasible");
+  EXPECT_FALSE(r.message.empty());
+}
+
+TEST(Collocation, GeneralProblemConvergesAndMeetsItsTarget) {
+  const bb::Problem p = general_problem();
+  const bb::Solution sh = bb::solve_shooting(p);
+  ASSERT_TRUE(sh.converged()) << sh.message;
+  // This problem's faster transients give 2e-8 relative error in J on the automatic mesh
+  // (240 intervals, measured); 1000 intervals bring the h^4 error to about 1e-10.
+  bb::CollocationOptions o;
+  o.intervals = 1000;
+  const bb::CollocationResult r = bb::solve_collocation(p, o);
+  ASSERT_TRUE(r.converged()) << r.message;
+  EXPECT_NEAR(r.cost, sh.cost, 1e-8 * sh.cost);
+  EXPECT_LT((r.x.back() - p.xf()).cwiseAbs().maxCoeff(), 1e-9);
+  // Costate: both methods approximate the same lambda(0); 1e-4 relative as for the paper.
+  EXPECT_LT((r.z0 - sh.z0).cwiseAbs().maxCoeff(), 1e-4 * sh.z0.cwiseAbs().maxCoeff());
+}
+
+TEST(Collocation, OptionsAreValidated) {
+  const auto rejects = [](bb::CollocationOptions o, const std::string& field) {
+    try {
+      o.validate();
+    } catch (const bb::InvalidArgument& e) {
+      return std::string(e.what()).rfind(field, 0) == 0;
+    }
+    return false;
+  };
+  bb::CollocationOptions o;
+  EXPECT_NO_THROW(o.validate());
+  o.intervals = -1;
+  EXPECT_TRUE(rejects(o, "intervals"));
+  o = {};
+  o.tol = 0.0;
+  EXPECT_TRUE(rejects(o, "tol"));
+  o = {};
+  o.max_iter = -1;
+  EXPECT_TRUE(rejects(o, "max_iter"));
+  o = {};
+  o.print_level = 13;
+  EXPECT_TRUE(rejects(o, "print_level"));
+  o = {};
+  o.umax = -1.0;
+  EXPECT_TRUE(rejects(o, "umax"));
+  o = {};
+  o.theta_max = std::nan("");
+  EXPECT_TRUE(rejects(o, "theta_max"));
+  o = {};
+  o.r_max = 0.0;
+  EXPECT_TRUE(rejects(o, "r_max"));
+  o = {};
+  o.linear_solver.clear();
+  EXPECT_TRUE(rejects(o, "linear_solver"));
+  EXPECT_THROW(bb::solve_collocation(bb::Problem{}, o), bb::InvalidArgument);
+}
