@@ -5,6 +5,7 @@ add_library(ballbeam_core STATIC
   src/integrator.cpp
   src/solution.cpp
   src/shooting.cpp
+  src/hybrid.cpp
   src/collocation.cpp
 )
 target_include_directories(ballbeam_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

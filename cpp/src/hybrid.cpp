@@ -1,0 +1,97 @@
+#include "ballbeam/hybrid.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <string>
+#include <vector>
+
+namespace ballbeam {
+namespace {
+
+/// Coarse mesh density of the collocation step (intervals per unit of time): its costates are
+/// then good to ~1e-3 relative (h^4 with h = 0.05), far inside shooting's region of
+/// convergence, at a fraction of a fine collocation's cost.
+constexpr double kCoarseIntervalsPerSecond = 20.0;
+/// Finer shooting meshes tried from the collocation's guess, each kRefinement times the last.
+constexpr int kFinerMeshes = 2;
+constexpr int kRefinement = 4;
+constexpr int kMaxHybridSegments = 2000;
+
+}  // namespace
+
+HybridResult solve_hybrid(const Problem& problem, const ShootingOptions& shooting,
+                          const CollocationOptions& collocation) {
+  shooting.validate();
+  collocation.validate();
+  const auto start = std::chrono::steady_clock::now();
+  HybridResult out;
+
+  // Shooting nodes are collocation mesh points, so the collocation mesh is a multiple of every
+  // shooting mesh tried: the automatic one and kFinerMeshes refinements by kRefinement (the
+  // costates of this problem can be so large that even the collocation's guess, accurate to
+  // ~1e-3, diverges over a segment of the automatic mesh).
+  const int segments = shooting.segments > 0 ? shooting.segments : automatic_segments(problem);
+  std::vector<int> meshes = {segments};
+  if (shooting.segments == 0) {
+    for (int i = 0, m = segments * kRefinement; i < kFinerMeshes && m <= kMaxHybridSegments;
+         ++i, m *= kRefinement) {
+      meshes.push_back(m);
+    }
+  }
+  const int finest = meshes.back();
+  CollocationOptions coarse = collocation;
+  const int wanted = collocation.intervals > 0
+                         ? collocation.intervals
+                         : static_cast<int>(std::ceil(kCoarseIntervalsPerSecond * problem.T()));
+  coarse.intervals = std::max(1, (wanted + finest - 1) / finest) * finest;
+  std::string how;
+  if (coarse.intervals > kMaxCollocationIntervals) {
+    how = "no coarse collocation (the mesh would exceed " +
+          std::to_string(kMaxCollocationIntervals) + " intervals)";
+  } else {
+    out.collocation = solve_collocation(problem, coarse);
+    if (!out.collocation.converged()) how = "collocation failed (" + out.collocation.message + ")";
+  }
+
+  if (out.collocation.converged()) {
+    for (int m : meshes) {
+      const int stride = coarse.intervals / m;
+      ShootingOptions polish = shooting;
+      // From a good guess Newton converges or fails fast; the homotopy belongs to the fallback.
+      polish.continuation = false;
+      polish.initial_nodes.resize(static_cast<std::size_t>(m));
+      for (int k = 0; k < m; ++k) {
+        const std::size_t i = static_cast<std::size_t>(k * stride);
+        polish.initial_nodes[static_cast<std::size_t>(k)] << out.collocation.x[i],
+            out.collocation.lambda[i];
+      }
+      out.solution = solve_shooting(problem, polish);
+      how = "shooting on " + std::to_string(m) + " segments from a " +
+            std::to_string(coarse.intervals) + "-interval collocation";
+      if (out.solution.converged()) break;
+      how += " failed (" + out.solution.message + ")";
+    }
+  }
+  if (!out.solution.converged()) {
+    // The collocation's guess did not do it: shooting's own path (LQ guess, finer meshes,
+    // continuation) is the last resort, as for method "shooting".
+    ShootingOptions fallback = shooting;
+    fallback.initial_nodes.clear();
+    out.solution = solve_shooting(problem, fallback);
+    how += "; then shooting from the LQ guess";
+  }
+  out.solution.message = out.solution.message + " (hybrid: " + how + ")";
+  out.collocation.t.clear();
+  out.collocation.x.clear();
+  out.collocation.u.clear();
+  out.collocation.t_mid.clear();
+  out.collocation.x_mid.clear();
+  out.collocation.u_mid.clear();
+  out.collocation.lambda.clear();
+  out.solution.solve_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+}  // namespace ballbeam
