@@ -10,6 +10,7 @@
 #include <cmath>
 #include <exception>
 #include <fstream>
+#include <numeric>
 #include <regex>
 #include <sstream>
 #include <string>
@@ -78,8 +79,24 @@ const char* return_status_name(Ipopt::ApplicationReturnStatus s) {
 /// Rows 8k..8k+3 are zeta_k, 8k+4..8k+7 xi_k, then x_0 - x0 (4 rows) and x_N - xf (4 rows).
 class HermiteSimpsonNlp : public Ipopt::TNLP {
 public:
-  HermiteSimpsonNlp(const Problem& problem, int intervals, const CollocationOptions& options)
-      : p_(problem), opt_(options), N_(intervals), h_(problem.T() / intervals) {}
+  /// @param mesh   t_0 = 0 < t_1 < ... < t_N = T (any spacing)
+  /// @param start  starting point (n() numbers), or empty for the linear-quadratic guess
+  HermiteSimpsonNlp(const Problem& problem, std::vector<double> mesh,
+                    const CollocationOptions& options, std::vector<double> start = {})
+      : p_(problem), opt_(options), N_(static_cast<int>(mesh.size()) - 1),
+        mesh_(std::move(mesh)), start_(std::move(start)) {
+    h_.resize(static_cast<std::size_t>(N_));
+    for (int k = 0; k < N_; ++k) h_[k] = mesh_[k + 1] - mesh_[k];
+    // Simpson weights of the points in J_h: 4 h_k / 6 at a midpoint, (h_{k-1} + h_k) / 6 at
+    // an interior mesh point.
+    w_.assign(static_cast<std::size_t>(points()), 0.0);
+    for (int k = 0; k < N_; ++k) {
+      w_[2 * k] += h_[k] / 6.0;
+      w_[2 * k + 1] = 4.0 * h_[k] / 6.0;
+      w_[2 * k + 2] += h_[k] / 6.0;
+    }
+    w2_.resize(w_.size());
+  }
 
   int points() const { return 2 * N_ + 1; }
   int n() const { return kVarsPerPoint * points(); }
@@ -148,12 +165,15 @@ public:
 
   bool eval_g(Index, const Number* v, bool, Index, Number* g) override {
     return guard([&] {
+      Vec4 fb = f(v, 0);
       for (int k = 0; k < N_; ++k) {
         const int a = 2 * k, mid = a + 1, b = a + 2;
-        const Vec4 fa = f(v, a), fm = f(v, mid), fb = f(v, b);
-        const Vec4 zeta = state(v, b) - state(v, a) - h_ / 6.0 * (fa + 4.0 * fm + fb);
+        const Vec4 fa = fb, fm = f(v, mid);
+        fb = f(v, b);
+        const double h = h_[k];
+        const Vec4 zeta = state(v, b) - state(v, a) - h / 6.0 * (fa + 4.0 * fm + fb);
         const Vec4 xi =
-            state(v, mid) - 0.5 * (state(v, a) + state(v, b)) - h_ / 8.0 * (fa - fb);
+            state(v, mid) - 0.5 * (state(v, a) + state(v, b)) - h / 8.0 * (fa - fb);
         for (int i = 0; i < 4; ++i) {
           g[kDefectRows * k + i] = zeta[i];
           g[kDefectRows * k + 4 + i] = xi[i];
@@ -196,7 +216,7 @@ public:
           for (int role = 0; role < 3; ++role) D[role] = fjac(v, 2 * k + role);
           for (int type = 0; type < 2; ++type) {
             for (int role = 0; role < 3; ++role) {
-              const auto [cid, cf] = coefficients(type, role);
+              const auto [cid, cf] = coefficients(type, role, k);
               for (const auto& [i, c] : kJacPattern) {
                 values[e++] = cf * D[role](i, c) + (i == c ? cid : 0.0);
               }
@@ -224,12 +244,14 @@ public:
       } else {
         // Weight of f2 at each point in the Lagrangian: sum over the defect rows 2 (the x2'
         // rows) that evaluate f at that point of multiplier times the coefficient of f.
-        std::vector<double> w2(static_cast<std::size_t>(points()), 0.0);
+        std::vector<double>& w2 = w2_;
+        std::fill(w2.begin(), w2.end(), 0.0);
         for (int k = 0; k < N_; ++k) {
           for (int type = 0; type < 2; ++type) {
             const double l = lam[kDefectRows * k + 4 * type + 1];
             for (int role = 0; role < 3; ++role) {
-              w2[static_cast<std::size_t>(2 * k + role)] += coefficients(type, role).second * l;
+              w2[static_cast<std::size_t>(2 * k + role)] +=
+                  coefficients(type, role, k).second * l;
             }
           }
         }
@@ -264,9 +286,12 @@ public:
     });
   }
 
-  double weight(int q) const {
-    if (q % 2 == 1) return 4.0 * h_ / 6.0;
-    return (q == 0 || q == 2 * N_) ? h_ / 6.0 : h_ / 3.0;
+  double weight(int q) const { return w_[static_cast<std::size_t>(q)]; }
+  const std::vector<double>& mesh() const { return mesh_; }
+  /// Time of point q (mesh point or midpoint).
+  double point_time(int q) const {
+    const int k = q / 2;
+    return q % 2 == 0 ? mesh_[k] : mesh_[k] + 0.5 * h_[k];
   }
 
   static Vec4 state(const Number* v, int q) {
@@ -287,15 +312,15 @@ private:
 
   /// (coefficient of the identity, coefficient of f) of point `role` (0: t_k, 1: midpoint,
   /// 2: t_{k+1}) in the Simpson (type 0) or Hermite (type 1) defect.
-  std::pair<double, double> coefficients(int type, int role) const {
+  std::pair<double, double> coefficients(int type, int role, int k) const {
     if (type == 0) {
       static constexpr std::array<double, 3> id{-1.0, 0.0, 1.0};
       static constexpr std::array<double, 3> cf{-1.0 / 6.0, -4.0 / 6.0, -1.0 / 6.0};
-      return {id[role], cf[role] * h_};
+      return {id[role], cf[role] * h_[k]};
     }
     static constexpr std::array<double, 3> id{-0.5, 1.0, -0.5};
     static constexpr std::array<double, 3> cf{-1.0 / 8.0, 0.0, 1.0 / 8.0};
-    return {id[role], cf[role] * h_};
+    return {id[role], cf[role] * h_[k]};
   }
 
   Vec4 f(const Number* v, int q) const {
@@ -319,8 +344,13 @@ private:
   /// The linear-quadratic solution about (xf, 0) (exact for the linearised problem, cheap);
   /// linear interpolation from x0 to xf with u = 0 if it cannot be formed.
   void starting_point(Number* v) const {
+    if (!start_.empty()) {
+      if (static_cast<int>(start_.size()) != n()) throw Error("internal: bad starting point");
+      std::copy(start_.begin(), start_.end(), v);
+      return;
+    }
     std::vector<double> t(static_cast<std::size_t>(points()));
-    for (std::size_t q = 0; q < t.size(); ++q) t[q] = 0.5 * h_ * static_cast<double>(q);
+    for (int q = 0; q < points(); ++q) t[static_cast<std::size_t>(q)] = point_time(q);
     t.back() = p_.T();
     std::vector<Vec8> lq;
     try {
@@ -352,7 +382,11 @@ private:
   Problem p_;
   CollocationOptions opt_;
   int N_;
-  double h_;
+  std::vector<double> mesh_;   // t_0 .. t_N
+  std::vector<double> start_;  // warm start, or empty
+  std::vector<double> h_;      // h_k = t_{k+1} - t_k
+  std::vector<double> w_;      // Simpson weight of each point in J_h
+  std::vector<double> w2_;     // eval_h workspace
 };
 
 std::pair<Status, std::string> map_status(Ipopt::ApplicationReturnStatus s) {
@@ -389,6 +423,14 @@ Ipopt::SmartPtr<Ipopt::IpoptApplication> make_app(const CollocationOptions& o) {
   app->Options()->SetIntegerValue("print_level", o.print_level);
   app->Options()->SetStringValue("sb", "yes");
   app->Options()->SetStringValue("linear_solver", o.linear_solver);
+  if (o.linear_solver == "mumps") {
+    // The KKT matrix is already well scaled (states and multipliers O(1), Jacobian entries
+    // O(1) or O(h)), so MUMPS's own row/column scaling and its maximum-transversal permuting
+    // scaling only cost time: without them the paper's problem at N = 400 solves in about
+    // 43 ms instead of 55 ms (median of 21, same 3 iterations, identical cost and costate).
+    app->Options()->SetIntegerValue("mumps_scaling", 0);
+    app->Options()->SetIntegerValue("mumps_permuting_scaling", 0);
+  }
   return app;
 }
 
@@ -397,6 +439,187 @@ void initialize(Ipopt::IpoptApplication& app) {
   if (s != Ipopt::Solve_Succeeded) {
     throw Error(std::string("Ipopt initialisation failed: ") + return_status_name(s));
   }
+}
+
+
+/// t_k = k T / N, k = 0..N, with t_N = T exactly.
+std::vector<double> uniform_mesh(const Problem& problem, int N) {
+  std::vector<double> mesh(static_cast<std::size_t>(N) + 1);
+  for (int k = 0; k <= N; ++k) mesh[static_cast<std::size_t>(k)] = problem.T() * k / N;
+  mesh.back() = problem.T();
+  return mesh;
+}
+
+/// One Ipopt solve on a given mesh; fills everything of the result but the mesh-refinement
+/// fields and solve_time_s (the arrays stay empty if Ipopt returned no point).
+CollocationResult solve_on_mesh(const Problem& problem, const std::vector<double>& mesh,
+                                const CollocationOptions& options, std::vector<double> start) {
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = make_app(options);
+  initialize(*app);
+  Ipopt::SmartPtr<HermiteSimpsonNlp> nlp =
+      new HermiteSimpsonNlp(problem, mesh, options, std::move(start));
+  const Ipopt::ApplicationReturnStatus s = app->OptimizeTNLP(GetRawPtr(nlp));
+  if (nlp->error) std::rethrow_exception(nlp->error);
+
+  const int N = static_cast<int>(mesh.size()) - 1;
+  CollocationResult res;
+  res.intervals = N;
+  res.ipopt_status = static_cast<int>(s);
+  res.ipopt_status_name = return_status_name(s);
+  std::tie(res.status, res.message) = map_status(s);
+  if (Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics(); IsValid(stats)) {
+    res.ipopt_iterations = stats->IterationCount();
+  }
+
+  const std::vector<double>& v = nlp->x_sol;
+  const std::vector<double>& lam = nlp->lambda_sol;
+  if (static_cast<int>(v.size()) == nlp->n() && static_cast<int>(lam.size()) == nlp->m()) {
+    res.t = mesh;
+    for (int k = 0; k <= N; ++k) {
+      res.x.push_back(HermiteSimpsonNlp::state(v.data(), 2 * k));
+      res.u.push_back(v[static_cast<std::size_t>(kVarsPerPoint * 2 * k + 4)]);
+    }
+    for (int k = 0; k < N; ++k) {
+      res.t_mid.push_back(nlp->point_time(2 * k + 1));
+      res.x_mid.push_back(HermiteSimpsonNlp::state(v.data(), 2 * k + 1));
+      res.u_mid.push_back(v[static_cast<std::size_t>(kVarsPerPoint * (2 * k + 1) + 4)]);
+    }
+    // Costate estimates, see collocation.hpp; h is the length of interval k, whose part of
+    // the stationarity in x_k defines lambda_k.
+    const auto block = [&](int row) { return Eigen::Map<const Vec4>(lam.data() + row); };
+    for (int k = 0; k < N; ++k) {
+      const double h = mesh[static_cast<std::size_t>(k) + 1] - mesh[static_cast<std::size_t>(k)];
+      const Vec4 nu = block(kDefectRows * k);
+      const Vec4 mu = block(kDefectRows * k + 4);
+      const Mat4 A = dynamics_jacobian(problem, res.x[static_cast<std::size_t>(k)]);
+      const Vec4 Lx = 2.0 * problem.Q().cwiseProduct(res.x[static_cast<std::size_t>(k)] -
+                                                      problem.xf());
+      res.lambda.push_back(-nu - 0.5 * mu + h / 6.0 * (Lx - A.transpose() * nu) -
+                           h / 8.0 * (A.transpose() * mu));
+    }
+    res.lambda.push_back(block(kDefectRows * N + 4));
+    res.cost = nlp->obj;
+    res.max_defect = 0.0;
+    for (double g : nlp->g_sol) res.max_defect = std::max(res.max_defect, std::abs(g));
+    res.z0.head<4>() = res.x.front();
+    res.z0.tail<4>() = res.lambda.front();
+  }
+  return res;
+}
+
+/// The collocation interpolants on interval k of a solved mesh (Betts 2nd ed. Sec. 4.6.2):
+/// the cubic Hermite x_H(s) through x_k, x_{k+1} with slopes f_k, f_{k+1}, and the quadratic
+/// u_Q(s) through u_k, u_{k+1/2}, u_{k+1}, s = (t - t_k) / h_k in [0, 1]. At a solution of the
+/// NLP, x_H(1/2) = x_{k+1/2} (Hermite defect) and x_H'(1/2) = f_{k+1/2} (Simpson defect).
+struct IntervalInterpolant {
+  double h;
+  Vec4 xa, xb, fa, fb;
+  double ua, um, ub;
+
+  IntervalInterpolant(const Problem& p, const CollocationResult& r, int k) {
+    const auto i = static_cast<std::size_t>(k);
+    h = r.t[i + 1] - r.t[i];
+    xa = r.x[i];
+    xb = r.x[i + 1];
+    ua = r.u[i];
+    um = r.u_mid[i];
+    ub = r.u[i + 1];
+    fa = dynamics(p, xa, ua);
+    fb = dynamics(p, xb, ub);
+  }
+  Vec4 x(double s) const {
+    const double s2 = s * s, s3 = s2 * s;
+    return (2 * s3 - 3 * s2 + 1) * xa + (s3 - 2 * s2 + s) * h * fa + (3 * s2 - 2 * s3) * xb +
+           (s3 - s2) * h * fb;
+  }
+  Vec4 dxdt(double s) const {
+    const double s2 = s * s;
+    return ((6 * s2 - 6 * s) * (xa - xb)) / h + (3 * s2 - 4 * s + 1) * fa +
+           (3 * s2 - 2 * s) * fb;
+  }
+  double u(double s) const {
+    return 2 * (s - 0.5) * (s - 1) * ua - 4 * s * (s - 1) * um + 2 * s * (s - 0.5) * ub;
+  }
+};
+
+/// Per-interval error estimates of collocation.hpp: eta_k = max_i int |x_H' - f(x_H, u_Q)|_i dt
+/// / max(1, max |x_i|). The residual vanishes at t_k, t_{k+1/2} and t_{k+1}, so each half of
+/// the interval is integrated separately (4-point Gauss-Legendre each) to keep |.| smooth.
+std::vector<double> interval_errors(const Problem& p, const CollocationResult& r) {
+  Vec4 scale = Vec4::Ones();
+  for (const auto* xs : {&r.x, &r.x_mid}) {
+    for (const Vec4& x : *xs) scale = scale.cwiseMax(x.cwiseAbs());
+  }
+  static constexpr std::array<double, 4> node{0.3399810435848563, -0.3399810435848563,
+                                              0.8611363115940526, -0.8611363115940526};
+  static constexpr std::array<double, 4> weight{0.6521451548625461, 0.6521451548625461,
+                                                0.3478548451374538, 0.3478548451374538};
+  const int N = static_cast<int>(r.t.size()) - 1;
+  std::vector<double> eta(static_cast<std::size_t>(N));
+  for (int k = 0; k < N; ++k) {
+    const IntervalInterpolant I(p, r, k);
+    Vec4 integral = Vec4::Zero();
+    for (double centre : {0.25, 0.75}) {
+      for (std::size_t j = 0; j < node.size(); ++j) {
+        const double s = centre + 0.25 * node[j];
+        const Vec4 res = I.dxdt(s) - dynamics(p, I.x(s), I.u(s));
+        integral += (0.25 * I.h * weight[j]) * res.cwiseAbs();  // ds-half-width 1/4, dt = h ds
+      }
+    }
+    eta[static_cast<std::size_t>(k)] = integral.cwiseQuotient(scale).maxCoeff();
+  }
+  return eta;
+}
+
+/// Largest number of pieces an interval is split into in one refinement step (Betts' M1).
+constexpr int kMaxSplit = 5;
+
+/// Pieces per interval: 1 where eta_k <= tol, else the M in [2, kMaxSplit] that the scheme's
+/// order predicts to suffice: eta_k scales like h^4, so M = ceil((eta_k / tol)^(1/4)).
+std::vector<int> split_counts(const std::vector<double>& eta, double tol) {
+  std::vector<int> M(eta.size(), 1);
+  for (std::size_t k = 0; k < eta.size(); ++k) {
+    if (eta[k] > tol) {
+      const double want = std::ceil(std::pow(eta[k] / tol, 0.25));
+      M[k] = static_cast<int>(std::clamp(want, 2.0, static_cast<double>(kMaxSplit)));
+    }
+  }
+  return M;
+}
+
+/// The refined mesh and the previous solution interpolated onto it (states by the Hermite
+/// cubic, controls by the quadratic of each old interval; unsplit intervals keep their values).
+std::pair<std::vector<double>, std::vector<double>> refine(const Problem& p,
+                                                           const CollocationResult& r,
+                                                           const std::vector<int>& M) {
+  std::vector<double> mesh{r.t.front()};
+  std::vector<double> start;
+  const auto push = [&](const Vec4& x, double u) {
+    start.insert(start.end(), x.data(), x.data() + 4);
+    start.push_back(u);
+  };
+  push(r.x.front(), r.u.front());
+  const int N = static_cast<int>(r.t.size()) - 1;
+  for (int k = 0; k < N; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    if (M[i] == 1) {
+      push(r.x_mid[i], r.u_mid[i]);
+    } else {
+      const IntervalInterpolant I(p, r, k);
+      for (int j = 0; j < M[i]; ++j) {
+        const double s0 = static_cast<double>(j) / M[i];
+        const double sm = (j + 0.5) / M[i];
+        if (j > 0) {
+          mesh.push_back(r.t[i] + s0 * I.h);
+          push(I.x(s0), I.u(s0));
+        }
+        push(I.x(sm), I.u(sm));
+      }
+    }
+    mesh.push_back(r.t[i + 1]);
+    push(r.x[i + 1], r.u[i + 1]);
+  }
+  return {std::move(mesh), std::move(start)};
 }
 
 }  // namespace
@@ -426,6 +649,13 @@ void CollocationOptions::validate() const {
   positive("umax", umax);
   positive("theta_max", theta_max);
   positive("r_max", r_max);
+  if (!(std::isfinite(mesh_tol) && mesh_tol >= 0.0)) {
+    throw InvalidArgument("mesh_tol must be a finite number >= 0, got " + format(mesh_tol));
+  }
+  if (max_mesh_iterations < 0 || max_mesh_iterations > 100) {
+    throw InvalidArgument("max_mesh_iterations must be in [0, 100], got " +
+                          std::to_string(max_mesh_iterations));
+  }
 }
 
 int automatic_intervals(const Problem& problem) {
@@ -437,54 +667,45 @@ CollocationResult solve_collocation(const Problem& problem, const CollocationOpt
   options.validate();
   const auto start = Clock::now();
   const int N = options.intervals > 0 ? options.intervals : automatic_intervals(problem);
-
-  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = make_app(options);
-  initialize(*app);
-  Ipopt::SmartPtr<HermiteSimpsonNlp> nlp = new HermiteSimpsonNlp(problem, N, options);
-  const Ipopt::ApplicationReturnStatus s = app->OptimizeTNLP(GetRawPtr(nlp));
-  if (nlp->error) std::rethrow_exception(nlp->error);
+  std::vector<double> mesh = uniform_mesh(problem, N);
 
   CollocationResult res;
-  res.intervals = N;
-  res.ipopt_status = static_cast<int>(s);
-  res.ipopt_status_name = return_status_name(s);
-  std::tie(res.status, res.message) = map_status(s);
-  if (Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics(); IsValid(stats)) {
-    res.ipopt_iterations = stats->IterationCount();
+  std::vector<double> warm;
+  int iterations = 0;
+  std::vector<MeshIteration> history;
+  for (int pass = 0;; ++pass) {
+    res = solve_on_mesh(problem, mesh, options, std::move(warm));
+    iterations += res.ipopt_iterations;
+    if (res.t.empty()) break;  // no solution point to estimate the error of
+    res.interval_error = interval_errors(problem, res);
+    res.error_estimate =
+        *std::max_element(res.interval_error.begin(), res.interval_error.end());
+    history.push_back({res.intervals, res.error_estimate, res.cost, res.ipopt_iterations});
+    res.mesh_iterations = pass;
+    if (options.mesh_tol <= 0.0 || !res.converged()) break;
+    if (res.error_estimate <= options.mesh_tol) {
+      res.message += "; mesh tolerance " + format(options.mesh_tol) + " met after " +
+                     std::to_string(pass) + " refinement(s), " +
+                     std::to_string(res.intervals) + " intervals";
+      break;
+    }
+    const std::vector<int> M = split_counts(res.interval_error, options.mesh_tol);
+    const long long next = std::accumulate(M.begin(), M.end(), 0LL);
+    if (pass >= options.max_mesh_iterations || next > kMaxCollocationIntervals) {
+      res.message += "; mesh tolerance " + format(options.mesh_tol) + " NOT met (estimate " +
+                     format(res.error_estimate) + " after " + std::to_string(pass) +
+                     " refinement(s), " + std::to_string(res.intervals) + " intervals; " +
+                     (next > kMaxCollocationIntervals ? "the next mesh would exceed " +
+                                                            std::to_string(
+                                                                kMaxCollocationIntervals) +
+                                                            " intervals)"
+                                                      : "max_mesh_iterations reached)");
+      break;
+    }
+    std::tie(mesh, warm) = refine(problem, res, M);
   }
-
-  const std::vector<double>& v = nlp->x_sol;
-  const std::vector<double>& lam = nlp->lambda_sol;
-  if (static_cast<int>(v.size()) == nlp->n() && static_cast<int>(lam.size()) == nlp->m()) {
-    const double h = problem.T() / N;
-    for (int k = 0; k <= N; ++k) {
-      res.t.push_back(k == N ? problem.T() : k * h);
-      res.x.push_back(HermiteSimpsonNlp::state(v.data(), 2 * k));
-      res.u.push_back(v[static_cast<std::size_t>(kVarsPerPoint * 2 * k + 4)]);
-    }
-    for (int k = 0; k < N; ++k) {
-      res.t_mid.push_back((k + 0.5) * h);
-      res.x_mid.push_back(HermiteSimpsonNlp::state(v.data(), 2 * k + 1));
-      res.u_mid.push_back(v[static_cast<std::size_t>(kVarsPerPoint * (2 * k + 1) + 4)]);
-    }
-    // Costate estimates, see collocation.hpp.
-    const auto block = [&](int row) { return Eigen::Map<const Vec4>(lam.data() + row); };
-    for (int k = 0; k < N; ++k) {
-      const Vec4 nu = block(kDefectRows * k);
-      const Vec4 mu = block(kDefectRows * k + 4);
-      const Mat4 A = dynamics_jacobian(problem, res.x[static_cast<std::size_t>(k)]);
-      const Vec4 Lx = 2.0 * problem.Q().cwiseProduct(res.x[static_cast<std::size_t>(k)] -
-                                                      problem.xf());
-      res.lambda.push_back(-nu - 0.5 * mu + h / 6.0 * (Lx - A.transpose() * nu) -
-                           h / 8.0 * (A.transpose() * mu));
-    }
-    res.lambda.push_back(block(kDefectRows * N + 4));
-    res.cost = nlp->obj;
-    res.max_defect = 0.0;
-    for (double g : nlp->g_sol) res.max_defect = std::max(res.max_defect, std::abs(g));
-    res.z0.head<4>() = res.x.front();
-    res.z0.tail<4>() = res.lambda.front();
-  }
+  res.ipopt_iterations = iterations;
+  res.mesh_history = std::move(history);
   res.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
   return res;
 }
@@ -514,7 +735,7 @@ int check_derivatives(const Problem& problem, int intervals, const std::string& 
   app->Options()->SetStringValue("output_file", output_file);
   app->Options()->SetIntegerValue("file_print_level", 5);
   initialize(*app);
-  Ipopt::SmartPtr<HermiteSimpsonNlp> nlp = new HermiteSimpsonNlp(problem, intervals, o);
+  Ipopt::SmartPtr<HermiteSimpsonNlp> nlp = new HermiteSimpsonNlp(problem, uniform_mesh(problem, intervals), o);
   app->OptimizeTNLP(GetRawPtr(nlp));
   if (nlp->error) std::rethrow_exception(nlp->error);
   app = nullptr;  // closes the output file

@@ -41,6 +41,7 @@ HybridResult solve_hybrid(const Problem& problem, const ShootingOptions& shootin
   }
   const int finest = meshes.back();
   CollocationOptions coarse = collocation;
+  coarse.mesh_tol = 0.0;  // a uniform mesh keeps every shooting node on it
   const int wanted = collocation.intervals > 0
                          ? collocation.intervals
                          : static_cast<int>(std::ceil(kCoarseIntervalsPerSecond * problem.T()));

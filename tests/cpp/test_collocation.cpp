@@ -247,3 +247,116 @@ TEST(Collocation, OptionsAreValidated) {
   EXPECT_TRUE(rejects(o, "linear_solver"));
   EXPECT_THROW(bb::solve_collocation(bb::Problem{}, o), bb::InvalidArgument);
 }
+
+// Mesh refinement from 20 intervals to mesh_tol = 1e-8 on the paper's problem. Measured:
+// estimates 6.4e-4, 5.0e-6, 1.1e-8, 9.9e-9 on 20, 100, 237, 239 intervals (3 re-solves, 1-3
+// Ipopt iterations each from the interpolated warm start); cost error 4.5e-3 -> 3.8e-8;
+// lambda(0) within 1e-8 relative of the paper.
+TEST(Collocation, MeshRefinementMeetsItsToleranceAndImprovesTheAnswer) {
+  const bb::Solution& sh = paper_shooting();
+  ASSERT_TRUE(sh.converged()) << sh.message;
+  bb::CollocationOptions o;
+  o.intervals = 20;
+  o.mesh_tol = 1e-8;
+  const bb::CollocationResult r = bb::solve_collocation(bb::Problem{}, o);
+  ASSERT_TRUE(r.converged()) << r.message;
+  EXPECT_NE(r.message.find("mesh tolerance"), std::string::npos) << r.message;
+  EXPECT_EQ(r.message.find("NOT met"), std::string::npos) << r.message;
+  EXPECT_LE(r.error_estimate, o.mesh_tol);
+  EXPECT_GE(r.mesh_iterations, 1);
+  ASSERT_EQ(r.mesh_history.size(), static_cast<std::size_t>(r.mesh_iterations) + 1);
+  EXPECT_EQ(r.mesh_history.front().intervals, 20);
+  EXPECT_EQ(r.mesh_history.back().intervals, r.intervals);
+  EXPECT_EQ(r.mesh_history.back().error_estimate, r.error_estimate);
+  ASSERT_EQ(r.interval_error.size(), static_cast<std::size_t>(r.intervals));
+  EXPECT_EQ(*std::max_element(r.interval_error.begin(), r.interval_error.end()),
+            r.error_estimate);
+
+  // The reported mesh is the refined, non-uniform one, and the arrays follow it.
+  ASSERT_EQ(r.t.size(), static_cast<std::size_t>(r.intervals) + 1);
+  ASSERT_EQ(r.x.size(), r.t.size());
+  ASSERT_EQ(r.lambda.size(), r.t.size());
+  ASSERT_EQ(r.t_mid.size(), r.t.size() - 1);
+  EXPECT_EQ(r.t.front(), 0.0);
+  EXPECT_EQ(r.t.back(), 6.0);
+  double hmin = 1e300, hmax = 0.0;
+  for (std::size_t k = 0; k + 1 < r.t.size(); ++k) {
+    const double h = r.t[k + 1] - r.t[k];
+    ASSERT_GT(h, 0.0) << k;
+    EXPECT_NEAR(r.t_mid[k], r.t[k] + 0.5 * h, 1e-15) << k;
+    hmin = std::min(hmin, h);
+    hmax = std::max(hmax, h);
+  }
+  EXPECT_GT(hmax, 2.0 * hmin) << "mesh should be non-uniform";
+
+  EXPECT_LT(std::abs(r.cost - sh.cost), std::abs(r.mesh_history.front().cost - sh.cost));
+  // Measured 3.8e-8 absolute (4.5e-9 relative); 1e-7 relative leaves a margin of 20.
+  EXPECT_NEAR(r.cost, sh.cost, 1e-7 * sh.cost);
+  EXPECT_NEAR(sh.cost, 8.36495000092, 1e-9);  // the paper's J*, to its digits
+  EXPECT_LT(r.max_defect, 1e-9);
+  const bb::Vec4 lam0 = r.z0.tail<4>();
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_NEAR(lam0[i], paper_lambda0()[i], 1e-4 * std::abs(paper_lambda0()[i])) << i;
+  }
+  // The costate on the non-uniform mesh still matches shooting everywhere (measured 4e-6).
+  const std::vector<bb::Vec8> z = sh.evaluate(r.t);
+  double e = 0.0;
+  for (std::size_t k = 0; k < z.size(); ++k) {
+    e = std::max(e, (r.lambda[k] - z[k].tail<4>()).cwiseAbs().maxCoeff());
+  }
+  EXPECT_LT(e, 1e-4);
+}
+
+// The estimate is consistent with the true error on uniform meshes: both fall like h^4
+// (estimate measured 9.0e-5, 1.1e-5, 9.0e-7, 6.5e-8 for N = 40..320, orders 3.0, 3.6, 3.8:
+// it reaches its asymptotic order 4 more slowly than the cost error, 3.7, 3.9, 4.0), and it
+// tracks the cost error within a small factor (dJ / eta = 3.7, 2.0, 1.5, 1.3).
+TEST(Collocation, ErrorEstimateFallsLikeTheCostError) {
+  const bb::Solution& sh = paper_shooting();
+  ASSERT_TRUE(sh.converged()) << sh.message;
+  std::vector<double> eta, dJ;
+  for (int N : {80, 160, 320}) {
+    const bb::CollocationResult r = solve_with(N);
+    ASSERT_TRUE(r.converged()) << r.message;
+    EXPECT_EQ(r.mesh_iterations, 0);  // mesh_tol = 0: no refinement, but an estimate
+    EXPECT_GT(r.error_estimate, 0.0);
+    eta.push_back(r.error_estimate);
+    dJ.push_back(std::abs(r.cost - sh.cost));
+  }
+  for (std::size_t i = 0; i + 1 < eta.size(); ++i) {
+    const double order_eta = std::log2(eta[i] / eta[i + 1]);
+    const double order_J = std::log2(dJ[i] / dJ[i + 1]);
+    EXPECT_GT(order_eta, 3.3) << i;
+    EXPECT_LT(order_eta, 4.5) << i;
+    EXPECT_GT(order_J, 3.5) << i;
+    EXPECT_LT(order_J, 4.5) << i;
+    EXPECT_GT(dJ[i] / eta[i], 0.3) << i;
+    EXPECT_LT(dJ[i] / eta[i], 10.0) << i;
+  }
+}
+
+// A refinement that is stopped early keeps the last converged solve and says so.
+TEST(Collocation, MeshRefinementStopsAtMaxMeshIterations) {
+  bb::CollocationOptions o;
+  o.intervals = 20;
+  o.mesh_tol = 1e-8;
+  o.max_mesh_iterations = 1;
+  const bb::CollocationResult r = bb::solve_collocation(bb::Problem{}, o);
+  ASSERT_TRUE(r.converged()) << r.message;
+  EXPECT_EQ(r.mesh_iterations, 1);
+  EXPECT_GT(r.error_estimate, o.mesh_tol);
+  EXPECT_NE(r.message.find("NOT met"), std::string::npos) << r.message;
+  EXPECT_EQ(r.intervals, r.mesh_history.back().intervals);
+  EXPECT_GT(r.intervals, 20);
+}
+
+TEST(Collocation, MeshOptionsAreValidated) {
+  bb::CollocationOptions o;
+  o.mesh_tol = -1e-8;
+  EXPECT_THROW(o.validate(), bb::InvalidArgument);
+  o.mesh_tol = std::nan("");
+  EXPECT_THROW(o.validate(), bb::InvalidArgument);
+  o = {};
+  o.max_mesh_iterations = -1;
+  EXPECT_THROW(o.validate(), bb::InvalidArgument);
+}

@@ -2,7 +2,7 @@
  * @file collocation.hpp
  * @brief The direct method: Hermite-Simpson collocation solved by Ipopt.
  *
- * Uniform mesh t_k = k h, h = T / N, k = 0..N, with midpoints t_{k+1/2}. The unknowns are the
+ * Mesh t_k, k = 0..N (uniform t_k = k h, h = T / N, unless refined; see below), with midpoints t_{k+1/2}. The unknowns are the
  * state and control at every mesh point and midpoint (separated Hermite-Simpson, Betts,
  * Practical Methods for Optimal Control, 2nd ed., Sec. 4.6.2): x_k, u_k, x_{k+1/2}, u_{k+1/2},
  * 5 (2N + 1) numbers. With f_k = f(x_k, u_k) (paper eq. 1) the constraints are, for k = 0..N-1,
@@ -42,6 +42,24 @@
  * lambda_k over the mesh falls like h^4 (0.59, 6.4e-2, 4.7e-3, 3.1e-4 for N = 10, 20, 40, 80).
  *
  * First derivatives and the Hessian of the Lagrangian are exact and sparse.
+ *
+ * Non-uniform meshes. Everything above holds with h replaced by h_k = t_{k+1} - t_k in the
+ * defects and costate of interval k; a mesh point's Simpson weight is (h_{k-1} + h_k) / 6.
+ * The default mesh is uniform; mesh refinement makes it non-uniform.
+ *
+ * Mesh refinement (Betts 2nd ed. Sec. 4.7). On interval k, let x_H be the cubic Hermite
+ * interpolant through x_k, x_{k+1} with slopes f_k, f_{k+1} and u_Q the quadratic through
+ * u_k, u_{k+1/2}, u_{k+1}; at an NLP solution x_H(t_{k+1/2}) = x_{k+1/2} and the ODE residual
+ * eps(t) = x_H'(t) - f(x_H(t), u_Q(t)) vanishes at t_k, t_{k+1/2}, t_{k+1}. The estimate is
+ *
+ *     eta_k = max_i int_{t_k}^{t_{k+1}} |eps_i(t)| dt / max(1, max_j |x_i(t_j)|),
+ *
+ * by 4-point Gauss-Legendre on each half interval. It falls like h^4 (measured on the paper's
+ * problem, see the tests). With mesh_tol > 0, every interval with eta_k > mesh_tol is split
+ * into M = clamp(ceil((eta_k / mesh_tol)^(1/4)), 2, 5) equal pieces, the previous solution is
+ * interpolated onto the new mesh (x_H, u_Q) as the next starting point, and the NLP is solved
+ * again, until max eta_k <= mesh_tol or max_mesh_iterations re-solves. The status is that of
+ * the last solve; the message says whether the mesh tolerance was met.
  */
 #ifndef BALLBEAM_COLLOCATION_HPP
 #define BALLBEAM_COLLOCATION_HPP
@@ -68,6 +86,11 @@ struct CollocationOptions {
   std::optional<double> umax;       ///< |u| <= umax, > 0
   std::optional<double> theta_max;  ///< |x3| <= theta_max, > 0
   std::optional<double> r_max;      ///< |x1| <= r_max, > 0
+  /// Mesh refinement: 0 solves on the given mesh only; > 0 refines the intervals whose error
+  /// estimate exceeds mesh_tol and re-solves, until none does or max_mesh_iterations.
+  /// Finite, >= 0. See "Mesh refinement" above.
+  double mesh_tol = 0.0;
+  int max_mesh_iterations = 10;  ///< re-solves allowed by mesh refinement, in [0, 100]
 
   /// @throws InvalidArgument naming the field when a value is out of range.
   void validate() const;
@@ -78,13 +101,21 @@ struct CollocationOptions {
 /// error of J there is about 2e-9 relative (2e-7 at 25 T = 150 intervals, measured).
 int automatic_intervals(const Problem& problem);
 
+/// One solve of a mesh-refinement sequence (the first is the starting mesh).
+struct MeshIteration {
+  int intervals = 0;
+  double error_estimate = 0.0;  ///< largest per-interval estimate on this mesh
+  double cost = 0.0;
+  int ipopt_iterations = 0;
+};
+
 struct CollocationResult {
   Status status = Status::MaxIterations;
   std::string message;
   int ipopt_status = 0;          ///< Ipopt::ApplicationReturnStatus as an int
   std::string ipopt_status_name; ///< e.g. "Solve_Succeeded"
-  int ipopt_iterations = 0;
-  double solve_time_s = 0.0;
+  int ipopt_iterations = 0;     ///< summed over all solves of a mesh refinement
+  double solve_time_s = 0.0;    ///< wall time of the whole call, all solves
   int intervals = 0;
 
   std::vector<double> t;        ///< mesh t_0 .. t_N
@@ -97,6 +128,10 @@ struct CollocationResult {
 
   double cost = 0.0;            ///< J by Simpson's rule
   double max_defect = 0.0;      ///< max |.| of zeta_k, xi_k, x_0 - x0, x_N - xf
+  int mesh_iterations = 0;      ///< re-solves done by mesh refinement
+  double error_estimate = 0.0;  ///< largest per-interval error estimate on the final mesh
+  std::vector<double> interval_error;      ///< eta_k per interval of the final mesh (N)
+  std::vector<MeshIteration> mesh_history; ///< every solve, starting mesh first
   Vec8 z0 = Vec8::Zero();       ///< [x_0, lambda(t_0)]
 
   bool converged() const { return status == Status::Converged; }
