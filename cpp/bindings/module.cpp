@@ -8,5 +8,6 @@ PYBIND11_MODULE(_core, m) {
   // ValueError; Error gets its own Python type.
   py::register_exception<ballbeam::Error>(m, "BallBeamError", PyExc_RuntimeError);
   ballbeam::bindings::bind_problem(m);
-  ballbeam::bindings::bind_shooting(m);
+  ballbeam::bindings::bind_shooting(m);  // Status and ShootingResult, used by the next
+  ballbeam::bindings::bind_collocation(m);
 }

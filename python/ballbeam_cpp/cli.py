@@ -19,7 +19,7 @@ from typing import Final
 
 from . import _core
 from .io import OUTPUT_SUFFIXES, output_format, write_output
-from .problem import FIELD_RULES, Problem
+from .problem import FIELD_RULES, LIMITS, Problem
 from .solution import Solution
 from .solve import METHODS, OPTION_RULES, solve
 
@@ -47,8 +47,12 @@ _VALUE_OPTIONS: Final[frozenset[str]] = frozenset(
         "--tol",
         "--max-iter",
         "--segments",
+        "--intervals",
         "--output-points",
         "--output",
+        "--umax",
+        "--theta-max",
+        "--r-max",
     }
 )
 _NEGATIVE_VALUE: Final[re.Pattern[str]] = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
@@ -159,33 +163,53 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar="V",
         help=f"state weights, 4 numbers or one for all, each > 0 (default: {shown('Q')})",
     )
+    for name, help_text in (
+        ("umax", "limit |u| <= UMAX on the control"),
+        ("theta_max", "limit |x3| <= THETA_MAX on the beam angle"),
+        ("r_max", "limit |x1| <= R_MAX on the ball position"),
+    ):
+        model.add_argument(
+            f"--{name.replace('_', '-')}",
+            dest=name,
+            type=_scalar(name, FIELD_RULES[name]),
+            metavar="NUM",
+            help=f"{help_text}, > 0; collocation only (default: none)",
+        )
 
     solver = cmd.add_argument_group("solver")
     solver.add_argument(
         "--method",
         default="shooting",
         metavar="NAME",
-        help=f"one of {', '.join(METHODS)} (default: shooting)",
+        help=f"one of {', '.join(METHODS)} (default: shooting); only collocation models "
+        "the limits --umax, --theta-max, --r-max",
     )
     solver.add_argument(
         "--tol",
         type=_scalar("tol", OPTION_RULES["tol"]),
         default=1e-10,
         metavar="NUM",
-        help="tolerance on the boundary residuals, in (0, 1e-2] (default: 1e-10)",
+        help="tolerance on the boundary residuals (collocation: Ipopt's tol), in (0, 1e-2] "
+        "(default: 1e-10)",
     )
     solver.add_argument(
         "--max-iter",
         type=_integer("max_iter"),
         default=100,
         metavar="N",
-        help="largest number of Newton iterations (default: 100)",
+        help="largest number of Newton iterations of shooting (default: 100)",
     )
     solver.add_argument(
         "--segments",
         type=_integer("segments"),
         metavar="N",
         help="number of shooting segments (default: chosen from T)",
+    )
+    solver.add_argument(
+        "--intervals",
+        type=_integer("intervals"),
+        metavar="N",
+        help="collocation mesh intervals (default: chosen from T)",
     )
     solver.add_argument(
         "--output-points",
@@ -202,7 +226,8 @@ def _build_parser() -> argparse.ArgumentParser:
     solver.add_argument(
         "--verbose",
         action="store_true",
-        help="log each mesh, continuation step and Newton iteration to stderr",
+        help="log each mesh, continuation step and Newton iteration to stderr; for "
+        "collocation, Ipopt's iteration log (on stdout)",
     )
 
     output = cmd.add_argument_group("output")
@@ -229,8 +254,16 @@ def _summary(solution: Solution, output: str | None) -> str:
         ("Hamiltonian spread", f"{solution.hamiltonian_spread:.3g}"),
         ("iterations", str(solution.iterations)),
         ("segments", str(solution.segments)),
-        ("solve time", f"{solution.solve_time_s:.3g} s"),
     ]
+    if solution.intervals is not None:
+        rows += [
+            ("intervals", str(solution.intervals)),
+            ("max defect", f"{solution.max_defect:.3g}"),
+            ("Ipopt iterations", str(solution.ipopt_iterations)),
+            ("Ipopt status", str(solution.ipopt_status)),
+        ]
+    rows += [(name, f"{value:g}") for name, value in solution.limits.items()]
+    rows.append(("solve time", f"{solution.solve_time_s:.3g} s"))
     if output is not None:
         rows.append(("output", output))
     return "\n".join(f"{label:<20}{value}" for label, value in rows)
@@ -244,7 +277,7 @@ def _fail(message: str) -> int:
 def _solve_command(args: argparse.Namespace) -> int:
     fields = {
         name: getattr(args, name)
-        for name in ("alpha", "beta", "T", "x0", "xf", "Q", "R")
+        for name in ("alpha", "beta", "T", "x0", "xf", "Q", "R", *LIMITS)
         if getattr(args, name) is not None
     }
     try:
@@ -260,6 +293,7 @@ def _solve_command(args: argparse.Namespace) -> int:
             tol=args.tol,
             max_iter=args.max_iter,
             segments=args.segments,
+            intervals=args.intervals,
             output_points=args.output_points,
             continuation=args.continuation,
             verbose=args.verbose,

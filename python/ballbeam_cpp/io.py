@@ -108,6 +108,13 @@ def _write_npz(solution: Solution, path: Path) -> None:
         "Q": problem.Q,
         "R": np.float64(problem.R),
     }
+    if solution.intervals is not None:  # collocation diagnostics (collocation and hybrid)
+        arrays["intervals"] = np.int64(solution.intervals)
+        arrays["max_defect"] = np.float64(solution.max_defect)
+        arrays["ipopt_iterations"] = np.int64(solution.ipopt_iterations)
+        arrays["ipopt_status"] = np.str_(solution.ipopt_status)
+    for key, value in solution.limits.items():
+        arrays[key] = np.float64(value)
     for key, value in solution.stats.items():
         arrays[f"stats_{key}"] = np.asarray(value)
     with path.open("wb") as handle:  # a file object, so numpy does not append ".npz"
@@ -132,7 +139,9 @@ def write_output(solution: Solution, path: str | os.PathLike[str]) -> None:
             grid point, numbers written with full precision.
         ``.npz``
             Arrays ``t``, ``x``, ``costate``, ``u``, ``z0``, ``cost``, ``node_times``; the
-            scalar diagnostics and the problem's fields; ``stats_<name>`` counters.
+            scalar diagnostics and the problem's fields (limits only when set; the
+            collocation diagnostics ``intervals``, ``max_defect``, ``ipopt_iterations``,
+            ``ipopt_status`` only for collocation and hybrid); ``stats_<name>`` counters.
 
     Raises
     ------

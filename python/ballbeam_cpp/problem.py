@@ -3,7 +3,10 @@
 The problem (Palmer & Feng 1999, eqs. (1), (3)-(4), in their weighted form) is::
 
     x1' = x2,  x2' = alpha (x1 x4^2 - beta sin x3),  x3' = x4,  x4' = u,
-    J = int_0^T  sum_i Q_i (x_i - xf_i)^2 + R u^2  dt,   x(0) = x0,  x(T) = xf.
+    J = int_0^T  sum_i Q_i (x_i - xf_i)^2 + R u^2  dt,   x(0) = x0,  x(T) = xf,
+
+optionally with the limits ``|u| <= umax``, ``|theta| = |x3| <= theta_max`` and
+``|r| = |x1| <= r_max`` (only the collocation method models them).
 
 :class:`Problem` validates every field in Python, so that a mistake is reported with the
 field's name and its allowed range before anything reaches the C++ core (which validates
@@ -21,7 +24,7 @@ import numpy.typing as npt
 
 from . import _core
 
-__all__ = ["FIELD_RULES", "MAX_HORIZON", "Problem", "RealLike"]
+__all__ = ["FIELD_RULES", "LIMITS", "MAX_HORIZON", "Problem", "RealLike"]
 
 #: Largest final time accepted (the C++ core's ``kMaxHorizon``): beyond it the growth of the
 #: Hamiltonian system over the horizon makes any answer meaningless in double precision.
@@ -36,12 +39,18 @@ FIELD_RULES: Final[Mapping[str, str]] = {
     "xf": "must have 4 finite entries",
     "Q": "must be a finite number > 0 or have 4 finite entries > 0",
     "R": "must be a finite number > 0",
+    "umax": "must be None (no limit) or a finite number > 0",
+    "theta_max": "must be None (no limit) or a finite number > 0",
+    "r_max": "must be None (no limit) or a finite number > 0",
 }
 
 #: A real scalar: a Python float or int, or a NumPy floating or integer scalar.
 RealLike = Union[float, np.floating[Any], np.integer[Any]]
 
 _FIELDS: Final[tuple[str, ...]] = ("alpha", "beta", "T", "x0", "xf", "Q", "R")
+
+#: The optional limits: ``|u| <= umax``, ``|x3| <= theta_max``, ``|x1| <= r_max``.
+LIMITS: Final[tuple[str, ...]] = ("umax", "theta_max", "r_max")
 
 
 def _invalid(name: str, got: str) -> ValueError:
@@ -70,6 +79,15 @@ def _positive_scalar(name: str, value: object, upper: float = math.inf) -> float
     if not (math.isfinite(number) and 0.0 < number <= upper):
         raise _invalid(name, repr(number))
     return number
+
+
+def _limit(name: str, value: object) -> float | None:
+    """Validate an optional limit: ``None`` (no limit) or a finite number > 0."""
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_)):  # a likely mistake, not a number
+        raise _invalid(name, repr(value))
+    return _positive_scalar(name, value)
 
 
 def _frozen(array: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
@@ -133,6 +151,12 @@ class Problem:
         Diagonal state weights, each finite and > 0; a scalar means four equal weights.
     R : float, default 1.0
         Control weight; finite, > 0.
+    umax : float, optional
+        Limit ``|u| <= umax`` on the control; ``None`` (default) for none; finite, > 0.
+    theta_max : float, optional
+        Limit ``|x3| <= theta_max`` on the beam angle; ``None`` for none; finite, > 0.
+    r_max : float, optional
+        Limit ``|x1| <= r_max`` on the ball position; ``None`` for none; finite, > 0.
 
     Raises
     ------
@@ -143,8 +167,9 @@ class Problem:
     Notes
     -----
     Vectors are stored as read-only ``float64`` arrays of shape (4,). Two problems are equal
-    when all their fields are equal; problems are hashable. Use :meth:`replace` to derive a
-    changed copy.
+    when all their fields (limits included) are equal; problems are hashable. Use
+    :meth:`replace` to derive a changed copy. The limits are modelled by the collocation
+    method only; :func:`ballbeam_cpp.solve` refuses them for the others.
 
     Examples
     --------
@@ -154,7 +179,7 @@ class Problem:
     array([2., 2., 2., 2.])
     """
 
-    __slots__ = ("_Q", "_R", "_T", "_alpha", "_beta", "_x0", "_xf")
+    __slots__ = ("_Q", "_R", "_T", "_alpha", "_beta", "_r_max", "_theta_max", "_umax", "_x0", "_xf")
 
     _alpha: float
     _beta: float
@@ -163,6 +188,9 @@ class Problem:
     _xf: npt.NDArray[np.float64]
     _Q: npt.NDArray[np.float64]
     _R: float
+    _umax: float | None
+    _theta_max: float | None
+    _r_max: float | None
 
     def __init__(
         self,
@@ -174,6 +202,9 @@ class Problem:
         xf: npt.ArrayLike = (0.0, 0.0, 0.0, 0.0),
         Q: npt.ArrayLike = (1.0, 1.0, 1.0, 1.0),
         R: RealLike = 1.0,
+        umax: RealLike | None = None,
+        theta_max: RealLike | None = None,
+        r_max: RealLike | None = None,
     ) -> None:
         values = {
             "_alpha": _positive_scalar("alpha", alpha),
@@ -183,6 +214,9 @@ class Problem:
             "_xf": _vector("xf", xf),
             "_Q": _weights("Q", Q),
             "_R": _positive_scalar("R", R),
+            "_umax": _limit("umax", umax),
+            "_theta_max": _limit("theta_max", theta_max),
+            "_r_max": _limit("r_max", r_max),
         }
         for slot, value in values.items():
             object.__setattr__(self, slot, value)
@@ -223,6 +257,26 @@ class Problem:
         """Control weight."""
         return self._R
 
+    @property
+    def umax(self) -> float | None:
+        """Limit ``|u| <= umax`` on the control, or ``None``."""
+        return self._umax
+
+    @property
+    def theta_max(self) -> float | None:
+        """Limit ``|x3| <= theta_max`` on the beam angle, or ``None``."""
+        return self._theta_max
+
+    @property
+    def r_max(self) -> float | None:
+        """Limit ``|x1| <= r_max`` on the ball position, or ``None``."""
+        return self._r_max
+
+    @property
+    def limits(self) -> dict[str, float]:
+        """The limits that are set, by name (``umax``, ``theta_max``, ``r_max``); a copy."""
+        return {name: value for name in LIMITS if (value := getattr(self, name)) is not None}
+
     # -- immutability ---------------------------------------------------------------------
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"Problem is immutable; use Problem.replace({name}=...) instead")
@@ -235,7 +289,7 @@ class Problem:
 
     # -- derived values -------------------------------------------------------------------
     def _fields(self) -> dict[str, Any]:
-        return {name: getattr(self, name) for name in _FIELDS}
+        return {name: getattr(self, name) for name in (*_FIELDS, *LIMITS)}
 
     def replace(self, **changes: Any) -> Problem:
         """Return a copy with some fields changed.
@@ -244,7 +298,7 @@ class Problem:
         ----------
         **changes
             New values of fields, by name (``alpha``, ``beta``, ``T``, ``x0``, ``xf``, ``Q``,
-            ``R``); validated as in the constructor.
+            ``R``, ``umax``, ``theta_max``, ``r_max``); validated as in the constructor.
 
         Returns
         -------
@@ -258,7 +312,7 @@ class Problem:
         ValueError
             If a new value is invalid.
         """
-        unknown = sorted(set(changes) - set(_FIELDS))
+        unknown = sorted(set(changes) - {*_FIELDS, *LIMITS})
         if unknown:
             raise TypeError(f"unknown Problem field(s): {', '.join(unknown)}")
         fields = self._fields()
@@ -271,7 +325,8 @@ class Problem:
         Returns
         -------
         ballbeam_cpp._core.Problem
-            The same problem, for the functions of the private ``_core`` extension.
+            The same problem, for the functions of the private ``_core`` extension. The
+            limits are not part of it (they are collocation options in the core).
         """
         return _core.Problem(self._alpha, self._beta, self._T, self._x0, self._xf, self._Q, self._R)
 
@@ -282,9 +337,10 @@ class Problem:
         -------
         dict
             ``{"alpha": float, "beta": float, "T": float, "x0": [4 floats], "xf": [...],
-            "Q": [...], "R": float}``; ``Problem(**problem.as_dict()) == problem``.
+            "Q": [...], "R": float}`` plus ``umax``, ``theta_max``, ``r_max`` (floats) for
+            the limits that are set; ``Problem(**problem.as_dict()) == problem``.
         """
-        return {
+        document: dict[str, float | list[float]] = {
             "alpha": self._alpha,
             "beta": self._beta,
             "T": self._T,
@@ -293,9 +349,11 @@ class Problem:
             "Q": [float(v) for v in self._Q],
             "R": self._R,
         }
+        document.update(self.limits)
+        return document
 
     # -- value semantics ------------------------------------------------------------------
-    def _key(self) -> tuple[float, ...]:
+    def _key(self) -> tuple[float | None, ...]:
         return (
             self._alpha,
             self._beta,
@@ -304,6 +362,9 @@ class Problem:
             *map(float, self._xf),
             *map(float, self._Q),
             self._R,
+            self._umax,
+            self._theta_max,
+            self._r_max,
         )
 
     def __eq__(self, other: object) -> bool:
@@ -318,8 +379,9 @@ class Problem:
         def vector(array: npt.NDArray[np.float64]) -> str:
             return "(" + ", ".join(repr(float(v)) for v in array) + ")"
 
+        limits = "".join(f", {name}={value!r}" for name, value in self.limits.items())
         return (
             f"Problem(alpha={self._alpha!r}, beta={self._beta!r}, T={self._T!r}, "
             f"x0={vector(self._x0)}, xf={vector(self._xf)}, Q={vector(self._Q)}, "
-            f"R={self._R!r})"
+            f"R={self._R!r}{limits})"
         )

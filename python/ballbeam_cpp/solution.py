@@ -1,12 +1,17 @@
-"""The result of a solve: the optimal trajectory, its cost and the solver's diagnostics."""
+"""The result of a solve: the optimal trajectory, its cost and the solver's diagnostics.
+
+Every method's result is presented through the same :class:`Solution`; a small adaptor per
+C++ result type (shooting, collocation, hybrid) turns it into an :class:`_Outcome`, the
+method-independent record that :class:`Solution` exposes.
+"""
 
 from __future__ import annotations
 
 import enum
 import math
 import numbers
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import Any, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -77,6 +82,187 @@ def _stat(value: object) -> int | float:
     raise TypeError(f"solver statistic of unexpected type {type(value).__name__}")
 
 
+#: What the C++ core returns from a solve.
+CoreResult = Union["_core.ShootingResult", "_core.CollocationResult", "_core.HybridResult"]
+
+_Evaluator = Callable[[npt.NDArray[np.float64]], npt.NDArray[np.float64]]
+
+
+class _Outcome:
+    """A solver's result in the method-independent shape :class:`Solution` presents."""
+
+    __slots__ = (
+        "boundary_residual",
+        "continuation_steps",
+        "converged",
+        "cost",
+        "costate",
+        "evaluate",
+        "hamiltonian",
+        "hamiltonian_spread",
+        "intervals",
+        "ipopt_iterations",
+        "ipopt_status",
+        "iterations",
+        "max_defect",
+        "message",
+        "node_times",
+        "segments",
+        "solve_time_s",
+        "stats",
+        "status",
+        "t",
+        "u",
+        "x",
+        "z0",
+    )
+
+    def __init__(self, **fields: Any) -> None:
+        for name in self.__slots__:
+            setattr(self, name, fields.pop(name))
+        if fields:
+            raise TypeError(f"unknown outcome field(s): {', '.join(sorted(fields))}")
+
+
+def _from_shooting(result: _core.ShootingResult, **extra: Any) -> _Outcome:
+    t = _frozen(result.t)
+    n = t.size
+    z = np.asarray(result.z, dtype=np.float64).reshape(n, 8)
+    fields: dict[str, Any] = {
+        "status": Status(result.status.name),
+        "message": str(result.message),
+        "converged": bool(result.converged),
+        "z0": _frozen(result.z0, (8,)),
+        "cost": float(result.cost),
+        "t": t,
+        "x": _frozen(z[:, :4].T),
+        "costate": _frozen(z[:, 4:].T),
+        "u": _frozen(result.u, (n,)),
+        "hamiltonian": _frozen(result.hamiltonian, (n,)),
+        "boundary_residual": float(result.boundary_residual),
+        "hamiltonian_spread": float(result.hamiltonian_spread),
+        "iterations": int(result.iterations),
+        "continuation_steps": int(result.continuation_steps),
+        "segments": int(result.segments),
+        "node_times": _frozen(result.node_times),
+        "stats": {str(key): _stat(value) for key, value in dict(result.stats).items()},
+        "solve_time_s": float(result.solve_time_s),
+        "evaluate": lambda flat: np.asarray(result.evaluate(flat), dtype=np.float64),
+        "intervals": None,
+        "max_defect": None,
+        "ipopt_iterations": None,
+        "ipopt_status": None,
+    }
+    fields.update(extra)
+    return _Outcome(**fields)
+
+
+def _dynamics(
+    problem: Problem, x: npt.NDArray[np.float64], u: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
+    """f(x, u) of paper eq. (1) for states x of shape (4, n) and controls u of shape (n,)."""
+    return np.array(
+        (
+            x[1],
+            problem.alpha * (x[0] * x[3] ** 2 - problem.beta * np.sin(x[2])),
+            x[3],
+            u,
+        )
+    )
+
+
+def _hermite_evaluator(
+    t: npt.NDArray[np.float64],
+    x: npt.NDArray[np.float64],
+    f: npt.NDArray[np.float64],
+    costate: npt.NDArray[np.float64],
+) -> _Evaluator:
+    """Dense output of a collocation solution: on each mesh interval [t_k, t_k+1] the state is
+    the cubic Hermite interpolant of x_k, x_k+1 with slopes f_k, f_k+1 (the very cubic the
+    Hermite-Simpson scheme collocates, so it passes through the scheme's midpoint state), and
+    the costate is interpolated linearly (second order only, unlike the state's fourth)."""
+
+    def evaluate(times: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        if t.size < 2:
+            raise ValueError("this solution has no trajectory to evaluate")
+        k = np.clip(np.searchsorted(t, times, side="right") - 1, 0, t.size - 2)
+        h = t[k + 1] - t[k]
+        s = (times - t[k]) / h
+        s2, s3 = s * s, s * s * s
+        state = (
+            (2.0 * s3 - 3.0 * s2 + 1.0) * x[:, k]
+            + (s3 - 2.0 * s2 + s) * h * f[:, k]
+            + (-2.0 * s3 + 3.0 * s2) * x[:, k + 1]
+            + (s3 - s2) * h * f[:, k + 1]
+        )
+        lam = (1.0 - s) * costate[:, k] + s * costate[:, k + 1]
+        return np.vstack((state, lam)).T
+
+    return evaluate
+
+
+def _collocation_fields(result: _core.CollocationResult) -> dict[str, Any]:
+    """The diagnostics a collocation solve adds to a :class:`Solution`."""
+    return {
+        "intervals": int(result.intervals),
+        "max_defect": float(result.max_defect),
+        "ipopt_iterations": int(result.ipopt_iterations),
+        "ipopt_status": str(result.ipopt_status_name),
+    }
+
+
+def _from_collocation(result: _core.CollocationResult, problem: Problem) -> _Outcome:
+    t = _frozen(result.t)
+    n = t.size
+    x = np.asarray(result.x, dtype=np.float64).reshape(n, 4).T
+    costate = np.asarray(getattr(result, "lambda"), dtype=np.float64).reshape(n, 4).T
+    u = np.asarray(result.u, dtype=np.float64).reshape(n)
+    f = _dynamics(problem, x, u)
+    # H = L + lambda^T f with the transcription's own control (which may sit on a bound).
+    running = np.sum(problem.Q[:, None] * (x - problem.xf[:, None]) ** 2, axis=0)
+    hamiltonian = running + problem.R * u**2 + np.sum(costate * f, axis=0)
+    spread = float(np.max(np.abs(hamiltonian - hamiltonian[0]))) if n else math.nan
+    return _Outcome(
+        status=Status(result.status.name),
+        message=str(result.message),
+        converged=bool(result.converged),
+        z0=_frozen(result.z0, (8,)),
+        cost=float(result.cost),
+        t=t,
+        x=_frozen(x),
+        costate=_frozen(costate),
+        u=_frozen(u),
+        hamiltonian=_frozen(hamiltonian),
+        boundary_residual=float(result.max_defect),
+        hamiltonian_spread=spread,
+        iterations=int(result.ipopt_iterations),
+        continuation_steps=0,
+        segments=int(result.intervals),
+        node_times=t,
+        stats={
+            "mesh_iterations": int(result.mesh_iterations),
+            "error_estimate": float(result.error_estimate),
+        },
+        solve_time_s=float(result.solve_time_s),
+        evaluate=_hermite_evaluator(t, x, f, costate),
+        **_collocation_fields(result),
+    )
+
+
+def _from_hybrid(result: _core.HybridResult) -> _Outcome:
+    return _from_shooting(result.solution, **_collocation_fields(result.collocation))
+
+
+def _outcome(result: CoreResult, problem: Problem) -> _Outcome:
+    if isinstance(result, _core.ShootingResult):
+        return _from_shooting(result)
+    if isinstance(result, _core.CollocationResult):
+        return _from_collocation(result, problem)
+    if isinstance(result, _core.HybridResult):
+        return _from_hybrid(result)
+    raise TypeError(f"not a result of the C++ core: {type(result).__name__}")
+
+
 class Solution:
     """The solution of a ball-and-beam optimal control problem.
 
@@ -84,7 +270,7 @@ class Solution:
 
     Parameters
     ----------
-    result : ballbeam_cpp._core.ShootingResult
+    result : ballbeam_cpp._core.ShootingResult, CollocationResult or HybridResult
         The C++ solver's result.
     problem : Problem
         The problem that was solved.
@@ -101,50 +287,43 @@ class Solution:
     All arrays are read-only. The trajectory is given on the solver's output grid
     ``t`` (columns of ``x``, ``costate`` and ``u``); calling the solution evaluates the
     solver's dense output anywhere in ``[0, T]``.
+
+    The fields are the same for every method. For ``"shooting"`` and ``"hybrid"`` the grid
+    is the CVODES output grid and the dense output integrates from the nearest shooting
+    node. For ``"collocation"``:
+
+    * ``t``, ``x``, ``u``, ``costate`` are on the mesh points; ``u`` is the transcription's
+      control (which respects ``umax``) and ``costate`` the multiplier-based estimate of the
+      C++ core (fourth order in the mesh width on smooth problems);
+    * the dense output is the cubic Hermite interpolant of the state with slopes
+      ``f(x_k, u_k)`` (the scheme's own cubic, fourth order) and the *linear* interpolant of
+      the costate (second order);
+    * ``boundary_residual`` is ``max_defect``, ``iterations`` Ipopt's iterations,
+      ``segments`` the mesh intervals, ``node_times`` the mesh, ``continuation_steps`` 0,
+      ``stats`` ``{"mesh_iterations", "error_estimate"}``, and ``hamiltonian`` is
+      ``L + lambda^T f`` with the transcription's control.
+
+    ``intervals``, ``max_defect``, ``ipopt_iterations`` and ``ipopt_status`` are the
+    collocation diagnostics (of the seeding collocation for ``"hybrid"``), ``None`` for
+    ``"shooting"``.
     """
 
-    __slots__ = (
-        "_costate",
-        "_hamiltonian",
-        "_method",
-        "_node_times",
-        "_options",
-        "_problem",
-        "_result",
-        "_stats",
-        "_status",
-        "_t",
-        "_tol",
-        "_u",
-        "_x",
-        "_z0",
-    )
+    __slots__ = ("_method", "_options", "_outcome", "_problem", "_tol")
 
     def __init__(
         self,
-        result: _core.ShootingResult,
+        result: CoreResult,
         problem: Problem,
         *,
         method: str,
         tol: float,
         options: Mapping[str, int | bool | None],
     ) -> None:
-        self._result = result
+        self._outcome = _outcome(result, problem)
         self._problem = problem
         self._method = method
         self._tol = float(tol)
         self._options = dict(options)
-        self._status = Status(result.status.name)
-        self._z0 = _frozen(result.z0, (8,))
-        self._t = _frozen(result.t)
-        n = self._t.size
-        z = np.asarray(result.z, dtype=np.float64).reshape(n, 8)
-        self._x = _frozen(z[:, :4].T)
-        self._costate = _frozen(z[:, 4:].T)
-        self._u = _frozen(result.u, (n,))
-        self._hamiltonian = _frozen(result.hamiltonian, (n,))
-        self._node_times = _frozen(result.node_times)
-        self._stats = {str(key): _stat(value) for key, value in dict(result.stats).items()}
 
     # -- what was solved ------------------------------------------------------------------
     @property
@@ -154,7 +333,7 @@ class Solution:
 
     @property
     def method(self) -> str:
-        """Name of the method used (``"shooting"``)."""
+        """Name of the method used (``"shooting"``, ``"collocation"`` or ``"hybrid"``)."""
         return self._method
 
     @property
@@ -162,104 +341,130 @@ class Solution:
         """Tolerance the solve was asked for."""
         return self._tol
 
+    @property
+    def limits(self) -> dict[str, float]:
+        """The problem's active limits (``umax``, ``theta_max``, ``r_max``), by name."""
+        return self._problem.limits
+
     # -- outcome --------------------------------------------------------------------------
     @property
     def converged(self) -> bool:
         """Whether the solver met its tolerance."""
-        return bool(self._result.converged)
+        return bool(self._outcome.converged)
 
     @property
     def status(self) -> Status:
         """Outcome of the solve; a :class:`Status`, which is also a ``str``."""
-        return self._status
+        return self._outcome.status
 
     @property
     def message(self) -> str:
         """The solver's description of the outcome."""
-        return str(self._result.message)
+        return self._outcome.message
 
     # -- answer ---------------------------------------------------------------------------
     @property
     def z0(self) -> npt.NDArray[np.float64]:
         """State and costate at ``t = 0``, ``[x(0), lambda(0)]``, shape (8,)."""
-        return self._z0
+        return self._outcome.z0
 
     @property
     def costate0(self) -> npt.NDArray[np.float64]:
         """Costate at ``t = 0``, ``z0[4:]``, shape (4,); the gradient of ``J*`` in ``x0``."""
-        return self._z0[4:]
+        return self._outcome.z0[4:]
 
     @property
     def cost(self) -> float:
         """Optimal cost ``J*``."""
-        return float(self._result.cost)
+        return self._outcome.cost
 
     # -- trajectory -----------------------------------------------------------------------
     @property
     def t(self) -> npt.NDArray[np.float64]:
-        """Output grid, shape (n,), from 0 to ``T``."""
-        return self._t
+        """Output grid, shape (n,), from 0 to ``T`` (the mesh for collocation)."""
+        return self._outcome.t
 
     @property
     def x(self) -> npt.NDArray[np.float64]:
         """State on the grid, shape (4, n)."""
-        return self._x
+        return self._outcome.x
 
     @property
     def costate(self) -> npt.NDArray[np.float64]:
         """Costate on the grid, shape (4, n)."""
-        return self._costate
+        return self._outcome.costate
 
     @property
     def u(self) -> npt.NDArray[np.float64]:
-        """Optimal control on the grid, ``-costate[3] / (2 R)``, shape (n,)."""
-        return self._u
+        """Optimal control on the grid, shape (n,): ``-costate[3] / (2 R)`` for shooting,
+        the transcription's control for collocation."""
+        return self._outcome.u
 
     @property
     def hamiltonian(self) -> npt.NDArray[np.float64]:
         """Hamiltonian on the grid, shape (n,); constant along an exact optimal trajectory."""
-        return self._hamiltonian
+        return self._outcome.hamiltonian
 
     # -- diagnostics ----------------------------------------------------------------------
     @property
     def boundary_residual(self) -> float:
-        """Largest boundary-condition or segment-matching defect."""
-        return float(self._result.boundary_residual)
+        """Largest boundary-condition or segment-matching (collocation: defect) residual."""
+        return self._outcome.boundary_residual
 
     @property
     def hamiltonian_spread(self) -> float:
         """Largest ``|H(t) - H(0)|`` on the output grid."""
-        return float(self._result.hamiltonian_spread)
+        return self._outcome.hamiltonian_spread
 
     @property
     def iterations(self) -> int:
-        """Newton iterations taken."""
-        return int(self._result.iterations)
+        """Newton iterations taken (Ipopt iterations for collocation)."""
+        return self._outcome.iterations
 
     @property
     def continuation_steps(self) -> int:
         """Homotopy steps in ``x0`` taken; 0 when Newton converged from the initial guess."""
-        return int(self._result.continuation_steps)
+        return self._outcome.continuation_steps
 
     @property
     def segments(self) -> int:
-        """Number of shooting segments used."""
-        return int(self._result.segments)
+        """Number of shooting segments used (mesh intervals for collocation)."""
+        return self._outcome.segments
 
     @property
     def node_times(self) -> npt.NDArray[np.float64]:
-        """Times of the shooting nodes, shape (segments + 1,)."""
-        return self._node_times
+        """Times of the shooting nodes (the mesh for collocation), shape (segments + 1,)."""
+        return self._outcome.node_times
 
     @property
     def stats(self) -> dict[str, int | float]:
-        """Integrator counters (``steps``, ``rhs_evals``, ...); a copy."""
-        return dict(self._stats)
+        """Solver counters (integrator: ``steps``, ``rhs_evals``, ...); a copy."""
+        return dict(self._outcome.stats)
 
     @property
     def solve_time_s(self) -> float:
         """Wall-clock time of the solve in seconds."""
-        return float(self._result.solve_time_s)
+        return self._outcome.solve_time_s
+
+    @property
+    def intervals(self) -> int | None:
+        """Collocation mesh intervals; ``None`` for shooting."""
+        return self._outcome.intervals
+
+    @property
+    def max_defect(self) -> float | None:
+        """Largest collocation defect or boundary residual; ``None`` for shooting."""
+        return self._outcome.max_defect
+
+    @property
+    def ipopt_iterations(self) -> int | None:
+        """Ipopt iterations of the collocation solve; ``None`` for shooting."""
+        return self._outcome.ipopt_iterations
+
+    @property
+    def ipopt_status(self) -> str | None:
+        """Ipopt's return status name (e.g. ``"Solve_Succeeded"``); ``None`` for shooting."""
+        return self._outcome.ipopt_status
 
     # -- dense output ---------------------------------------------------------------------
     def __call__(self, t: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -274,7 +479,8 @@ class Solution:
         -------
         ndarray
             Shape (8,) for a scalar ``t``, else ``(8,) + t.shape`` (like the ``sol`` of
-            :func:`scipy.integrate.solve_bvp`).
+            :func:`scipy.integrate.solve_bvp`). See the class notes for how each method
+            computes it.
 
         Raises
         ------
@@ -295,7 +501,7 @@ class Solution:
         if flat.size == 0:
             values = np.empty((0, 8))
         else:
-            values = np.asarray(self._result.evaluate(flat), dtype=np.float64)
+            values = self._outcome.evaluate(flat)
         return np.ascontiguousarray(values.reshape(flat.size, 8).T).reshape((8, *times.shape))
 
     # -- export ---------------------------------------------------------------------------
@@ -306,23 +512,27 @@ class Solution:
         -------
         dict
             Keys ``version``, ``method``, ``converged``, ``status``, ``message``,
-            ``problem`` (all parameters), ``tol``, ``options``, ``z0`` (8 numbers),
-            ``costate0`` (4), ``cost``, ``boundary_residual``, ``hamiltonian_spread``,
-            ``iterations``, ``continuation_steps``, ``segments``, ``node_times``,
-            ``solve_time_s``, ``stats``. Plain Python types only; non-finite numbers
-            (possible after a failed solve) are ``None``. The trajectory is not included (see
-            :func:`ballbeam_cpp.io.write_output`).
+            ``problem`` (all parameters, with the limits that are set), ``limits``, ``tol``,
+            ``options``, ``z0`` (8 numbers), ``costate0`` (4), ``cost``,
+            ``boundary_residual``, ``hamiltonian_spread``, ``iterations``,
+            ``continuation_steps``, ``segments``, ``node_times``, ``solve_time_s``,
+            ``stats``, ``intervals``, ``max_defect``, ``ipopt_iterations``,
+            ``ipopt_status`` (the last four ``None`` for shooting). Plain Python types only;
+            non-finite numbers (possible after a failed solve) are ``None``. The trajectory
+            is not included (see :func:`ballbeam_cpp.io.write_output`).
         """
+        max_defect = self.max_defect
         return {
             "version": str(_core.__version__),
             "method": self._method,
             "converged": self.converged,
-            "status": self._status.value,
+            "status": self.status.value,
             "message": self.message,
             "problem": self._problem.as_dict(),
+            "limits": self.limits,
             "tol": self._tol,
             "options": dict(self._options),
-            "z0": json_list(self._z0),
+            "z0": json_list(self.z0),
             "costate0": json_list(self.costate0),
             "cost": _json_float(self.cost),
             "boundary_residual": _json_float(self.boundary_residual),
@@ -330,14 +540,21 @@ class Solution:
             "iterations": self.iterations,
             "continuation_steps": self.continuation_steps,
             "segments": self.segments,
-            "node_times": json_list(self._node_times),
+            "node_times": json_list(self.node_times),
             "solve_time_s": self.solve_time_s,
-            "stats": dict(self._stats),
+            "stats": {
+                key: _json_float(value) if isinstance(value, float) else value
+                for key, value in self._outcome.stats.items()
+            },
+            "intervals": self.intervals,
+            "max_defect": None if max_defect is None else _json_float(max_defect),
+            "ipopt_iterations": self.ipopt_iterations,
+            "ipopt_status": self.ipopt_status,
         }
 
     def __repr__(self) -> str:
         return (
-            f"Solution(method={self._method!r}, status={self._status.value!r}, "
+            f"Solution(method={self._method!r}, status={self.status.value!r}, "
             f"cost={self.cost:.13g}, iterations={self.iterations}, segments={self.segments}, "
             f"boundary_residual={self.boundary_residual:.3g})"
         )

@@ -15,7 +15,7 @@ from .solution import Solution
 __all__ = ["MAX_TOL", "METHODS", "OPTION_RULES", "solve"]
 
 #: Names accepted by ``solve(method=...)``.
-METHODS: Final[tuple[str, ...]] = ("shooting",)
+METHODS: Final[tuple[str, ...]] = ("shooting", "collocation", "hybrid")
 
 #: Loosest tolerance accepted; the C++ core refuses looser ones.
 MAX_TOL: Final[float] = 1.0e-2
@@ -23,12 +23,19 @@ MAX_TOL: Final[float] = 1.0e-2
 # Integer options are C ints in the core.
 _MAX_INT: Final[int] = 2**31 - 1
 
+#: Largest collocation mesh (the core's kMaxCollocationIntervals).
+_MAX_COLLOCATION_INTERVALS: Final[int] = 200_000
+
+#: Ipopt's print_level with ``verbose``: one line per iteration plus the summary.
+_IPOPT_VERBOSE_PRINT_LEVEL: Final[int] = 5
+
 #: What each option must be, as used in the error messages ("<option> <rule>, got <value>").
 OPTION_RULES: Final[dict[str, str]] = {
     "method": "must be one of " + ", ".join(repr(m) for m in METHODS),
     "tol": f"must be a finite number in (0, {MAX_TOL:g}]",
     "max_iter": f"must be an integer in [1, {_MAX_INT}]",
     "segments": f"must be None (automatic) or an integer in [1, {_MAX_INT}]",
+    "intervals": f"must be None (automatic) or an integer in [1, {_MAX_COLLOCATION_INTERVALS}]",
     "output_points": f"must be None (automatic) or an integer in [2, {_MAX_INT}]",
     "continuation": "must be True or False",
     "verbose": "must be True or False",
@@ -60,6 +67,46 @@ def _integer(name: str, value: object, lowest: int, *, optional: bool) -> int:
     return number
 
 
+def _refuse_limits(problem: Problem, method: str) -> None:
+    """Shooting solves the unconstrained Hamiltonian system: refuse what it cannot model."""
+    if problem.theta_max is not None or problem.r_max is not None:
+        raise ValueError(
+            f"method {method!r} does not model state limits theta_max/r_max; "
+            "use method='collocation'"
+        )
+    if problem.umax is not None:
+        raise ValueError(
+            f"method {method!r} does not saturate the control (umax is set); "
+            "use method='collocation'"
+        )
+
+
+def _shooting_options(
+    tol: float, max_iter: int, segments: int, output_points: int, continuation: bool, verbose: bool
+) -> _core.ShootingOptions:
+    options = _core.ShootingOptions()
+    options.tol = tol
+    options.max_iter = max_iter
+    options.segments = segments
+    options.output_points = output_points
+    options.continuation = continuation
+    options.verbose = verbose
+    return options
+
+
+def _collocation_options(
+    problem: Problem, tol: float, intervals: int, verbose: bool
+) -> _core.CollocationOptions:
+    options = _core.CollocationOptions()
+    options.tol = tol
+    options.intervals = intervals
+    options.umax = problem.umax
+    options.theta_max = problem.theta_max
+    options.r_max = problem.r_max
+    options.print_level = _IPOPT_VERBOSE_PRINT_LEVEL if verbose else 0
+    return options
+
+
 def solve(
     problem: Problem | None = None,
     method: str = "shooting",
@@ -69,6 +116,7 @@ def solve(
     segments: int | None = None,
     output_points: int | None = None,
     continuation: bool = True,
+    intervals: int | None = None,
     verbose: bool = False,
 ) -> Solution:
     """Solve the ball-and-beam optimal control problem.
@@ -77,22 +125,33 @@ def solve(
     ----------
     problem : Problem, optional
         The problem; ``None`` means the paper's problem, ``Problem()``.
-    method : {"shooting"}
+    method : {"shooting", "collocation", "hybrid"}
         ``"shooting"``: multiple shooting on the state/costate system (paper eq. (11)),
         integrated by CVODES with forward sensitivities, solved by damped Newton.
+        ``"collocation"``: Hermite-Simpson collocation solved by Ipopt (the direct method;
+        the only one that models the problem's limits ``umax``, ``theta_max``, ``r_max``).
+        ``"hybrid"``: coarse collocation whose states and costates seed multiple shooting.
     tol : float, default 1e-10
-        Tolerance on the boundary and segment-matching residuals, in (0, 1e-2].
+        Tolerance, in (0, 1e-2]: on the boundary and segment-matching residuals for
+        shooting (and the hybrid's polish), Ipopt's ``tol`` for collocation (the hybrid's
+        coarse collocation keeps the core's default).
     max_iter : int, default 100
-        Largest number of Newton iterations, >= 1.
+        Largest number of Newton iterations of shooting (and the hybrid's polish), >= 1.
+        Collocation keeps Ipopt's own limit (3000 iterations).
     segments : int, optional
         Number of shooting segments; ``None`` lets the solver choose from ``T``.
     output_points : int, optional
         Size of the output grid ``Solution.t``, >= 2; ``None`` lets the solver choose.
+        Shooting and hybrid only (collocation reports the mesh).
     continuation : bool, default True
         Fall back to a homotopy in ``x0`` when Newton from the linear-quadratic initial
         guess fails.
+    intervals : int, optional
+        Collocation mesh intervals, in [1, 200000]; ``None`` lets the solver choose
+        (``max(50, 80 T)`` for collocation, a coarse mesh for the hybrid).
     verbose : bool, default False
-        Log each mesh, continuation step and Newton iteration to stderr.
+        Log each mesh, continuation step and Newton iteration to stderr; for collocation,
+        Ipopt's iteration log (``print_level`` 5, on stdout).
 
     Returns
     -------
@@ -105,7 +164,8 @@ def solve(
     TypeError
         If ``problem`` is neither a :class:`Problem` nor ``None``.
     ValueError
-        If an option is invalid; the message names it and its allowed values.
+        If an option is invalid; the message names it and its allowed values. Also when
+        the problem has limits and ``method`` is not ``"collocation"``.
     ballbeam_cpp._core.BallBeamError
         On an internal failure of the C++ core.
 
@@ -129,25 +189,34 @@ def solve(
         raise _invalid("continuation", continuation)
     if not isinstance(verbose, (bool, np.bool_)):
         raise _invalid("verbose", verbose)
+    n_intervals = _integer("intervals", intervals, 1, optional=True)
+    if n_intervals > _MAX_COLLOCATION_INTERVALS:
+        raise _invalid("intervals", n_intervals)
+    if method != "collocation":
+        _refuse_limits(problem, method)
 
-    options = _core.ShootingOptions()
-    options.tol = tolerance
-    options.max_iter = iterations
-    options.segments = n_segments
-    options.output_points = n_points
-    options.continuation = bool(continuation)
-    options.verbose = bool(verbose)
-
-    result = _core.solve_shooting(problem.to_core(), options)
-    return Solution(
-        result,
-        problem,
-        method=method,
-        tol=tolerance,
-        options={
+    core = problem.to_core()
+    if method == "collocation":
+        result = _core.solve_collocation(
+            core, _collocation_options(problem, tolerance, n_intervals, bool(verbose))
+        )
+        recorded: dict[str, int | bool | None] = {"intervals": n_intervals or None}
+    else:
+        shooting = _shooting_options(
+            tolerance, iterations, n_segments, n_points, bool(continuation), bool(verbose)
+        )
+        recorded = {
             "max_iter": iterations,
             "segments": n_segments or None,
             "output_points": n_points or None,
             "continuation": bool(continuation),
-        },
-    )
+        }
+        if method == "shooting":
+            result = _core.solve_shooting(core, shooting)
+        else:
+            coarse = _core.CollocationOptions()
+            coarse.intervals = n_intervals
+            coarse.print_level = _IPOPT_VERBOSE_PRINT_LEVEL if verbose else 0
+            result = _core.solve_hybrid(core, shooting, coarse)
+            recorded["intervals"] = n_intervals or None
+    return Solution(result, problem, method=method, tol=tolerance, options=recorded)

@@ -459,7 +459,9 @@ def test_solve_reports_non_convergence_without_raising() -> None:
 
 @pytest.mark.parametrize("method", ["foo", "", "Shooting", "collocation ", None, 1])
 def test_solve_rejects_unknown_method(method: object) -> None:
-    with pytest.raises(ValueError, match=r"^method must be one of 'shooting', got "):
+    with pytest.raises(
+        ValueError, match=r"^method must be one of 'shooting', 'collocation', 'hybrid', got "
+    ):
         solve(method=method)  # type: ignore[arg-type]
 
 

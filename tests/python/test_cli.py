@@ -223,7 +223,7 @@ BAD_INPUT = [
     (["--tol", "1"], "tol must be a finite number in (0, 0.01], got 1.0"),
     (["--tol", "0"], "tol must be a finite number in (0, 0.01], got 0.0"),
     (["--tol", "tight"], "tol must be a finite number in (0, 0.01], got 'tight'"),
-    (["--method", "foo"], "method must be one of 'shooting', got 'foo'"),
+    (["--method", "foo"], "method must be one of 'shooting', 'collocation', 'hybrid', got 'foo'"),
     (["--max-iter", "0"], "max_iter must be an integer in [1, "),
     (["--max-iter", "ten"], "max_iter must be an integer in [1, "),
     (["--max-iter", "2.5"], "max_iter must be an integer in [1, "),

@@ -1,0 +1,140 @@
+#include <vector>
+
+#include "ballbeam/collocation.hpp"
+#include "ballbeam/hybrid.hpp"
+#include "ballbeam/shooting.hpp"
+#include "ballbeam/solution.hpp"
+#include "pybind.hpp"
+
+namespace ballbeam::bindings {
+namespace {
+
+using RowsOf4 = Eigen::Matrix<double, Eigen::Dynamic, 4, Eigen::RowMajor>;
+
+RowsOf4 stack(const std::vector<Vec4>& xs) {
+  RowsOf4 out(static_cast<Eigen::Index>(xs.size()), 4);
+  for (std::size_t i = 0; i < xs.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = xs[i];
+  return out;
+}
+
+Eigen::VectorXd to_array(const std::vector<double>& v) {
+  return Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
+}
+
+}  // namespace
+
+void bind_collocation(py::module_& m) {
+  py::class_<CollocationOptions>(m, "CollocationOptions",
+                                 "Options of the Hermite-Simpson collocation solver (Ipopt).")
+      .def(py::init<>())
+      .def_readwrite("intervals", &CollocationOptions::intervals,
+                     "Mesh intervals N; 0: automatic (see automatic_intervals).")
+      .def_readwrite("tol", &CollocationOptions::tol, "Ipopt 'tol', in (0, 1e-2].")
+      .def_readwrite("max_iter", &CollocationOptions::max_iter,
+                     "Ipopt 'max_iter', in [0, 100000].")
+      .def_readwrite("print_level", &CollocationOptions::print_level,
+                     "Ipopt 'print_level', in [0, 12]; 0 prints nothing at all.")
+      .def_readwrite("linear_solver", &CollocationOptions::linear_solver,
+                     "Ipopt 'linear_solver' (e.g. 'mumps').")
+      .def_readwrite("umax", &CollocationOptions::umax, "Bound |u| <= umax (> 0); None: none.")
+      .def_readwrite("theta_max", &CollocationOptions::theta_max,
+                     "Bound |x3| <= theta_max (> 0); None: none.")
+      .def_readwrite("r_max", &CollocationOptions::r_max,
+                     "Bound |x1| <= r_max (> 0); None: none.")
+      .def_readwrite("mesh_tol", &CollocationOptions::mesh_tol,
+                     "Mesh refinement tolerance; 0: solve on the given mesh only.")
+      .def_readwrite("max_mesh_iterations", &CollocationOptions::max_mesh_iterations,
+                     "Re-solves allowed by mesh refinement, in [0, 100].")
+      .def("validate", &CollocationOptions::validate,
+           "Raise ValueError naming the first field that is out of range.");
+
+  py::class_<CollocationResult>(m, "CollocationResult", "Result of solve_collocation.")
+      .def_readonly("status", &CollocationResult::status)
+      .def_readonly("message", &CollocationResult::message)
+      .def_property_readonly("converged", &CollocationResult::converged)
+      .def_readonly("ipopt_status", &CollocationResult::ipopt_status,
+                    "Ipopt's ApplicationReturnStatus as an int.")
+      .def_readonly("ipopt_status_name", &CollocationResult::ipopt_status_name)
+      .def_readonly("ipopt_iterations", &CollocationResult::ipopt_iterations)
+      .def_readonly("solve_time_s", &CollocationResult::solve_time_s)
+      .def_readonly("intervals", &CollocationResult::intervals)
+      .def_property_readonly(
+          "t", [](const CollocationResult& r) { return to_array(r.t); }, "Mesh, shape (N+1,).")
+      .def_property_readonly(
+          "x", [](const CollocationResult& r) { return stack(r.x); },
+          "State at the mesh points, shape (N+1, 4).")
+      .def_property_readonly(
+          "u", [](const CollocationResult& r) { return to_array(r.u); },
+          "Control at the mesh points, shape (N+1,).")
+      .def_property_readonly(
+          "t_mid", [](const CollocationResult& r) { return to_array(r.t_mid); },
+          "Interval midpoints, shape (N,).")
+      .def_property_readonly(
+          "x_mid", [](const CollocationResult& r) { return stack(r.x_mid); },
+          "State at the midpoints, shape (N, 4).")
+      .def_property_readonly(
+          "u_mid", [](const CollocationResult& r) { return to_array(r.u_mid); },
+          "Control at the midpoints, shape (N,).")
+      .def_property_readonly(
+          "lambda_", [](const CollocationResult& r) { return stack(r.lambda); },
+          "Costate estimates at the mesh points, shape (N+1, 4) (alias of 'lambda').")
+      .def_readonly("cost", &CollocationResult::cost, "J by Simpson's rule.")
+      .def_readonly("max_defect", &CollocationResult::max_defect,
+                    "Largest |.| of the collocation defects and boundary conditions.")
+      .def_readonly("mesh_iterations", &CollocationResult::mesh_iterations)
+      .def_readonly("error_estimate", &CollocationResult::error_estimate,
+                    "Largest per-interval error estimate on the final mesh.")
+      .def_property_readonly(
+          "interval_error",
+          [](const CollocationResult& r) { return to_array(r.interval_error); },
+          "Error estimate eta_k per interval of the final mesh, shape (N,).")
+      .def_property_readonly(
+          "mesh_history",
+          [](const CollocationResult& r) {
+            py::list history;
+            for (const MeshIteration& it : r.mesh_history) {
+              py::dict d;
+              d["intervals"] = it.intervals;
+              d["error_estimate"] = it.error_estimate;
+              d["cost"] = it.cost;
+              d["ipopt_iterations"] = it.ipopt_iterations;
+              history.append(d);
+            }
+            return history;
+          },
+          "Every solve of the mesh refinement, starting mesh first: a list of dicts with "
+          "intervals, error_estimate, cost, ipopt_iterations.")
+      .def_property_readonly(
+          "z0", [](const CollocationResult& r) { return Eigen::VectorXd(r.z0); },
+          "[x(0), lambda(0)], shape (8,).");
+  // "lambda" is a Python keyword: reachable as getattr(result, "lambda") and as lambda_.
+  py::setattr(m.attr("CollocationResult"), "lambda",
+              m.attr("CollocationResult").attr("lambda_"));
+
+  m.def("solve_collocation", &solve_collocation, py::arg("problem"), py::arg("options"),
+        py::call_guard<py::gil_scoped_release>(),
+        R"doc(
+Solve the problem by Hermite-Simpson collocation and Ipopt.
+
+Returns a CollocationResult whose ``status`` says whether Ipopt converged (``infeasible``
+when the bounds cannot be met). Raises ValueError for invalid options.
+)doc");
+  m.def("automatic_intervals", &automatic_intervals, py::arg("problem"),
+        "Mesh intervals chosen when CollocationOptions.intervals is 0.");
+
+  py::class_<HybridResult>(m, "HybridResult", "Result of solve_hybrid.")
+      .def_readonly("solution", &HybridResult::solution,
+                    "The polished shooting solution (a ShootingResult; its status is final).")
+      .def_readonly("collocation", &HybridResult::collocation,
+                    "The coarse collocation solve that seeded it (a CollocationResult).");
+
+  m.def("solve_hybrid", &solve_hybrid, py::arg("problem"), py::arg("shooting_options"),
+        py::arg("collocation_options"), py::call_guard<py::gil_scoped_release>(),
+        R"doc(
+Solve by coarse collocation, then multiple shooting from its states and costates.
+
+Returns a HybridResult; ``solution.status`` is the final outcome.
+)doc");
+}
+
+}  // namespace ballbeam::bindings
