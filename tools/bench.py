@@ -25,8 +25,12 @@ The "ours@1e-12" column is the error of our solve at tol = 1e-12 against the sam
 reference: how far our solver goes when asked.
 
 COLNEW itself (the paper's solver) cannot be installed here; its time is the issue's
-reference figure, printed as a note. CasADi comparisons are added by a later issue; this
-script neither needs nor imports CasADi.
+reference figure, printed as a note.
+
+A second table compares our three methods (shooting, collocation, hybrid) on the same
+cases, and, when CasADi is installed (optional, benchmark only), a third one compares our
+Hermite-Simpson collocation with CasADi's Opti + Ipopt on the same transcription and mesh
+(``tools/casadi_peer.py``).
 
 Progress goes to stderr; the table to stdout.
 """
@@ -213,6 +217,111 @@ def print_table(rows: list[dict]) -> None:
         print(f"COLNEW / ours on the paper's problem: {COLNEW_MS / paper['ours_ms']:.2f}x")
 
 
+def _load_casadi_peer():
+    """tools/casadi_peer.py, or None when CasADi is not installed (it is optional)."""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return None
+    name = "casadi_peer"
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def bench_methods(name: str, case: dict, repeats: int) -> dict:
+    """Our three methods on one case: median time and z0 error against shooting at 1e-12."""
+    problem = _problem(case)
+    reference = bb.solve(problem, method="shooting", tol=REFERENCE_TOL)
+    row: dict = {"case": name}
+    for method in ("shooting", "collocation", "hybrid"):
+        first = bb.solve(problem, method=method, tol=TOL)
+        runs = repeats if first.converged else 1
+        _progress(f"[{name}] {method}: {runs} runs")
+        times, result, _ = _time(lambda m=method: bb.solve(problem, method=m, tol=TOL), runs)
+        row[method] = {
+            "converged": result.converged,
+            "ms": 1e3 * statistics.median(times),
+            "z0_error": float(np.max(np.abs(result.z0 - reference.z0))),
+            "cost_rel_error": abs(result.cost - reference.cost) / reference.cost,
+        }
+    return row
+
+
+def print_methods(rows: list[dict]) -> None:
+    print()
+    print("Our methods (tol 1e-10; errors against our shooting at tol 1e-12):")
+    header = f"{'case':<18}" + "".join(
+        f" {m + ' ms':>16} {'z0 err':>8} {'J rel':>8}"
+        for m in ("shooting", "collocation", "hybrid")
+    )
+    print(header)
+    print("-" * len(header))
+    for row in rows:
+        cells = ""
+        for method in ("shooting", "collocation", "hybrid"):
+            r = row[method]
+            ms = f"{r['ms']:.1f}" if r["converged"] else "FAILED"
+            cells += f" {ms:>16} {r['z0_error']:8.1e} {r['cost_rel_error']:8.1e}"
+        print(f"{row['case']:<18}{cells}")
+
+
+def bench_casadi(peer, intervals: list[int], repeats: int) -> list[dict]:
+    """Our collocation against CasADi Opti + Ipopt on the same transcription and mesh."""
+    problem = _problem(ref.PAPER_PROBLEM)
+    rows = []
+    for n in intervals:
+        _progress(f"[casadi] N = {n}")
+        times, ours, _ = _time(
+            lambda n=n: bb.solve(problem, method="collocation", tol=TOL, intervals=n), repeats
+        )
+        theirs_runs = [
+            peer.solve_hermite_simpson(**ref.PAPER_PROBLEM, intervals=n, tol=TOL)
+            for _ in range(repeats)
+        ]
+        theirs = theirs_runs[-1]
+        rows.append(
+            {
+                "intervals": n,
+                "ours_ms": 1e3 * statistics.median(times),
+                "casadi_ms": 1e3
+                * statistics.median([r["solve_time_s"] + r["build_time_s"] for r in theirs_runs]),
+                "ours_cost_error": abs(ours.cost - ref.PAPER_COST) / ref.PAPER_COST,
+                "casadi_cost_error": abs(theirs["cost"] - ref.PAPER_COST) / ref.PAPER_COST,
+                "ours_lambda0_error": float(
+                    np.max(np.abs(ours.costate0 - ref.PAPER_Z0[4:]) / np.abs(ref.PAPER_Z0[4:]))
+                ),
+                "casadi_lambda0_error": float(
+                    np.max(np.abs(theirs["lambda0"] - ref.PAPER_Z0[4:]) / np.abs(ref.PAPER_Z0[4:]))
+                ),
+                "ours_iterations": ours.ipopt_iterations,
+                "casadi_iterations": theirs["iterations"],
+            }
+        )
+    return rows
+
+
+def print_casadi(rows: list[dict]) -> None:
+    print()
+    print("Hermite-Simpson collocation + Ipopt on the paper's problem, same mesh (tol 1e-10);")
+    print("CasADi's time is its Opti build plus solve, ours the whole bb.solve call:")
+    header = (
+        f"{'N':>6} {'ours ms':>9} {'CasADi ms':>10} {'CasADi/ours':>12} {'ours J err':>11} "
+        f"{'CasADi J err':>13} {'ours lam0':>10} {'CasADi lam0':>12} {'iters':>7}"
+    )
+    print(header)
+    print("-" * len(header))
+    for r in rows:
+        print(
+            f"{r['intervals']:>6} {r['ours_ms']:9.1f} {r['casadi_ms']:10.1f} "
+            f"{r['casadi_ms'] / r['ours_ms']:12.2f} {r['ours_cost_error']:11.1e} "
+            f"{r['casadi_cost_error']:13.1e} {r['ours_lambda0_error']:10.1e} "
+            f"{r['casadi_lambda0_error']:12.1e} {r['ours_iterations']:>3}/{r['casadi_iterations']}"
+        )
+
+
 def _finite(value):
     """JSON has no NaN: a failed solve's non-finite numbers become ``null``."""
     if isinstance(value, dict):
@@ -240,6 +349,16 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = [bench_case(name, CASES[name], args.repeats, args.scipy_repeats) for name in args.cases]
     print_table(rows)
+    method_repeats = max(1, min(args.repeats, 7))
+    methods = [bench_methods(name, CASES[name], method_repeats) for name in args.cases]
+    print_methods(methods)
+    peer = _load_casadi_peer()
+    casadi_rows: list[dict] = []
+    if peer is None:
+        print("\nCasADi is not installed: the collocation-vs-CasADi comparison is skipped.")
+    else:
+        casadi_rows = bench_casadi(peer, [100, 400, 480], method_repeats)
+        print_casadi(casadi_rows)
     if args.json is not None:
         document = {
             "tol": TOL,
@@ -255,6 +374,8 @@ def main(argv: list[str] | None = None) -> int:
             },
             "machine": platform.platform(),
             "cases": rows,
+            "methods": methods,
+            "casadi": casadi_rows,
         }
         args.json.write_text(json.dumps(_finite(document), indent=2, allow_nan=False) + "\n")
         _progress(f"saved {args.json}")

@@ -414,13 +414,19 @@ std::pair<Status, std::string> map_status(Ipopt::ApplicationReturnStatus s) {
   }
 }
 
-/// A fresh application per solve (re-entrant); with print_level 0 no console journal is
-/// created at all, so neither the banner nor derivative-checker output reach stdout.
+/// A fresh application per solve (re-entrant). No console journal is created: Ipopt's
+/// console is stdout, which belongs to the caller (the CLI's --json document goes there).
+/// With print_level > 0 the log goes to stderr through a file journal instead, like the
+/// shooting solver's verbose log.
 Ipopt::SmartPtr<Ipopt::IpoptApplication> make_app(const CollocationOptions& o) {
-  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = new Ipopt::IpoptApplication(o.print_level > 0);
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = new Ipopt::IpoptApplication(false);
   app->Options()->SetNumericValue("tol", o.tol);
   app->Options()->SetIntegerValue("max_iter", o.max_iter);
   app->Options()->SetIntegerValue("print_level", o.print_level);
+  if (o.print_level > 0) {
+    app->Options()->SetStringValue("output_file", "/dev/stderr");
+    app->Options()->SetIntegerValue("file_print_level", o.print_level);
+  }
   app->Options()->SetStringValue("sb", "yes");
   app->Options()->SetStringValue("linear_solver", o.linear_solver);
   if (o.linear_solver == "mumps") {

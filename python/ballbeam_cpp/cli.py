@@ -48,6 +48,7 @@ _VALUE_OPTIONS: Final[frozenset[str]] = frozenset(
         "--max-iter",
         "--segments",
         "--intervals",
+        "--mesh-tol",
         "--output-points",
         "--output",
         "--umax",
@@ -212,6 +213,12 @@ def _build_parser() -> argparse.ArgumentParser:
         help="collocation mesh intervals (default: chosen from T)",
     )
     solver.add_argument(
+        "--mesh-tol",
+        type=_scalar("mesh_tol", OPTION_RULES["mesh_tol"]),
+        metavar="TOL",
+        help="collocation: refine the mesh until every interval's error estimate is below TOL",
+    )
+    solver.add_argument(
         "--output-points",
         type=_integer("output_points"),
         metavar="N",
@@ -294,6 +301,7 @@ def _solve_command(args: argparse.Namespace) -> int:
             max_iter=args.max_iter,
             segments=args.segments,
             intervals=args.intervals,
+            mesh_tol=args.mesh_tol,
             output_points=args.output_points,
             continuation=args.continuation,
             verbose=args.verbose,

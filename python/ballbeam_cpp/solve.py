@@ -39,6 +39,7 @@ OPTION_RULES: Final[dict[str, str]] = {
     "output_points": f"must be None (automatic) or an integer in [2, {_MAX_INT}]",
     "continuation": "must be True or False",
     "verbose": "must be True or False",
+    "mesh_tol": f"must be None (no refinement) or a finite number in (0, {MAX_TOL:g}]",
 }
 
 
@@ -53,6 +54,18 @@ def _tolerance(value: object) -> float:
     if not (math.isfinite(tol) and 0.0 < tol <= MAX_TOL):
         raise _invalid("tol", tol)
     return tol
+
+
+def _mesh_tolerance(value: object) -> float:
+    """Validate ``mesh_tol``; ``None`` (no refinement) becomes the core's 0."""
+    if value is None:
+        return 0.0
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise _invalid("mesh_tol", value)
+    mesh_tol = float(value)
+    if not (math.isfinite(mesh_tol) and 0.0 < mesh_tol <= MAX_TOL):
+        raise _invalid("mesh_tol", mesh_tol)
+    return mesh_tol
 
 
 def _integer(name: str, value: object, lowest: int, *, optional: bool) -> int:
@@ -95,11 +108,12 @@ def _shooting_options(
 
 
 def _collocation_options(
-    problem: Problem, tol: float, intervals: int, verbose: bool
+    problem: Problem, tol: float, intervals: int, verbose: bool, mesh_tol: float = 0.0
 ) -> _core.CollocationOptions:
     options = _core.CollocationOptions()
     options.tol = tol
     options.intervals = intervals
+    options.mesh_tol = mesh_tol
     options.umax = problem.umax
     options.theta_max = problem.theta_max
     options.r_max = problem.r_max
@@ -117,6 +131,7 @@ def solve(
     output_points: int | None = None,
     continuation: bool = True,
     intervals: int | None = None,
+    mesh_tol: float | None = None,
     verbose: bool = False,
 ) -> Solution:
     """Solve the ball-and-beam optimal control problem.
@@ -149,6 +164,12 @@ def solve(
     intervals : int, optional
         Collocation mesh intervals, in [1, 200000]; ``None`` lets the solver choose
         (``max(50, 80 T)`` for collocation, a coarse mesh for the hybrid).
+    mesh_tol : float, optional
+        Collocation only: refine the mesh (starting from ``intervals``) until every
+        interval's error estimate (the integrated ODE residual of the collocation
+        polynomials, relative to the state's size) is at most ``mesh_tol``, in (0, 1e-2];
+        ``None`` solves on one mesh. ``Solution.stats`` reports ``mesh_iterations`` and
+        ``error_estimate``.
     verbose : bool, default False
         Log each mesh, continuation step and Newton iteration to stderr; for collocation,
         Ipopt's iteration log (``print_level`` 5, on stdout).
@@ -190,6 +211,9 @@ def solve(
     if not isinstance(verbose, (bool, np.bool_)):
         raise _invalid("verbose", verbose)
     n_intervals = _integer("intervals", intervals, 1, optional=True)
+    refine = _mesh_tolerance(mesh_tol)
+    if refine and method != "collocation":
+        raise ValueError(f"mesh_tol applies to method 'collocation' only, got method {method!r}")
     if n_intervals > _MAX_COLLOCATION_INTERVALS:
         raise _invalid("intervals", n_intervals)
     if method != "collocation":
@@ -198,9 +222,12 @@ def solve(
     core = problem.to_core()
     if method == "collocation":
         result = _core.solve_collocation(
-            core, _collocation_options(problem, tolerance, n_intervals, bool(verbose))
+            core, _collocation_options(problem, tolerance, n_intervals, bool(verbose), refine)
         )
-        recorded: dict[str, int | bool | None] = {"intervals": n_intervals or None}
+        recorded: dict[str, int | float | bool | None] = {
+            "intervals": n_intervals or None,
+            "mesh_tol": refine or None,
+        }
     else:
         shooting = _shooting_options(
             tolerance, iterations, n_segments, n_points, bool(continuation), bool(verbose)

@@ -188,7 +188,7 @@ def test_collocation_to_dict(collocation: Solution) -> None:
     assert document["intervals"] == 480
     assert document["ipopt_status"] == "Solve_Succeeded"
     assert document["limits"] == {}
-    assert document["options"] == {"intervals": None}
+    assert document["options"] == {"intervals": None, "mesh_tol": None}
 
 
 def test_shooting_has_no_collocation_fields(shooting: Solution) -> None:
@@ -436,4 +436,98 @@ def test_cli_verbose_collocation_shows_ipopt() -> None:
         check=False,
     )
     assert done.returncode == 0
-    assert "EXIT: Optimal Solution Found." in done.stdout + done.stderr
+    # The log goes to stderr, so that stdout stays the result (and with --json, a document).
+    assert "EXIT: Optimal Solution Found." in done.stderr
+    assert "EXIT" not in done.stdout
+
+
+def test_cli_verbose_json_keeps_stdout_a_json_document() -> None:
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ballbeam_cpp",
+            "solve",
+            "--method",
+            "collocation",
+            "--verbose",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0
+    assert json.loads(done.stdout)["converged"] is True
+    assert "Ipopt" in done.stderr
+
+
+# -- mesh refinement, unreachable limits, hybrid over the range ---------------------------
+
+
+def test_mesh_refinement_meets_its_tolerance_and_improves_the_cost() -> None:
+    coarse = solve(Problem(), method="collocation", intervals=20)
+    refined = solve(Problem(), method="collocation", intervals=20, mesh_tol=1e-8)
+    assert refined.converged, refined.message
+    assert refined.stats["mesh_iterations"] >= 1
+    assert refined.stats["error_estimate"] <= 1e-8
+    assert refined.intervals > 20
+    assert abs(refined.cost - PAPER_COST) < abs(coarse.cost - PAPER_COST)
+    # The estimate bounds the relative ODE residual per interval; the cost error it leaves is
+    # of the same order (measured 3.8e-8 / 9.9e-9 = 3.8): 1e-6 relative is a wide margin.
+    assert refined.cost == pytest.approx(PAPER_COST, rel=1e-6)
+    costate_rel = np.abs(refined.costate0 - PAPER_Z0[4:]) / np.abs(PAPER_Z0[4:])
+    assert costate_rel.max() < 1e-4  # the costate accuracy for collocation
+
+
+def test_mesh_tol_is_validated_and_collocation_only() -> None:
+    with pytest.raises(ValueError, match="mesh_tol"):
+        solve(Problem(), method="collocation", mesh_tol=0.0)
+    with pytest.raises(ValueError, match="mesh_tol"):
+        solve(Problem(), method="collocation", mesh_tol=float("nan"))
+    with pytest.raises(ValueError, match="mesh_tol applies to method 'collocation' only"):
+        solve(Problem(), method="shooting", mesh_tol=1e-8)
+
+
+def test_a_control_limit_too_small_to_reach_xf_is_infeasible() -> None:
+    # |u| <= 0.05 rad/s^2 cannot tilt the beam enough to bring the ball from 2 m to rest at
+    # the pivot in 6 s (umax = 0.1 still can, measured): Ipopt proves local infeasibility.
+    sol = solve(Problem(umax=0.05), method="collocation")
+    assert not sol.converged
+    assert sol.status == "infeasible"
+    assert "infeasib" in sol.message
+
+
+def test_cli_mesh_tol(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(
+        ["solve", "--method", "collocation", "--intervals", "20", "--mesh-tol", "1e-8", "--json"]
+    )
+    document = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert document["stats"]["error_estimate"] <= 1e-8
+    assert main(["solve", "--method", "collocation", "--mesh-tol", "abc"]) == 2
+    assert "mesh_tol" in capsys.readouterr().err
+
+
+def _range_cases() -> list[dict[str, object]]:
+    import test_range
+
+    return list(test_range.ONE_FACTOR)
+
+
+@pytest.mark.parametrize("changes", _range_cases(), ids=repr)
+def test_hybrid_converges_on_every_range_case_and_agrees_with_shooting(
+    changes: dict[str, object],
+) -> None:
+    params: dict[str, object] = {"alpha": 0.7143, "beta": 9.81, "T": 6.0, "x0": (2.0, 0, 0, 0)}
+    params.update(changes)
+    problem = Problem(**params)  # type: ignore[arg-type]
+    hybrid = solve(problem, method="hybrid")
+    assert hybrid.converged, hybrid.message
+    shooting = solve(problem, method="shooting")
+    assert shooting.converged, shooting.message
+    # Both are shooting solutions at tol 1e-10, relative to max(|z|, 1): they agree to a few
+    # tol times the solution's size (measured <= 2e-10 relative on these cases).
+    scale = max(1.0, float(np.abs(shooting.z0).max()))
+    assert np.abs(hybrid.z0 - shooting.z0).max() <= 1e-8 * scale
