@@ -7,6 +7,7 @@ add_library(ballbeam_core STATIC
   src/shooting.cpp
   src/hybrid.cpp
   src/collocation.cpp
+  src/simulate.cpp
 )
 target_include_directories(ballbeam_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_features(ballbeam_core PUBLIC cxx_std_17)
