@@ -15,24 +15,14 @@
 
 #include "ballbeam/error.hpp"
 #include "ballbeam/hamiltonian.hpp"
+#include "sundials_support.hpp"
 
 namespace ballbeam {
 namespace {
 
+using namespace ballbeam::sundials;  // check, check_ptr, capture_error, deleters
+
 constexpr int kNx = 4;
-
-/// Throw Error naming the SUNDIALS call when it returns a negative flag.
-void check(int flag, const char* call) {
-  if (flag < 0) {
-    throw Error(std::string(call) + " failed: " + CVodeGetReturnFlagName(flag));
-  }
-}
-
-template <typename T>
-T* check_ptr(T* ptr, const char* call) {
-  if (ptr == nullptr) throw Error(std::string(call) + " failed to allocate");
-  return ptr;
-}
 
 Eigen::Map<const Vec4> view(N_Vector v) { return Eigen::Map<const Vec4>(N_VGetArrayPointer(v)); }
 Eigen::Map<Vec4> view_mut(N_Vector v) { return Eigen::Map<Vec4>(N_VGetArrayPointer(v)); }
@@ -142,28 +132,6 @@ int box(sunrealtype /*t*/, N_Vector y, sunrealtype* g, void* user_data) {
   return 0;
 }
 
-void capture_error(int /*code*/, const char* /*module*/, const char* function, char* msg,
-                   void* data) {
-  // Keeps CVODES quiet on stderr; the message is reported through the result.
-  auto* last = static_cast<std::string*>(data);
-  *last = std::string(function) + ": " + msg;
-}
-
-struct ContextDeleter {
-  void operator()(SUNContext ctx) const { SUNContext_Free(&ctx); }
-};
-struct VectorDeleter {
-  void operator()(_generic_N_Vector* v) const { N_VDestroy(v); }
-};
-struct CvodeDeleter {
-  void operator()(void* mem) const { CVodeFree(&mem); }
-};
-struct MatrixDeleter {
-  void operator()(_generic_SUNMatrix* A) const { SUNMatDestroy(A); }
-};
-struct SolverDeleter {
-  void operator()(_generic_SUNLinearSolver* LS) const { SUNLinSolFree(LS); }
-};
 
 /// The SUNDIALS memory of one simulation, released in reverse order of creation.
 struct Workspace {

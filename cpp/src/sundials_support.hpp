@@ -1,0 +1,66 @@
+/**
+ * @file sundials_support.hpp
+ * @brief What every CVODES user in the core shares (private to cpp/src): the check helpers
+ *        that turn a failed SUNDIALS call into an Error naming the call, the RAII deleters of
+ *        SUNDIALS objects, and the error handler that keeps CVODES quiet on stderr.
+ */
+#ifndef BALLBEAM_SRC_SUNDIALS_SUPPORT_HPP
+#define BALLBEAM_SRC_SUNDIALS_SUPPORT_HPP
+
+#include <cvodes/cvodes.h>
+#include <nvector/nvector_serial.h>
+#include <sundials/sundials_context.h>
+#include <sundials/sundials_linearsolver.h>
+#include <sundials/sundials_matrix.h>
+#include <sundials/sundials_nonlinearsolver.h>
+
+#include <string>
+
+#include "ballbeam/error.hpp"
+
+namespace ballbeam::sundials {
+
+/// Throw Error naming the SUNDIALS call when it returns a negative flag.
+inline void check(int flag, const char* call) {
+  if (flag < 0) {
+    throw Error(std::string(call) + " failed: " + CVodeGetReturnFlagName(flag));
+  }
+}
+
+/// Throw Error naming the constructor when it returns null.
+template <typename T>
+T* check_ptr(T* ptr, const char* call) {
+  if (ptr == nullptr) throw Error(std::string(call) + " failed to allocate");
+  return ptr;
+}
+
+/// CVODES error handler: stores the last message in the std::string at `data` instead of
+/// printing it; the caller reports it through its own status and message.
+inline void capture_error(int /*code*/, const char* /*module*/, const char* function, char* msg,
+                          void* data) {
+  auto* last = static_cast<std::string*>(data);
+  *last = std::string(function) + ": " + msg;
+}
+
+struct ContextDeleter {
+  void operator()(SUNContext ctx) const { SUNContext_Free(&ctx); }
+};
+struct VectorDeleter {
+  void operator()(_generic_N_Vector* v) const { N_VDestroy(v); }
+};
+struct CvodeDeleter {
+  void operator()(void* mem) const { CVodeFree(&mem); }
+};
+struct MatrixDeleter {
+  void operator()(_generic_SUNMatrix* A) const { SUNMatDestroy(A); }
+};
+struct SolverDeleter {
+  void operator()(_generic_SUNLinearSolver* LS) const { SUNLinSolFree(LS); }
+};
+struct NonlinearSolverDeleter {
+  void operator()(_generic_SUNNonlinearSolver* NLS) const { SUNNonlinSolFree(NLS); }
+};
+
+}  // namespace ballbeam::sundials
+
+#endif  // BALLBEAM_SRC_SUNDIALS_SUPPORT_HPP
