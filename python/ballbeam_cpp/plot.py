@@ -1,0 +1,533 @@
+"""Figures and animation of ball-and-beam trajectories (the optional extra ``ballbeam-cpp[plot]``).
+
+* :func:`plot_solution` draws the paper's Figure 2 (Palmer & Feng 1999, Section 4): ball
+  position ``r = x1``, ball velocity ``r' = x2``, beam angle ``theta = x3`` and control ``u``
+  against time, four stacked panels.
+* :func:`plot_comparison` draws the same panels with the optimum and each controller's
+  closed-loop trajectory overlaid.
+* :func:`animate` draws the beam tilting about its pivot and the ball rolling along it.
+
+matplotlib is imported only when one of these functions is called, so ``import ballbeam_cpp``
+(and ``import ballbeam_cpp.plot``) never needs it. Figures are drawn on matplotlib's Agg
+canvas directly (no ``pyplot``, no global backend switch), so plotting works headless and
+leaves an interactive session's backend alone.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Final, Protocol, Union
+
+import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from .problem import Problem
+    from .solution import Solution
+
+__all__ = [
+    "ANIMATION_SIZE_IN",
+    "FIGURE_DPI",
+    "FIGURE_SIZE_IN",
+    "MAX_FRAMES",
+    "AnimationData",
+    "PlotData",
+    "Run",
+    "animate",
+    "plot_comparison",
+    "plot_solution",
+]
+
+#: Size (width, height) in inches and resolution of the saved figures: 800 x 1000 pixels.
+FIGURE_SIZE_IN: Final[tuple[float, float]] = (8.0, 10.0)
+FIGURE_DPI: Final[int] = 100
+#: Size of the animation's frames in inches (at :data:`FIGURE_DPI`): 640 x 360 pixels.
+ANIMATION_SIZE_IN: Final[tuple[float, float]] = (6.4, 3.6)
+#: Largest number of frames :func:`animate` draws when ``duration`` is not given.
+MAX_FRAMES: Final[int] = 150
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+#: The four panels: (y-axis label, how the series is named in :class:`PlotData`).
+_PANELS: Final[tuple[tuple[str, str], ...]] = (
+    ("ball position $r$ [m]", "r"),
+    ("ball velocity $\\dot r$ [m/s]", "r_dot"),
+    ("beam angle $\\theta$ [rad]", "theta"),
+    ("control $u$ [rad/s$^2$]", "u"),
+)
+_ANIMATION_SUFFIXES: Final[tuple[str, ...]] = (".gif", ".mp4")
+
+
+class Run(Protocol):
+    """A trajectory to overlay on the optimum, such as a controller's closed-loop run.
+
+    Any object with these attributes will do.
+    """
+
+    @property
+    def name(self) -> str:
+        """Label for the legend."""
+        ...
+
+    @property
+    def t(self) -> npt.NDArray[np.float64]:
+        """Times, shape (n,)."""
+        ...
+
+    @property
+    def x(self) -> npt.NDArray[np.float64]:
+        """States ``[r, r', theta, theta']`` at those times, shape (4, n)."""
+        ...
+
+    @property
+    def u(self) -> npt.NDArray[np.float64]:
+        """Controls at those times, shape (n,)."""
+        ...
+
+
+@dataclass(frozen=True)
+class PlotData:
+    """The data of one trajectory as drawn, read back from the figure's lines.
+
+    Attributes
+    ----------
+    label : str
+        The line's legend label (``"optimum"`` for the optimal solution).
+    t : ndarray, shape (n,)
+        Times, the abscissa of every panel.
+    r, r_dot, theta, u : ndarray, shape (n,)
+        Ball position, ball velocity, beam angle and control: the four panels' ordinates.
+    """
+
+    label: str
+    t: npt.NDArray[np.float64]
+    r: npt.NDArray[np.float64]
+    r_dot: npt.NDArray[np.float64]
+    theta: npt.NDArray[np.float64]
+    u: npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class AnimationData:
+    """The frames :func:`animate` drew.
+
+    Attributes
+    ----------
+    t : ndarray, shape (frames,)
+        Time of each frame, uniformly spaced from the first to the last time given.
+    x : ndarray, shape (4, frames)
+        State at each frame's time.
+    fps : int
+        Frames per second of the file written.
+    beam_half_length : float
+        Half the drawn beam's length, in the units of ``r``.
+    """
+
+    t: npt.NDArray[np.float64]
+    x: npt.NDArray[np.float64]
+    fps: int
+    beam_half_length: float
+
+
+# -- matplotlib, lazily -----------------------------------------------------------------------
+
+
+def _matplotlib() -> None:
+    """Import matplotlib (and Pillow, for the GIF writer), or say how to install them."""
+    try:
+        import matplotlib  # noqa: F401
+        import PIL  # noqa: F401
+    except ImportError as error:
+        raise ImportError(
+            f"plotting needs matplotlib and Pillow ({error}); "
+            'install them with: pip install "ballbeam-cpp[plot]"'
+        ) from error
+
+
+def _figure(size_in: tuple[float, float], *, layout: str | None = "constrained") -> Figure:
+    """A figure on its own Agg canvas: no pyplot state, independent of the session's backend."""
+    _matplotlib()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=size_in, dpi=FIGURE_DPI, layout=layout)
+    FigureCanvasAgg(figure)
+    return figure
+
+
+# -- data checks ------------------------------------------------------------------------------
+
+
+def _trajectory(
+    what: str, t: npt.ArrayLike, x: npt.ArrayLike, u: npt.ArrayLike | None = None
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64] | None]:
+    """Check and convert a trajectory: t of shape (n,), x (4, n), u (n,), all finite."""
+    times = np.asarray(t, dtype=np.float64)
+    states = np.asarray(x, dtype=np.float64)
+    if times.ndim != 1 or times.size < 2:
+        raise ValueError(f"{what}: t must have shape (n,) with n >= 2, got shape {times.shape}")
+    if states.shape != (4, times.size):
+        raise ValueError(
+            f"{what}: x must have shape (4, n) = (4, {times.size}), got shape {states.shape}"
+        )
+    controls = None
+    if u is not None:
+        controls = np.asarray(u, dtype=np.float64)
+        if controls.shape != times.shape:
+            raise ValueError(
+                f"{what}: u must have shape (n,) = ({times.size},), got shape {controls.shape}"
+            )
+    if not np.all(np.diff(times) > 0.0):
+        raise ValueError(f"{what}: t must be strictly increasing")
+    return times, states, controls
+
+
+def _problem_text(problem: Problem) -> str:
+    x0 = ", ".join(f"{v:g}" for v in problem.x0)
+    text = f"T = {problem.T:g} s, $x_0$ = ({x0})"
+    if np.any(problem.xf != 0.0):
+        text += ", $x_f$ = (" + ", ".join(f"{v:g}" for v in problem.xf) + ")"
+    return text
+
+
+# -- the four panels --------------------------------------------------------------------------
+
+
+def _panels(figure: Figure) -> list[Axes]:
+    axes = list(figure.subplots(len(_PANELS), 1, sharex=True, squeeze=False)[:, 0])
+    for ax, (ylabel, _) in zip(axes, _PANELS):
+        ax.set_ylabel(ylabel)
+        ax.grid(True, linewidth=0.5, alpha=0.5)
+    axes[-1].set_xlabel("time $t$ [s]")
+    return axes
+
+
+def _draw(
+    axes: Sequence[Axes],
+    label: str,
+    t: npt.NDArray[np.float64],
+    x: npt.NDArray[np.float64],
+    u: npt.NDArray[np.float64],
+    **style: Any,
+) -> PlotData:
+    series = (x[0], x[1], x[2], u)
+    lines = [ax.plot(t, y, label=label, **style)[0] for ax, y in zip(axes, series)]
+    # Read the data back from the lines themselves, so a caller checks what was drawn.
+    drawn = {
+        name: np.asarray(line.get_ydata(), dtype=np.float64)
+        for (_, name), line in zip(_PANELS, lines)
+    }
+    return PlotData(label=label, t=np.asarray(lines[0].get_xdata(), dtype=np.float64), **drawn)
+
+
+def _draw_limits(axes: Sequence[Axes], problem: Problem) -> None:
+    """Dotted lines at the problem's limits on r, theta and u, where they are set."""
+    for ax, limit in (
+        (axes[0], problem.r_max),
+        (axes[2], problem.theta_max),
+        (axes[3], problem.umax),
+    ):
+        if limit is not None:
+            for level in (-limit, limit):
+                ax.axhline(level, color="0.4", linestyle=":", linewidth=1.0)
+
+
+def _save(figure: Figure, path: PathLike) -> None:
+    target = Path(path)
+    if target.suffix.lower() != ".png":
+        raise ValueError(f"figures are written as PNG: path must end in .png, got {str(path)!r}")
+    figure.savefig(target, dpi=FIGURE_DPI, format="png")
+
+
+def plot_solution(solution: Solution, path: PathLike, *, title: str | None = None) -> PlotData:
+    """Draw the paper's Figure 2 for a solution and save it as a PNG.
+
+    Four stacked panels against time ``t`` [s]: ball position ``r`` [m], ball velocity
+    ``r'`` [m/s], beam angle ``theta`` [rad] and control ``u`` [rad/s^2], on the solution's
+    output grid; dotted lines mark the problem's limits, where set.
+
+    Parameters
+    ----------
+    solution : Solution
+        The solution to draw.
+    path : str or os.PathLike
+        File to write, ending in ``.png``; :data:`FIGURE_SIZE_IN` at :data:`FIGURE_DPI`
+        (800 x 1000 pixels).
+    title : str, optional
+        Figure title; by default the problem (``T``, ``x0``) and the cost ``J*``.
+
+    Returns
+    -------
+    PlotData
+        The drawn data, read back from the figure: ``t`` is ``solution.t``, ``r``,
+        ``r_dot`` and ``theta`` are ``solution.x[0:3]`` and ``u`` is ``solution.u``.
+
+    Raises
+    ------
+    ImportError
+        If matplotlib or Pillow is not installed.
+    ValueError
+        If ``path`` does not end in ``.png`` or the solution has no trajectory.
+    """
+    t, x, u = _trajectory("solution", solution.t, solution.x, solution.u)
+    figure = _figure(FIGURE_SIZE_IN)
+    axes = _panels(figure)
+    data = _draw(axes, "optimum", t, x, u, color="black", linewidth=1.5)
+    _draw_limits(axes, solution.problem)
+    if title is None:
+        title = (
+            f"Optimal ball-and-beam trajectory: {_problem_text(solution.problem)}, "
+            f"$J^*$ = {solution.cost:.6g}"
+        )
+    figure.suptitle(title)
+    _save(figure, path)
+    return data
+
+
+def plot_comparison(
+    optimum: Solution, runs: Iterable[Run], path: PathLike, *, title: str | None = None
+) -> list[PlotData]:
+    """Draw the four panels of :func:`plot_solution` with controllers' runs overlaid.
+
+    Parameters
+    ----------
+    optimum : Solution
+        The optimal solution, drawn solid black and labelled ``"optimum"``.
+    runs : iterable of Run
+        Trajectories to overlay (e.g. closed-loop simulations): objects with ``name``,
+        ``t`` (n,), ``x`` (4, n) and ``u`` (n,); each labelled by its ``name``.
+    path : str or os.PathLike
+        File to write, ending in ``.png``; 800 x 1000 pixels.
+    title : str, optional
+        Figure title; by default the problem and ``J*``.
+
+    Returns
+    -------
+    list of PlotData
+        The drawn data, the optimum first, then the runs in the order given.
+
+    Raises
+    ------
+    ImportError
+        If matplotlib or Pillow is not installed.
+    ValueError
+        If ``path`` does not end in ``.png`` or a trajectory has inconsistent shapes.
+    """
+    runs = list(runs)
+    checked = [
+        (str(run.name), *_trajectory(f"run {run.name!r}", run.t, run.x, run.u)) for run in runs
+    ]
+    t, x, u = _trajectory("optimum", optimum.t, optimum.x, optimum.u)
+    figure = _figure(FIGURE_SIZE_IN)
+    axes = _panels(figure)
+    # The optimum is drawn thick and underneath, so a run that tracks it stays visible.
+    drawn = [_draw(axes, "optimum", t, x, u, color="black", linewidth=2.5, zorder=2)]
+    for name, run_t, run_x, run_u in checked:
+        drawn.append(_draw(axes, name, run_t, run_x, run_u, linewidth=1.2, zorder=3))
+    _draw_limits(axes, optimum.problem)
+    axes[0].legend(loc="best", fontsize="small")
+    if title is None:
+        title = (
+            f"Controllers against the optimum: {_problem_text(optimum.problem)}, "
+            f"$J^*$ = {optimum.cost:.6g}"
+        )
+    figure.suptitle(title)
+    _save(figure, path)
+    return drawn
+
+
+# -- animation --------------------------------------------------------------------------------
+
+
+def _animation_writer(path: Path, fps: int) -> Any:
+    suffix = path.suffix.lower()
+    from matplotlib import animation
+
+    if suffix == ".gif":
+        return _gif_writer(animation.PillowWriter)(fps=fps)
+    if not animation.FFMpegWriter.isAvailable():
+        raise ValueError(
+            f"writing {path.name!r} (.mp4) needs ffmpeg, which was not found "
+            f"(rcParams['animation.ffmpeg_path'] = {_ffmpeg_path()!r}); write a .gif instead"
+        )
+    return animation.FFMpegWriter(fps=fps)
+
+
+def _gif_writer(base: type) -> type:
+    """matplotlib's PillowWriter, quantising each frame to a 64-colour palette as it is grabbed.
+
+    Left to itself, Pillow quantises every RGBA frame when the GIF is saved, which is most of
+    an animation's run time (about 18 ms of 40 ms a frame at 640 x 360); the fast octree
+    quantiser on the RGB frame takes about 2 ms and these flat drawings need few colours.
+    Should a future PillowWriter keep its frames elsewhere, it is used unchanged.
+    """
+    from PIL import Image
+
+    class PaletteGifWriter(base):  # type: ignore[misc, valid-type]
+        def grab_frame(self, **savefig_kwargs: Any) -> None:
+            super().grab_frame(**savefig_kwargs)
+            frames = getattr(self, "_frames", None)
+            if isinstance(frames, list) and frames and isinstance(frames[-1], Image.Image):
+                frames[-1] = (
+                    frames[-1].convert("RGB").quantize(colors=64, method=Image.Quantize.FASTOCTREE)
+                )
+
+    return PaletteGifWriter
+
+
+def _ffmpeg_path() -> str:
+    import matplotlib
+
+    return str(matplotlib.rcParams["animation.ffmpeg_path"])
+
+
+def _frames(
+    source: Any, x: npt.ArrayLike | None, duration: float | None, fps: int
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Resample a trajectory at uniformly spaced frame times."""
+    if x is None:
+        if not (hasattr(source, "t") and hasattr(source, "x")):
+            raise TypeError(
+                "animate needs times and states: animate(t, x, path), or a Solution or a run "
+                "(with .t and .x) as the first argument and no x"
+            )
+        t, states, _ = _trajectory("trajectory", source.t, source.x)
+    else:
+        t, states, _ = _trajectory("trajectory", source, x)
+    if not np.all(np.isfinite(t)) or not np.all(np.isfinite(states)):
+        raise ValueError("animate: t and x must be finite")
+    span = float(t[-1] - t[0])
+    if duration is None:
+        count = min(MAX_FRAMES, max(2, round(span * fps) + 1))
+    else:
+        if not (math.isfinite(duration) and duration > 0.0):
+            raise ValueError(f"duration must be a finite number > 0, got {duration!r}")
+        count = max(2, round(duration * fps))
+    times = np.linspace(t[0], t[-1], count)
+    times[-1] = t[-1]  # exactly the last time, within the dense output's domain
+    if x is None and callable(source):
+        # A Solution: its dense output (state part of z = [x, lambda]).
+        frames = np.asarray(source(times), dtype=np.float64)[:4]
+    else:
+        frames = np.vstack([np.interp(times, t, row) for row in states])
+    return times, frames
+
+
+def animate(
+    t: Any,
+    x: npt.ArrayLike | None = None,
+    path: PathLike | None = None,
+    *,
+    beam_half_length: float | None = None,
+    fps: int = 30,
+    duration: float | None = None,
+) -> AnimationData:
+    """Animate the beam tilting and the ball rolling along a trajectory.
+
+    The beam is a line through its pivot at angle ``theta = x3`` (a positive angle raises
+    the end at positive ``r``); the ball is a disc resting on it at distance ``r = x1``
+    from the pivot. Each frame shows its time.
+
+    Parameters
+    ----------
+    t : array_like of shape (n,), or Solution, or Run
+        Times of the trajectory; or a :class:`~ballbeam_cpp.Solution` (resampled through
+        its dense output) or any object with ``t`` and ``x`` (resampled by linear
+        interpolation), with ``x`` omitted.
+    x : array_like, shape (4, n), optional
+        States at the times ``t``; omitted when ``t`` is a solution or a run.
+    path : str or os.PathLike
+        File to write: ``.gif`` (Pillow) or ``.mp4`` (needs ffmpeg). Frames are
+        :data:`ANIMATION_SIZE_IN` at :data:`FIGURE_DPI` (640 x 360 pixels).
+    beam_half_length : float, optional
+        Half the drawn beam's length; by default 1.1 times the largest ``|r|``.
+    fps : int, default 30
+        Frames per second.
+    duration : float, optional
+        Length of the animation in seconds (``round(duration * fps)`` frames, at least 2).
+        By default the trajectory plays in real time, but with at most :data:`MAX_FRAMES`
+        frames (played faster than real time when the trajectory is longer).
+
+    Returns
+    -------
+    AnimationData
+        The frames' times and states.
+
+    Raises
+    ------
+    ValueError
+        If ``path`` ends in neither ``.gif`` nor ``.mp4``, if it ends in ``.mp4`` and ffmpeg
+        is not found, or if the arguments are out of range.
+    ImportError
+        If matplotlib or Pillow is not installed.
+    """
+    if path is None:
+        raise TypeError("animate() missing the output path")
+    target = Path(path)
+    if target.suffix.lower() not in _ANIMATION_SUFFIXES:
+        raise ValueError(
+            f"cannot write an animation to {str(path)!r}: the suffix must be .gif or .mp4 "
+            f"(.mp4 needs ffmpeg), got {target.suffix or 'none'!r}"
+        )
+    if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not 1 <= fps <= 100:
+        raise ValueError(f"fps must be an integer in [1, 100], got {fps!r}")
+    fps = int(fps)
+    times, frames = _frames(t, x, duration, fps)
+    if beam_half_length is None:
+        beam_half_length = 1.1 * float(np.max(np.abs(frames[0])))
+        if beam_half_length == 0.0:
+            beam_half_length = 1.0
+    elif not (math.isfinite(beam_half_length) and beam_half_length > 0.0):
+        raise ValueError(f"beam_half_length must be a finite number > 0, got {beam_half_length!r}")
+    half = float(beam_half_length)
+
+    figure = _figure(ANIMATION_SIZE_IN, layout=None)
+    writer = _animation_writer(target, fps)
+    _draw_frames(figure, writer, target, times, frames, half)
+    return AnimationData(t=times, x=frames, fps=fps, beam_half_length=half)
+
+
+def _draw_frames(
+    figure: Figure,
+    writer: Any,
+    target: Path,
+    times: npt.NDArray[np.float64],
+    frames: npt.NDArray[np.float64],
+    half: float,
+) -> None:
+    from matplotlib.patches import Circle
+
+    ax = figure.add_axes((0.02, 0.02, 0.96, 0.96))
+    radius = 0.05 * half
+    reach = 1.05 * (max(half, float(np.max(np.abs(frames[0])))) + 2.0 * radius)
+    # Limits in the axes' own width:height ratio, so equal scales need no adjustment.
+    width, height = ANIMATION_SIZE_IN
+    ax.set_xlim(-reach, reach)
+    ax.set_ylim(-reach * height / width, reach * height / width)
+    ax.set_aspect("equal", adjustable="box")
+    ax.axis("off")
+    ax.plot([0.0], [0.0], marker="^", markersize=12, color="0.3", zorder=1)  # the pivot
+    (beam,) = ax.plot([], [], color="0.2", linewidth=4.0, solid_capstyle="round", zorder=2)
+    ball = Circle((0.0, 0.0), radius, color="tab:red", zorder=3)
+    ax.add_patch(ball)
+    # Enough decimals that consecutive frames' labels differ, so no two frames are identical
+    # (a GIF writer may merge identical frames, and each frame should say when it is).
+    step = float(times[1] - times[0])
+    decimals = max(2, math.ceil(-math.log10(step)) + 1) if step < 1.0 else 2
+    clock = ax.text(0.02, 0.95, "", transform=ax.transAxes, va="top", family="monospace")
+
+    with writer.saving(figure, str(target), dpi=FIGURE_DPI):
+        for time, (r, _, theta, _) in zip(times, frames.T):
+            along = np.array((math.cos(theta), math.sin(theta)))
+            normal = np.array((-math.sin(theta), math.cos(theta)))
+            beam.set_data([-half * along[0], half * along[0]], [-half * along[1], half * along[1]])
+            ball.center = tuple(r * along + radius * normal)
+            clock.set_text(f"t = {time:.{decimals}f} s   r = {r:+.3f} m   theta = {theta:+.3f} rad")
+            writer.grab_frame()
