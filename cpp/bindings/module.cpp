@@ -10,4 +10,5 @@ PYBIND11_MODULE(_core, m) {
   ballbeam::bindings::bind_problem(m);
   ballbeam::bindings::bind_shooting(m);  // Status and ShootingResult, used by the next
   ballbeam::bindings::bind_collocation(m);
+  ballbeam::bindings::bind_simulate(m);
 }

@@ -16,10 +16,19 @@ Examples
 from __future__ import annotations
 
 from . import _core
+from .compare import ComparisonReport, compare
 from .problem import Problem
 from .solution import Solution, Status
 from .solve import solve
 
-__all__ = ["Problem", "Solution", "Status", "__version__", "solve"]
+__all__ = [
+    "ComparisonReport",
+    "Problem",
+    "Solution",
+    "Status",
+    "__version__",
+    "compare",
+    "solve",
+]
 
 __version__: str = _core.__version__

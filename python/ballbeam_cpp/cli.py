@@ -1,23 +1,29 @@
-"""Command-line interface: ``ballbeam-cpp solve [options]``.
+"""Command-line interface: ``ballbeam-cpp solve [options]`` and ``ballbeam-cpp compare``.
 
 Exit codes: 0 the solve converged; 1 it did not (the result is still printed, with
 ``converged`` false), the solver failed internally, or stdout was closed before the result
 was written; 2 invalid input or usage (a message on stderr names the field and its allowed
-range).
+range). ``compare``: 0 every controller ran (a diverged controller is a result), 1 the
+optimum failed or a user controller raised (its traceback on stderr), 2 usage errors.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import json
+import math
 import os
 import re
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Final
+from typing import Any, Final
 
 from . import _core
+from .compare import ComparisonReport, compare
 from .io import OUTPUT_SUFFIXES, output_format, write_output
 from .problem import FIELD_RULES, LIMITS, Problem
 from .solution import Solution
@@ -54,6 +60,11 @@ _VALUE_OPTIONS: Final[frozenset[str]] = frozenset(
         "--umax",
         "--theta-max",
         "--r-max",
+        "--controller",
+        "--gain",
+        "--period",
+        "--plot",
+        "--fps",
     }
 )
 _NEGATIVE_VALUE: Final[re.Pattern[str]] = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
@@ -113,28 +124,9 @@ def _vector(name: str) -> Callable[[str], float | list[float]]:
     return parse
 
 
-def _build_parser() -> argparse.ArgumentParser:
+def _add_problem_arguments(cmd: argparse.ArgumentParser) -> None:
+    """The problem flags shared by ``solve`` and ``compare``; defaults are the paper's."""
     default = Problem()
-    parser = argparse.ArgumentParser(
-        prog=PROG,
-        description="Reference solver for the ball-and-beam optimal control problem "
-        "(Palmer & Feng 1999).",
-        allow_abbrev=False,
-    )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_core.__version__}")
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    epilog = (
-        "Vectors are 4 comma-separated numbers, e.g. --x0 -1.5,0.4,0.1,-0.2. "
-        "Exit status: 0 converged, 1 not converged (the result is still printed), "
-        "2 invalid input."
-    )
-    cmd = commands.add_parser(
-        "solve",
-        help="solve one problem and print the result",
-        description="Solve the optimal control problem; defaults are the paper's problem.",
-        epilog=epilog,
-        allow_abbrev=False,
-    )
     model = cmd.add_argument_group("problem")
     for name, help_text in (
         ("alpha", "mass/inertia factor of the ball, > 0"),
@@ -176,6 +168,30 @@ def _build_parser() -> argparse.ArgumentParser:
             metavar="NUM",
             help=f"{help_text}, > 0; collocation only (default: none)",
         )
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="Reference solver for the ball-and-beam optimal control problem "
+        "(Palmer & Feng 1999).",
+        allow_abbrev=False,
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_core.__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    epilog = (
+        "Vectors are 4 comma-separated numbers, e.g. --x0 -1.5,0.4,0.1,-0.2. "
+        "Exit status: 0 converged, 1 not converged (the result is still printed), "
+        "2 invalid input."
+    )
+    cmd = commands.add_parser(
+        "solve",
+        help="solve one problem and print the result",
+        description="Solve the optimal control problem; defaults are the paper's problem.",
+        epilog=epilog,
+        allow_abbrev=False,
+    )
+    _add_problem_arguments(cmd)
 
     solver = cmd.add_argument_group("solver")
     solver.add_argument(
@@ -234,7 +250,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "--verbose",
         action="store_true",
         help="log each mesh, continuation step and Newton iteration to stderr; for "
-        "collocation, Ipopt's iteration log (on stdout)",
+        "collocation, Ipopt's iteration log (also on stderr)",
     )
 
     output = cmd.add_argument_group("output")
@@ -246,8 +262,35 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help=f"also write the result with its trajectory to FILE ({', '.join(OUTPUT_SUFFIXES)})",
     )
+    output.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="also draw the paper's Figure 2 (r, r', theta, u against t) to FILE.png "
+        "(needs the [plot] extra)",
+    )
     cmd.set_defaults(handler=_solve_command)
+    _add_compare_parser(commands)
+    _add_animate_parser(commands)
     return parser
+
+
+def _check_plot_path(path: str | None, suffixes: tuple[str, ...] = (".png",)) -> None:
+    """Refuse a figure path before any work is done (a usage error, exit 2)."""
+    if path is None:
+        return
+    if Path(path).suffix.lower() not in suffixes:
+        raise ValueError(
+            f"plot must be a file name ending in {' or '.join(suffixes)}, got {path!r}"
+        )
+    if not Path(path).parent.is_dir():
+        raise ValueError(f"plot folder {str(Path(path).parent)!r} does not exist")
+    try:
+        import matplotlib  # noqa: F401
+        import PIL  # noqa: F401
+    except ImportError:
+        raise ValueError(
+            'figures need matplotlib and Pillow: pip install "ballbeam-cpp[plot]"'
+        ) from None
 
 
 def _summary(solution: Solution, output: str | None) -> str:
@@ -289,6 +332,7 @@ def _solve_command(args: argparse.Namespace) -> int:
     }
     try:
         problem = Problem(**fields)
+        _check_plot_path(args.plot)
         if args.output is not None:
             output_format(args.output)
             folder = Path(args.output).parent
@@ -317,10 +361,16 @@ def _solve_command(args: argparse.Namespace) -> int:
             write_output(solution, args.output)
         except OSError as error:
             return _fail(f"output could not be written: {error}")
+    if args.plot is not None and solution.converged:
+        from .plot import plot_solution
+
+        plot_solution(solution, args.plot)
     if args.json:
         print(json.dumps(solution.to_dict(), indent=2, allow_nan=False))
     else:
         print(_summary(solution, args.output))
+        if args.plot is not None:
+            print(f"{'plot':<20}{args.plot if solution.converged else 'not drawn (no solution)'}")
     return _EXIT_CONVERGED if solution.converged else _EXIT_NOT_CONVERGED
 
 
@@ -360,3 +410,308 @@ def _silence_stdout() -> None:
         os.dup2(devnull, sys.stdout.fileno())
     except (OSError, ValueError):  # no real file descriptor (e.g. captured by a test)
         pass
+
+
+# -- compare ------------------------------------------------------------------------------
+
+#: Built-in controllers of ``compare --controller``.
+CONTROLLERS: Final[tuple[str, ...]] = (
+    "lqr",
+    "tvlqr",
+    "linear",
+    "optimal-open-loop",
+    "optimal-feedback",
+)
+
+
+class _UsageError(Exception):
+    """A mistake in the command line found after parsing (exit 2)."""
+
+
+def _add_compare_parser(commands: Any) -> None:
+    cmd = commands.add_parser(
+        "compare",
+        help="rate controllers against the optimum",
+        description="Simulate each controller in closed loop on the nonlinear model and "
+        "compare its cost with the optimum J* (shooting, collocation when limits are set). "
+        "Every controller is saturated at --umax if given.",
+        epilog="Exit status: 0 every controller ran (a diverged one is a result), 1 the "
+        "optimum failed or a user controller raised (its traceback on stderr), 2 invalid "
+        "input.",
+        allow_abbrev=False,
+    )
+    _add_problem_arguments(cmd)
+    group = cmd.add_argument_group("controllers")
+    group.add_argument(
+        "--controller",
+        action="append",
+        required=True,
+        metavar="NAME",
+        help=f"one of {', '.join(CONTROLLERS)}, or MODULE:FUNCTION (a Python callable "
+        "u = f(t, x); MODULE may be a .py file); repeat for several",
+    )
+    group.add_argument(
+        "--gain",
+        metavar="K",
+        help="gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
+    )
+    group.add_argument(
+        "--period",
+        type=_scalar("period", "must be a finite number > 0"),
+        default=0.5,
+        metavar="S",
+        help="sampling period of optimal-feedback in seconds (default: 0.5)",
+    )
+    output = cmd.add_argument_group("output")
+    output.add_argument("--json", action="store_true", help="print the report as JSON only")
+    output.add_argument(
+        "--output", metavar="FILE", help="also write the report to FILE (.csv summary or .json)"
+    )
+    output.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="also draw each controller's trajectory over the optimum to FILE.png",
+    )
+    cmd.set_defaults(handler=_compare_command)
+
+
+def _gain(text: str | None) -> list[float]:
+    rule = "--gain must be 4 comma-separated finite numbers k1,k2,k3,k4"
+    if text is None:
+        raise _UsageError(f"--controller linear needs {rule}")
+    try:
+        values = [float(item) for item in text.split(",")]
+    except ValueError:
+        raise _UsageError(f"{rule}, got {text!r}") from None
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise _UsageError(f"{rule}, got {text!r}")
+    return values
+
+
+def _user_controller(spec: str) -> Callable[[float, Any], float]:
+    module_name, _, function_name = spec.rpartition(":")
+    if not module_name or not function_name:
+        raise _UsageError(
+            f"unknown controller {spec!r}: use one of {', '.join(CONTROLLERS)} or MODULE:FUNCTION"
+        )
+    try:
+        if module_name.endswith(".py"):
+            location = importlib.util.spec_from_file_location(Path(module_name).stem, module_name)
+            if location is None or location.loader is None or not Path(module_name).is_file():
+                raise ImportError(f"no such file: {module_name}")
+            module = importlib.util.module_from_spec(location)
+            location.loader.exec_module(module)
+        else:
+            module = importlib.import_module(module_name)
+    except Exception as error:  # any failure to import is a usage error here
+        raise _UsageError(f"controller {spec!r}: cannot import {module_name!r}: {error}") from None
+    function = getattr(module, function_name, None)
+    if not callable(function):
+        raise _UsageError(f"controller {spec!r}: {module_name!r} has no callable {function_name!r}")
+    return function  # type: ignore[no-any-return]
+
+
+def _controllers(args: argparse.Namespace, problem: Problem) -> dict[str, Any]:
+    """The controllers by name; ``optimal-open-loop`` is None until the optimum is known."""
+    from . import controllers
+
+    chosen: dict[str, Any] = {}
+    for name in args.controller:
+        if name in chosen:
+            raise _UsageError(f"controller {name!r} given twice")
+        if name == "lqr":
+            chosen[name] = controllers.lqr(problem)
+        elif name == "tvlqr":
+            chosen[name] = controllers.tvlqr(problem)
+        elif name == "linear":
+            chosen[name] = controllers.linear(_gain(args.gain))
+        elif name == "optimal-open-loop":
+            chosen[name] = None
+        elif name == "optimal-feedback":
+            if not (math.isfinite(args.period) and args.period > 0.0):
+                raise _UsageError(f"--period must be a finite number > 0, got {args.period!r}")
+            chosen[name] = controllers.optimal_feedback(args.period)
+        else:
+            chosen[name] = _user_controller(name)
+    if args.gain is not None and "linear" not in chosen:
+        raise _UsageError("--gain applies to --controller linear only")
+    return chosen
+
+
+def _number(value: float | None, spec: str = ".6g") -> str:
+    return "-" if value is None or not math.isfinite(value) else format(value, spec)
+
+
+def _table(report: ComparisonReport) -> str:
+    header = (
+        "controller",
+        "J",
+        "J/J*",
+        "|x(T)-xf|",
+        "max|u|",
+        "max|theta|",
+        "max|r|",
+        "limits broken",
+        "diverged",
+    )
+    rows = [header]
+    for run in report.runs:
+        rows.append(
+            (
+                run.name,
+                _number(run.cost, ".10g"),
+                "inf" if math.isinf(run.ratio) else _number(run.ratio, ".10f"),
+                _number(run.terminal_error, ".3g"),
+                _number(run.peak_u, ".4g"),
+                _number(run.peak_theta, ".4g"),
+                _number(run.peak_r, ".4g"),
+                ",".join(run.violations) or "none",
+                "no" if not run.diverged else f"at t={_number(run.diverged_at, '.4g')}",
+            )
+        )
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    lines = [f"J* = {report.optimal_cost:.13g} ({report.optimum.method})"]
+    lines += ["  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip() for row in rows]
+    return "\n".join(lines)
+
+
+def _compare_command(args: argparse.Namespace) -> int:
+    prefix = f"{PROG} compare"
+    fields = {
+        name: getattr(args, name)
+        for name in ("alpha", "beta", "T", "x0", "xf", "Q", "R", *LIMITS)
+        if getattr(args, name) is not None
+    }
+    try:
+        problem = Problem(**fields)
+        if args.output is not None:
+            suffix = Path(args.output).suffix.lower()
+            if suffix not in (".csv", ".json"):
+                raise ValueError(
+                    f"output must be a file name ending in .csv or .json, got {args.output!r}"
+                )
+            if not Path(args.output).parent.is_dir():
+                raise ValueError(f"output folder {str(Path(args.output).parent)!r} does not exist")
+        _check_plot_path(args.plot)
+        # The controllers' names, gains and modules are checked before the (slower) optimum.
+        chosen = _controllers(args, problem)
+        optimum = solve(problem, method="collocation" if problem.limits else "shooting")
+    except (ValueError, _UsageError) as error:
+        print(f"{prefix}: error: {error}", file=sys.stderr)
+        return _EXIT_USAGE
+    except _core.BallBeamError as error:
+        print(f"{prefix}: solver error: {error}", file=sys.stderr)
+        return _EXIT_NOT_CONVERGED
+    if not optimum.converged:
+        print(f"{prefix}: the optimum did not converge: {optimum.message}", file=sys.stderr)
+        return _EXIT_NOT_CONVERGED
+    if "optimal-open-loop" in chosen:
+        from .controllers import optimal_open_loop
+
+        chosen["optimal-open-loop"] = optimal_open_loop(optimum)
+    try:
+        report = compare(problem, chosen, optimum=optimum)
+    except Exception:  # a user's controller raised: show it, exit 1
+        print(f"{prefix}: a controller raised an exception:", file=sys.stderr)
+        traceback.print_exc(file=sys.stderr)
+        return _EXIT_NOT_CONVERGED
+    if args.output is not None:
+        try:
+            if args.output.lower().endswith(".csv"):
+                report.write_csv(args.output)
+            else:
+                Path(args.output).write_text(
+                    json.dumps(report.to_dict(trajectory=True), allow_nan=False), encoding="utf-8"
+                )
+        except OSError as error:
+            print(f"{prefix}: error: output could not be written: {error}", file=sys.stderr)
+            return _EXIT_USAGE
+    if args.plot is not None:
+        from .plot import plot_comparison
+
+        plot_comparison(optimum, report.runs, args.plot)
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=2, allow_nan=False))
+    else:
+        print(_table(report))
+    return _EXIT_CONVERGED
+
+
+# -- animate ------------------------------------------------------------------------------
+
+
+def _add_animate_parser(commands: Any) -> None:
+    cmd = commands.add_parser(
+        "animate",
+        help="draw the beam tilting and the ball rolling along a trajectory",
+        description="Animate the optimal trajectory (or one controller's closed-loop run with "
+        "--controller) as a GIF, or an MP4 when ffmpeg is installed.",
+        allow_abbrev=False,
+    )
+    _add_problem_arguments(cmd)
+    cmd.add_argument(
+        "--controller",
+        action="append",
+        metavar="NAME",
+        help="animate this controller's closed-loop run instead of the optimum (as in compare)",
+    )
+    cmd.add_argument("--gain", metavar="K", help="gain of --controller linear")
+    cmd.add_argument(
+        "--period",
+        type=_scalar("period", "must be a finite number > 0"),
+        default=0.5,
+        metavar="S",
+        help="sampling period of optimal-feedback in seconds (default: 0.5)",
+    )
+    cmd.add_argument(
+        "--output", required=True, metavar="FILE", help="the animation, FILE.gif or FILE.mp4"
+    )
+    cmd.add_argument(
+        "--fps", type=_integer("fps"), default=30, metavar="N", help="frames per second (30)"
+    )
+    cmd.set_defaults(handler=_animate_command)
+
+
+def _animate_command(args: argparse.Namespace) -> int:
+    prefix = f"{PROG} animate"
+    fields = {
+        name: getattr(args, name)
+        for name in ("alpha", "beta", "T", "x0", "xf", "Q", "R", *LIMITS)
+        if getattr(args, name) is not None
+    }
+    try:
+        problem = Problem(**fields)
+        _check_plot_path(args.output, (".gif", ".mp4"))
+        if args.fps < 1 or args.fps > 120:
+            raise ValueError(f"fps must be an integer in [1, 120], got {args.fps}")
+        if args.controller is not None and len(args.controller) != 1:
+            raise ValueError("animate takes at most one --controller")
+        chosen = _controllers(args, problem) if args.controller else {}
+        optimum = solve(problem, method="collocation" if problem.limits else "shooting")
+    except (ValueError, _UsageError) as error:
+        print(f"{prefix}: error: {error}", file=sys.stderr)
+        return _EXIT_USAGE
+    if not optimum.converged:
+        print(f"{prefix}: the optimum did not converge: {optimum.message}", file=sys.stderr)
+        return _EXIT_NOT_CONVERGED
+    from .plot import animate
+
+    try:
+        if chosen:
+            if "optimal-open-loop" in chosen:
+                from .controllers import optimal_open_loop
+
+                chosen["optimal-open-loop"] = optimal_open_loop(optimum)
+            run = compare(problem, chosen, optimum=optimum).runs[0]
+            animate(run.t, run.x, args.output, beam_half_length=problem.r_max, fps=args.fps)
+        else:
+            animate(optimum, path=args.output, beam_half_length=problem.r_max, fps=args.fps)
+    except ValueError as error:
+        print(f"{prefix}: error: {error}", file=sys.stderr)
+        return _EXIT_USAGE
+    except Exception:  # a user's controller raised: show it, exit 1
+        print(f"{prefix}: a controller raised an exception:", file=sys.stderr)
+        traceback.print_exc(file=sys.stderr)
+        return _EXIT_NOT_CONVERGED
+    print(args.output)
+    return _EXIT_CONVERGED

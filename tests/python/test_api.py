@@ -31,7 +31,15 @@ def paper() -> Solution:
 
 
 def test_public_names() -> None:
-    assert set(ballbeam_cpp.__all__) == {"Problem", "Solution", "Status", "solve", "__version__"}
+    assert set(ballbeam_cpp.__all__) == {
+        "ComparisonReport",
+        "Problem",
+        "Solution",
+        "Status",
+        "compare",
+        "solve",
+        "__version__",
+    }
     assert isinstance(ballbeam_cpp.__version__, str)
     assert ballbeam_cpp.__version__ == _core.__version__
 

@@ -224,3 +224,43 @@ def test_animate_rejects_bad_options(
 def test_animate_rejects_mismatched_arrays(paper: bb.Solution, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"x must have shape \(4, n\)"):
         plot.animate(paper.t, paper.x[:, :-1], tmp_path / "bad.gif")
+
+
+# -- the CLI's figures --------------------------------------------------------------------
+
+
+def test_cli_solve_plot_writes_the_figure(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from ballbeam_cpp.cli import main
+
+    path = tmp_path / "figure2.png"
+    assert main(["solve", "--plot", str(path)]) == 0
+    capsys.readouterr()
+    with Image.open(path) as image:
+        assert image.format == "PNG"
+        assert image.size == (800, 1000)
+
+
+def test_cli_compare_plot_and_animate(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from ballbeam_cpp.cli import main
+
+    figure = tmp_path / "compare.png"
+    assert main(["compare", "--controller", "lqr", "--plot", str(figure)]) == 0
+    gif = tmp_path / "beam.gif"
+    assert main(["animate", "--output", str(gif), "--fps", "5"]) == 0
+    capsys.readouterr()
+    with Image.open(figure) as image:
+        assert image.size == (800, 1000)
+    with Image.open(gif) as image:
+        # 6 s at 5 frames per second, in real time (plus the first frame).
+        assert image.n_frames in (30, 31)
+
+
+def test_cli_plot_bad_suffix_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from ballbeam_cpp.cli import main
+
+    assert main(["solve", "--plot", str(tmp_path / "figure.jpg")]) == 2
+    assert "plot must be a file name ending in .png" in capsys.readouterr().err
+    assert main(["animate", "--output", str(tmp_path / "beam.avi")]) == 2
+    assert ".gif or .mp4" in capsys.readouterr().err
