@@ -16,6 +16,7 @@ Examples
 from __future__ import annotations
 
 from . import _core
+from .batch import solve_many
 from .compare import ComparisonReport, compare
 from .problem import Problem
 from .solution import Solution, Status
@@ -29,6 +30,7 @@ __all__ = [
     "__version__",
     "compare",
     "solve",
+    "solve_many",
 ]
 
 __version__: str = _core.__version__

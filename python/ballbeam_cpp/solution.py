@@ -82,6 +82,9 @@ def _stat(value: object) -> int | float:
     raise TypeError(f"solver statistic of unexpected type {type(value).__name__}")
 
 
+#: Values of :attr:`Solution.start`: how :func:`ballbeam_cpp.solve_many` started a solve.
+_STARTS = (None, "warm", "cold", "fallback")
+
 #: What the C++ core returns from a solve.
 CoreResult = Union["_core.ShootingResult", "_core.CollocationResult", "_core.HybridResult"]
 
@@ -281,6 +284,9 @@ class Solution:
     options : Mapping
         The other solver options as requested (``None`` meaning automatic), recorded in
         :meth:`to_dict`.
+    start : {"warm", "cold", "fallback"}, optional
+        How :func:`ballbeam_cpp.solve_many` started the solve; ``None`` (default) for a
+        solve by :func:`ballbeam_cpp.solve`.
 
     Notes
     -----
@@ -308,7 +314,7 @@ class Solution:
     ``"shooting"``.
     """
 
-    __slots__ = ("_method", "_options", "_outcome", "_problem", "_tol")
+    __slots__ = ("_method", "_options", "_outcome", "_problem", "_start", "_tol")
 
     def __init__(
         self,
@@ -318,12 +324,16 @@ class Solution:
         method: str,
         tol: float,
         options: Mapping[str, int | bool | None],
+        start: str | None = None,
     ) -> None:
+        if start not in _STARTS:
+            raise ValueError(f"start must be one of {_STARTS!r}, got {start!r}")
         self._outcome = _outcome(result, problem)
         self._problem = problem
         self._method = method
         self._tol = float(tol)
         self._options = dict(options)
+        self._start = start
 
     # -- what was solved ------------------------------------------------------------------
     @property
@@ -340,6 +350,14 @@ class Solution:
     def tol(self) -> float:
         """Tolerance the solve was asked for."""
         return self._tol
+
+    @property
+    def start(self) -> str | None:
+        """How :func:`ballbeam_cpp.solve_many` obtained this solution: ``"warm"`` (shooting
+        from the nodes of a neighbouring solution), ``"cold"`` (the ordinary
+        :func:`ballbeam_cpp.solve`), ``"fallback"`` (the hybrid method after warm and cold
+        shooting failed); ``None`` for a solution of :func:`ballbeam_cpp.solve`."""
+        return self._start
 
     @property
     def limits(self) -> dict[str, float]:
@@ -517,7 +535,8 @@ class Solution:
             ``boundary_residual``, ``hamiltonian_spread``, ``iterations``,
             ``continuation_steps``, ``segments``, ``node_times``, ``solve_time_s``,
             ``stats``, ``intervals``, ``max_defect``, ``ipopt_iterations``,
-            ``ipopt_status`` (the last four ``None`` for shooting). Plain Python types only;
+            ``ipopt_status`` (these four ``None`` for shooting), ``start`` (see
+            :attr:`start`). Plain Python types only;
             non-finite numbers (possible after a failed solve) are ``None``. The trajectory
             is not included (see :func:`ballbeam_cpp.io.write_output`).
         """
@@ -550,6 +569,7 @@ class Solution:
             "max_defect": None if max_defect is None else _json_float(max_defect),
             "ipopt_iterations": self.ipopt_iterations,
             "ipopt_status": self.ipopt_status,
+            "start": self._start,
         }
 
     def __repr__(self) -> str:

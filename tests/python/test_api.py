@@ -38,6 +38,7 @@ def test_public_names() -> None:
         "Status",
         "compare",
         "solve",
+        "solve_many",
         "__version__",
     }
     assert isinstance(ballbeam_cpp.__version__, str)

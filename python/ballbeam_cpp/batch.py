@@ -1,0 +1,300 @@
+"""Many solves at once: :func:`solve_many`, parallel threads with warm starts.
+
+A sweep over nearby problems (the value function ``J*(x0)`` over a grid, or its change with
+``T``, the weights or the limits) is much cheaper when each shooting solve starts from the
+nodes of a solved neighbour instead of the linear-quadratic guess. To keep the results
+reproducible bit for bit, the warm-start dependency must not depend on the number of
+threads nor on the input order, so:
+
+1. the points are sorted by their parameter vector ``(T, x0, xf, alpha, beta, Q, R)`` and,
+   within each horizon ``T``, ordered along a greedy nearest-neighbour path that starts from
+   the first sorted point (distances scaled by each parameter's spread over the batch);
+2. that order is cut into chunks of ``chunk_size`` consecutive points;
+3. each chunk is solved sequentially, each point warm-started from the previous point of its
+   chunk, and the chunks are solved in parallel threads (the C++ core releases the GIL).
+
+The result of a point thus depends only on the batch's *set* of problems and ``chunk_size``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from typing import Any, Final, TextIO
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _core
+from .problem import Problem
+from .solution import Solution
+from .solve import (
+    METHODS,
+    _integer,
+    _invalid,
+    _shooting_options,
+    _tolerance,
+    solve,
+)
+
+__all__ = ["solve_many"]
+
+#: Methods whose solves can start from shooting nodes (the hybrid polishes by shooting).
+_WARM_METHODS: Final[frozenset[str]] = frozenset({"shooting", "hybrid"})
+
+#: Above this many points of one horizon the O(n^2) nearest-neighbour path is replaced by
+#: the lexicographic order (already a path along the fastest-varying parameter on a grid).
+_MAX_PATH_POINTS: Final[int] = 20_000
+
+#: Seconds between two progress lines.
+_PROGRESS_INTERVAL_S: Final[float] = 0.2
+
+
+def _key(problem: Problem) -> tuple[float, ...]:
+    """The parameter vector ``(T, x0, xf, alpha, beta, Q, R)`` the points are sorted by."""
+    return (
+        problem.T,
+        *map(float, problem.x0),
+        *map(float, problem.xf),
+        problem.alpha,
+        problem.beta,
+        *map(float, problem.Q),
+        problem.R,
+    )
+
+
+def _nearest_neighbour_path(points: npt.NDArray[np.float64]) -> list[int]:
+    """A greedy nearest-neighbour path through ``points`` (rows), from row 0.
+
+    Ties go to the lowest row, so the path depends only on the rows' values and order
+    (which the caller makes canonical by sorting).
+    """
+    n = points.shape[0]
+    if n <= 2 or n > _MAX_PATH_POINTS:
+        return list(range(n))
+    spread = points.max(axis=0) - points.min(axis=0)
+    scaled = (points - points.min(axis=0)) / np.where(spread > 0.0, spread, 1.0)
+    visited = np.zeros(n, dtype=bool)
+    path = [0]
+    visited[0] = True
+    for _ in range(n - 1):
+        distance = np.sum((scaled - scaled[path[-1]]) ** 2, axis=1)
+        distance[visited] = np.inf
+        nearest = int(np.argmin(distance))
+        path.append(nearest)
+        visited[nearest] = True
+    return path
+
+
+def _solve_order(problems: Sequence[Problem]) -> list[int]:
+    """Input indices in the canonical solve order (independent of the input order)."""
+    keys = [_key(problem) for problem in problems]
+    ordered = sorted(range(len(problems)), key=lambda i: keys[i])  # stable: ties keep input
+    order: list[int] = []
+    start = 0
+    while start < len(ordered):
+        stop = start
+        horizon = keys[ordered[start]][0]
+        while stop < len(ordered) and keys[ordered[stop]][0] == horizon:
+            stop += 1
+        group = ordered[start:stop]
+        points = np.array([keys[i][1:] for i in group], dtype=np.float64)
+        order.extend(group[k] for k in _nearest_neighbour_path(points))
+        start = stop
+    return order
+
+
+def _marked(solution: Solution, start: str) -> Solution:
+    solution._start = start
+    return solution
+
+
+class _Solver:
+    """Solves one chunk: warm from the previous point, else cold, else the hybrid."""
+
+    def __init__(self, method: str, tol: float, warm_start: bool, options: dict[str, Any]):
+        self.method = method
+        self.tol = tol
+        self.warm_start = warm_start and method in _WARM_METHODS
+        self.options = options
+        if self.warm_start:
+            max_iter = _integer("max_iter", options.get("max_iter", 100), 1, optional=False)
+            points = _integer("output_points", options.get("output_points"), 2, optional=True)
+            verbose = options.get("verbose", False)
+            if not isinstance(verbose, (bool, np.bool_)):
+                raise _invalid("verbose", verbose)
+            self.max_iter, self.output_points, self.verbose = max_iter, points, bool(verbose)
+
+    def _warm(self, problem: Problem, previous: Solution) -> Solution | None:
+        """Shooting from ``previous``'s nodes; ``None`` when it does not apply or fails."""
+        if not (previous.converged and previous.problem.T == problem.T):
+            return None
+        if previous.method not in _WARM_METHODS or problem.limits:
+            return None
+        # Node values z(t_k), k = 0..N-1, of the previous solution (its dense output is
+        # exact at the nodes it integrates from); the first node's state is the new x0.
+        nodes = np.ascontiguousarray(previous(previous.node_times[:-1]).T)
+        nodes[0, :4] = problem.x0
+        options = _shooting_options(
+            self.tol, self.max_iter, nodes.shape[0], self.output_points, False, self.verbose
+        )
+        options.initial_nodes = nodes
+        result = _core.solve_shooting(problem.to_core(), options)
+        recorded = {
+            "max_iter": self.max_iter,
+            "segments": nodes.shape[0],
+            "output_points": self.output_points or None,
+            "continuation": False,
+        }
+        solution = Solution(
+            result, problem, method="shooting", tol=self.tol, options=recorded, start="warm"
+        )
+        return solution if solution.converged else None
+
+    def chunk(self, problems: Sequence[Problem]) -> list[Solution]:
+        solutions: list[Solution] = []
+        for problem in problems:
+            solution = None
+            if self.warm_start and solutions:
+                solution = self._warm(problem, solutions[-1])
+            if solution is None:
+                solution = _marked(solve(problem, self.method, self.tol, **self.options), "cold")
+                if not solution.converged and self.method == "shooting":
+                    fallback = solve(problem, "hybrid", self.tol, **self.options)
+                    solution = _marked(fallback, "fallback")
+            solutions.append(solution)
+        return solutions
+
+
+class _Progress:
+    """A one-line progress report on a stream: count/total, rate and ETA."""
+
+    def __init__(self, total: int, stream: TextIO) -> None:
+        self.total = total
+        self.stream = stream
+        self.done = 0
+        self.started = time.perf_counter()
+        self.shown = -math.inf
+
+    def advance(self, count: int) -> None:
+        self.done += count
+        now = time.perf_counter()
+        if self.done < self.total and now - self.shown < _PROGRESS_INTERVAL_S:
+            return
+        self.shown = now
+        elapsed = now - self.started
+        rate = self.done / elapsed if elapsed > 0.0 else math.inf
+        eta = (self.total - self.done) / rate if rate > 0.0 else math.inf
+        line = f"\rsolve_many: {self.done}/{self.total} solves, {rate:.1f}/s, ETA {eta:.0f} s"
+        end = "\n" if self.done >= self.total else ""
+        self.stream.write(line + end)
+        self.stream.flush()
+
+
+def solve_many(
+    problems: Iterable[Problem],
+    method: str = "shooting",
+    tol: float = 1e-10,
+    *,
+    workers: int | None = None,
+    warm_start: bool = True,
+    progress: bool = False,
+    chunk_size: int = 16,
+    **solve_options: Any,
+) -> list[Solution]:
+    """Solve many problems in parallel threads, warm-starting each from a solved neighbour.
+
+    Parameters
+    ----------
+    problems : iterable of Problem
+        The problems.
+    method : {"shooting", "collocation", "hybrid"}
+        As in :func:`ballbeam_cpp.solve`.
+    tol : float, default 1e-10
+        As in :func:`ballbeam_cpp.solve`.
+    workers : int, optional
+        Number of threads, >= 1; ``None`` means ``os.cpu_count()``.
+    warm_start : bool, default True
+        Start each shooting solve from the nodes of the previous point of its chunk when that
+        one converged with the same ``T`` (so the same automatic segment count). Only
+        shooting can be warm-started: warm solves use method ``"shooting"`` for methods
+        ``"shooting"`` and ``"hybrid"``, and ``"collocation"`` points are all solved cold.
+    progress : bool, default False
+        Print a progress line (count/total, rate, ETA) on stderr.
+    chunk_size : int, default 16
+        Points per chunk, >= 1: a chunk is solved sequentially (warm starts chain within it),
+        the chunks in parallel.
+    **solve_options
+        Other options of :func:`ballbeam_cpp.solve` (``max_iter``, ``segments``,
+        ``output_points``, ``continuation``, ``intervals``, ``mesh_tol``, ``verbose``).
+
+    Returns
+    -------
+    list of Solution
+        One per problem, in the input order; ``Solution.start`` says how each was obtained:
+        ``"warm"``; ``"cold"`` (the ordinary :func:`ballbeam_cpp.solve`, the first point of
+        a chunk, or after a failed warm start); ``"fallback"`` (method ``"hybrid"`` after
+        cold shooting failed). A failed solve is returned, not raised.
+
+    Raises
+    ------
+    TypeError
+        If an element of ``problems`` is not a :class:`Problem`.
+    ValueError
+        If an option is invalid (as in :func:`ballbeam_cpp.solve`).
+
+    Notes
+    -----
+    The points are solved in a canonical order (see the module notes): sorted by
+    ``(T, x0, xf, alpha, beta, Q, R)``, along a nearest-neighbour path within each ``T``, cut
+    into chunks of ``chunk_size``. A point's result depends only on the set of problems and
+    ``chunk_size``, so it is bit-for-bit the same whatever ``workers`` and the input order.
+    With ``warm_start=False`` every result is that of ``solve(problem, method, tol, ...)``.
+    A warm result converges to the same solution as a cold one, to within the tolerance.
+    """
+    batch = list(problems)
+    for index, problem in enumerate(batch):
+        if not isinstance(problem, Problem):
+            raise TypeError(f"problems[{index}] must be a Problem, got {type(problem).__name__}")
+    if not isinstance(method, str) or method not in METHODS:
+        raise _invalid("method", method)
+    tolerance = _tolerance(tol)
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
+        raise ValueError(f"workers must be None or an integer >= 1, got {workers!r}")
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, numbers.Integral):
+        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    if not isinstance(warm_start, (bool, np.bool_)):
+        raise ValueError(f"warm_start must be True or False, got {warm_start!r}")
+    if not isinstance(progress, (bool, np.bool_)):
+        raise ValueError(f"progress must be True or False, got {progress!r}")
+    if not batch:
+        return []
+
+    solver = _Solver(method, tolerance, bool(warm_start), dict(solve_options))
+    order = _solve_order(batch)
+    chunks = [order[i : i + int(chunk_size)] for i in range(0, len(order), int(chunk_size))]
+    results: list[Solution | None] = [None] * len(batch)
+    meter = _Progress(len(batch), sys.stderr) if progress else None
+
+    def run(chunk: list[int]) -> list[Solution]:
+        return solver.chunk([batch[i] for i in chunk])
+
+    with ThreadPoolExecutor(max_workers=min(int(workers), len(chunks))) as pool:
+        futures = {pool.submit(run, chunk): chunk for chunk in chunks}
+        for future in as_completed(futures):
+            chunk = futures[future]
+            # Each chunk's solutions land at their input indices, whatever the finishing order.
+            for index, solution in zip(chunk, future.result()):
+                results[index] = solution
+            if meter is not None:
+                meter.advance(len(chunk))
+    return [solution for solution in results if solution is not None]

@@ -1,0 +1,169 @@
+"""solve_many: parallel, reproducible bit for bit, warm-started sweeps."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import ballbeam_cpp
+from ballbeam_cpp import Problem, Solution, solve, solve_many
+
+#: The grid of initial states (x0_1, x0_3); the paper's other settings.
+GRID_R = np.linspace(1.0, 3.0, 9)
+GRID_THETA = np.linspace(-0.2, 0.2, 5)
+
+#: Warm and cold shooting both converge to tol = 1e-10 on the scaled Newton correction; the
+#: solution is well conditioned (z0 of order 10), so they agree to ~1e-11 (measured 1.2e-11
+#: on z0, 5e-12 on the cost): 1e-9 leaves two orders of margin.
+AGREEMENT = 1e-9
+
+
+def _grid() -> list[Problem]:
+    base = Problem()
+    return [base.replace(x0=(r, 0.0, theta, 0.0)) for r in GRID_R for theta in GRID_THETA]
+
+
+@pytest.fixture(scope="module")
+def grid() -> list[Problem]:
+    return _grid()
+
+
+@pytest.fixture(scope="module")
+def warm(grid: list[Problem]) -> list[Solution]:
+    return solve_many(grid, workers=1)
+
+
+@pytest.fixture(scope="module")
+def cold(grid: list[Problem]) -> list[Solution]:
+    return solve_many(grid, workers=1, warm_start=False)
+
+
+def _same(a: list[Solution], b: list[Solution]) -> bool:
+    return len(a) == len(b) and all(
+        np.array_equal(x.z0, y.z0) and x.cost == y.cost and x.start == y.start for x, y in zip(a, b)
+    )
+
+
+def test_all_points_converge_in_input_order(
+    grid: list[Problem], warm: list[Solution], cold: list[Solution]
+) -> None:
+    assert len(warm) == len(cold) == len(grid)
+    assert all(s.converged for s in warm)
+    assert all(s.converged for s in cold)
+    assert [s.problem for s in warm] == grid
+    assert [s.problem for s in cold] == grid
+
+
+def test_results_are_bit_identical_whatever_workers_and_order(
+    grid: list[Problem], warm: list[Solution]
+) -> None:
+    assert _same(solve_many(grid, workers=2), warm)
+    permutation = np.random.default_rng(20261212).permutation(len(grid))
+    shuffled = solve_many([grid[i] for i in permutation], workers=2)
+    assert _same([warm[i] for i in permutation], shuffled)
+
+
+def test_cold_results_are_those_of_solve(grid: list[Problem], cold: list[Solution]) -> None:
+    assert {s.start for s in cold} == {"cold"}
+    for problem, solution in zip(grid[:5], cold[:5]):
+        alone = solve(problem)
+        assert np.array_equal(alone.z0, solution.z0)
+        assert alone.cost == solution.cost
+
+
+def test_warm_starts_are_used_and_cheaper(warm: list[Solution], cold: list[Solution]) -> None:
+    # Only the first point of each chunk must start cold: ceil(45 / 16) = 3 of them; a few
+    # more may fall back to cold when Newton from the neighbour fails (measured 39 warm).
+    starts = [s.start for s in warm]
+    assert starts.count("warm") >= 30
+    assert set(starts) <= {"warm", "cold"}
+    # Newton iterations, not time: measured 272 warm against 514 cold.
+    assert sum(s.iterations for s in warm) < 0.75 * sum(s.iterations for s in cold)
+
+
+def test_warm_results_agree_with_cold(warm: list[Solution], cold: list[Solution]) -> None:
+    for w, c in zip(warm, cold):
+        if w.start != "warm":
+            continue
+        assert w.method == "shooting"
+        assert abs(w.cost - c.cost) <= AGREEMENT * abs(c.cost)
+        assert np.max(np.abs(w.z0 - c.z0)) <= AGREEMENT * np.max(np.abs(c.z0))
+
+
+def test_value_function_derivative_is_the_initial_costate() -> None:
+    # dJ*/dx0_1 = lambda1(0). The central difference errs by J''' h^2 / 6 + O(h^4), so the
+    # error shrinks 4x when h halves; the solves' own error (~1e-10 on J, divided by 2h) is
+    # below 1e-8, against differences of about 1e-3 (measured ratios 3.998 to 4.001).
+    base = Problem()
+    centers = np.linspace(1.5, 2.5, 5)
+    errors = []
+    for h in (0.25, 0.125):
+        points = [base.replace(x0=(c + s * h, 0.0, 0.1, 0.0)) for c in centers for s in (-1, 0, 1)]
+        solutions = solve_many(points, workers=2)
+        assert all(s.converged for s in solutions)
+        lower, middle, upper = solutions[0::3], solutions[1::3], solutions[2::3]
+        errors.append(
+            np.array(
+                [
+                    (u.cost - lo.cost) / (2.0 * h) - m.costate0[0]
+                    for lo, m, u in zip(lower, middle, upper)
+                ]
+            )
+        )
+    ratio = np.abs(errors[0]) / np.abs(errors[1])
+    assert np.all((ratio > 3.9) & (ratio < 4.1))
+    assert np.max(np.abs(errors[1])) < 1e-2 * np.max(np.abs([m.costate0[0] for m in middle]))
+
+
+def test_collocation_points_are_solved_cold() -> None:
+    problems = [Problem().replace(x0=(r, 0.0, 0.0, 0.0)) for r in (1.5, 2.0)]
+    solutions = solve_many(problems, method="collocation", tol=1e-8, workers=2)
+    assert [s.start for s in solutions] == ["cold", "cold"]
+    assert all(s.converged and s.method == "collocation" for s in solutions)
+
+
+def test_start_is_recorded(warm: list[Solution]) -> None:
+    assert solve().start is None
+    assert solve().to_dict()["start"] is None
+    assert {s.to_dict()["start"] for s in warm} == {"warm", "cold"}
+
+
+def test_progress_line_on_stderr(capsys: pytest.CaptureFixture[str]) -> None:
+    problems = _grid()[:3]
+    solve_many(problems, workers=1, progress=True, chunk_size=2)
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "3/3 solves" in captured.err
+    assert "ETA" in captured.err
+    assert captured.err.endswith("\n")
+
+
+def test_empty_batch() -> None:
+    assert solve_many([]) == []
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"workers": 0}, "workers must be None or an integer >= 1, got 0"),
+        ({"chunk_size": 0}, "chunk_size must be an integer >= 1, got 0"),
+        ({"method": "newton"}, "method must be one of"),
+        ({"tol": 1.0}, "tol must be a finite number in"),
+        ({"max_iter": 0}, "max_iter must be an integer in"),
+    ],
+)
+def test_invalid_options_are_refused(options: dict[str, object], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        solve_many([Problem()], **options)
+
+
+def test_non_problems_are_refused() -> None:
+    with pytest.raises(TypeError, match=r"problems\[1\] must be a Problem, got dict"):
+        solve_many([Problem(), {}])
+
+
+def test_exported() -> None:
+    assert ballbeam_cpp.solve_many is solve_many
+    assert math.isfinite(solve_many([Problem()])[0].cost)
