@@ -12,8 +12,9 @@ Every generated case must end in one of two ways:
 Never a crash, a hang, a numpy warning (pytest turns warnings into errors) or a converged
 result that is wrong. Hypothesis runs derandomized (a fixed seed per test), with no example
 database, a fixed ``max_examples`` per test and ``deadline=None``; the solves draw problems
-from a box where they are quick and pass iteration limits, all through one helper
-(``_solve_options``) so that a time limit can be added in one place.
+from a box where they are quick and pass iteration limits, and every solve a fuzz test starts
+has the time limit ``SOLVE_TIME_LIMIT`` (``max_time``): through ``_solve_options`` for
+``solve``, through ``_bounded`` for the ``_core`` entry points.
 
 What the fuzzing found, and the fixes (each with a regression test here or in ctest):
 
@@ -44,10 +45,16 @@ What the fuzzing found, and the fixes (each with a regression test here or in ct
   only and returned the unconstrained shooting answer; it refuses them now, as ``solve``
   already did for method ``"hybrid"``.
 
-Slow but bounded (left to the time limits of issue 6, item 5, and kept out of the drawn
-values here): alpha or beta = 1e8 (the 20000-segment cap, 27 s for 60 Newton iterations);
-Ipopt's default 3000 iterations on extreme problems (up to 50 s, e.g. beta = 1e300 or
-T = 0.05 with collocation); ``_core.ShootingOptions.max_steps = 10`` (25 s to fail).
+Slow but bounded: a problem whose fastest linearised mode needs the 20000-segment cap makes
+every Newton iteration integrate 20000 segments (about 1.2 million CVODES steps, 10 s). Among
+the drawn extremes, R = 1e-8 and Q = 1e8 are such problems: without a time limit, shooting
+spent 52 s failing on R = 1e-8 and the hybrid 87-143 s on R = 1e-8 and Q = 1e8 (a
+20000-interval collocation, 8 polishing iterations, then shooting from the LQ guess), about
+10 minutes of the extreme-collocation test, and 4-5 times that under the sanitizers, where CI
+saw it as a 15-minute stall. Each such solve now ends at ``SOLVE_TIME_LIMIT`` and is checked
+like any other stopped solve. Still kept out of the drawn values: alpha or beta = 1e8 (27 s for
+60 Newton iterations), Ipopt's default 3000 iterations on extreme problems (up to 50 s, e.g.
+beta = 1e300 or T = 0.05 with collocation), ``_core.ShootingOptions.max_steps = 10`` (25 s).
 """
 
 from __future__ import annotations
@@ -88,6 +95,13 @@ def _settings(examples: int, *, slow: bool = False) -> settings:
         print_blob=False,
     )
 
+
+#: Wall-clock limit of every solve a fuzz test starts, in seconds: about 20 times the slowest
+#: quick-box solve (0.25 s), so that even under the sanitizers (4-5 times slower) those end
+#: on their own; only the extreme problems at the segment cap (see the module notes) reach it.
+#: A stopped solve must report itself as such, which the checks below verify like any other
+#: failure.
+SOLVE_TIME_LIMIT = 5.0
 
 PARSING = _settings(150)
 SOLVES = _settings(40, slow=True)
@@ -314,12 +328,13 @@ BAD_OPTIONS: dict[str, list[object]] = {
 def _solve_options(draw: st.DrawFn, method: str) -> dict[str, object]:
     """Valid keyword arguments of solve() that keep a solve quick.
 
-    The one place the fuzz tests build solve options (a time limit goes here once solve
-    has one): an iteration limit always, small meshes for collocation, and tolerances
-    from the tightest default to the loosest accepted.
+    The one place the fuzz tests build solve options: the time limit and an iteration limit
+    always, small meshes for collocation, and tolerances from the tightest default to the
+    loosest accepted.
     """
     options: dict[str, object] = {
         "tol": draw(st.sampled_from([1e-10, 1e-9, 1e-8, 1e-6])),
+        "max_time": SOLVE_TIME_LIMIT,
     }
     if method in ("shooting", "hybrid"):
         options["max_iter"] = draw(st.integers(5, 60))
@@ -542,12 +557,12 @@ def test_extreme_problems_by_collocation_converge_correctly_or_say_they_failed(
 ) -> None:
     # Through _core, whose CollocationOptions has Ipopt's iteration limit (solve() keeps
     # Ipopt's 3000, which extreme problems can use up in tens of seconds).
-    collocation = _core.CollocationOptions()
+    collocation = _bounded(_core.CollocationOptions())
     collocation.intervals = intervals
     collocation.max_iter = ipopt_iterations
     core = problem.to_core()
     if hybrid:
-        shooting = _core.ShootingOptions()
+        shooting = _bounded(_core.ShootingOptions())  # its limit bounds the whole call
         shooting.max_iter = 8
         result = _core.solve_hybrid(core, shooting, collocation).solution
         _check_core_result(result, core, shooting.tol)
@@ -892,6 +907,12 @@ def _options(
     return options
 
 
+def _bounded(options: Any) -> Any:
+    """``options`` (of ``_core``) with the fuzz tests' time limit, for the calls they make."""
+    options.max_time = SOLVE_TIME_LIMIT
+    return options
+
+
 def _check_core_result(result: Any, problem: _core.Problem, tol: float) -> None:
     """A result of the core: converged and right, or failed with NaN (shooting) numbers."""
     x0 = np.asarray(problem.x0)
@@ -927,7 +948,7 @@ def test_core_solve_shooting_raises_or_returns_an_honest_result(options: Any) ->
     if 30 < options.max_iter <= 100_000:  # valid but long; the others are what is fuzzed
         options.max_iter = 30
     try:
-        result = _core.solve_shooting(_CORE_PROBLEM, options)
+        result = _core.solve_shooting(_CORE_PROBLEM, _bounded(options))
     except ValueError as error:
         assert str(error).split(" ")[0] in SHOOTING_FIELDS, str(error)
         return
@@ -941,11 +962,11 @@ def test_core_solve_collocation_and_hybrid_raise_or_return_an_honest_result(
 ) -> None:
     try:
         if hybrid:
-            shooting = _core.ShootingOptions()
+            shooting = _bounded(_core.ShootingOptions())
             shooting.max_iter = 30
             result = _core.solve_hybrid(_CORE_PROBLEM, shooting, options)
         else:
-            result = _core.solve_collocation(_CORE_PROBLEM, options)
+            result = _core.solve_collocation(_CORE_PROBLEM, _bounded(options))
     except ValueError as error:
         assert str(error).split(" ")[0] in COLLOCATION_FIELDS, str(error)
         return
