@@ -11,7 +11,8 @@
 # The build is -O1 -g without NDEBUG: -O1 keeps the stack traces exact, and without NDEBUG
 # Eigen's own range and size assertions are on as well.
 #
-# Usage: bash tools/sanitize.sh [ctest|pytest|all] [extra pytest arguments]   (default: all)
+# Usage: bash tools/sanitize.sh [ctest|pytest|all] [test paths] [extra pytest arguments]
+#        (default: all, and the whole of tests/python)
 # Environment: PYTHON (interpreter for .venv-asan, default python3),
 #              JOBS (build parallelism, default 2).
 set -euo pipefail
@@ -61,6 +62,9 @@ if [[ "$mode" == ctest || "$mode" == all ]]; then
 fi
 
 # -- Python (pytest) ------------------------------------------------------------------------
+# The whole suite, unless the arguments start with a test path (a file, folder or node id).
+pytest_args=(tests/python "$@")
+if (($# > 0)) && [[ -e "${1%%::*}" ]]; then pytest_args=("$@"); fi
 if [[ "$mode" == pytest || "$mode" == all ]]; then
   python="${PYTHON:-python3}"
   venv="$root/.venv-asan"
@@ -117,7 +121,7 @@ if [[ "$mode" == pytest || "$mode" == all ]]; then
     LD_PRELOAD="$preload" PYTHONMALLOC=malloc \
       ASAN_OPTIONS="$asan_common:detect_leaks=0:log_path=$reports/asan" \
       UBSAN_OPTIONS="$UBSAN_OPTIONS:log_path=$reports/ubsan" \
-      "$venv/bin/python" -m pytest tests/python "$@" || py_status=$?
+      "$venv/bin/python" -m pytest "${pytest_args[@]}" || py_status=$?
     log "pytest ran in $((SECONDS - start)) s"
     if compgen -G "$reports/*" >/dev/null; then
       for report in "$reports"/*; do

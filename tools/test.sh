@@ -4,7 +4,7 @@
 # updated first by tools/setup.sh).
 # Both suites run; the script fails if either fails.
 #
-# Usage: bash tools/test.sh [extra pytest arguments]
+# Usage: bash tools/test.sh [test paths] [extra pytest arguments]   (default: tests/python)
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -30,8 +30,11 @@ cpp_status=0
 } || cpp_status=$?
 
 # -- Python ---------------------------------------------------------------------------------
+# The whole suite, unless the arguments start with a test path (a file, folder or node id).
+pytest_args=(tests/python "$@")
+if (($# > 0)) && [[ -e "${1%%::*}" ]]; then pytest_args=("$@"); fi
 py_status=0
-.venv/bin/python -m pytest tests/python "$@" || py_status=$?
+.venv/bin/python -m pytest "${pytest_args[@]}" || py_status=$?
 
 if ((cpp_status != 0)); then
   log "C++ build or ctest failed (exit $cpp_status)"
