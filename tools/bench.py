@@ -24,8 +24,14 @@ Accuracy is the largest absolute error of z(0) = [x(0), lambda(0)] against a ref
 The "ours@1e-12" column is the error of our solve at tol = 1e-12 against the same
 reference: how far our solver goes when asked.
 
-COLNEW itself (the paper's solver) cannot be installed here; its time is the issue's
-reference figure, printed as a note.
+A COLNEW table compares our shooting and hybrid with COLNEW, the paper's solver, at equal
+*achieved* accuracy: each solver runs at a ladder of tolerances, every run's z(0) is compared
+with a reference (our shooting at tol 1e-13, itself checked against COLNEW at tol 1e-12), and
+the fastest run that meets the case's accuracy target counts. The targets are issue 10's:
+within 1e-12 of the paper's z(0), and within 1e-10 relative to max(|z|, 1) on the other cases.
+A second COLNEW table compares at equal nominal tol (1e-10). COLNEW runs in its own venv
+(``tools/colnew_runner.py``; build it with ``bash ../shared/peers/colnew_build.sh``) and is
+skipped with a message when it is not built.
 
 A second table compares our three methods (shooting, collocation, hybrid) on the same
 cases, and, when CasADi is installed (optional, benchmark only), a third one compares our
@@ -52,13 +58,18 @@ import scipy
 import ballbeam_cpp as bb
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
 
-#: Issue reference: COLNEW at tol = 1e-10 on the paper's problem, called through Python
-#: callbacks, measured earlier on this machine type.
-COLNEW_MS = 11.6
+import colnew_runner  # noqa: E402  (tools/ is not a package)
 
 TOL = 1e-10
 REFERENCE_TOL = 1e-12
+
+#: The tolerance ladders of the COLNEW comparison; for each solver the fastest run that meets
+#: a case's accuracy target counts. Our reference is shooting at COLNEW_REFERENCE_TOL.
+OURS_TOLS = (1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
+COLNEW_TOLS = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-12)
+COLNEW_REFERENCE_TOL = 1e-13
 
 
 def _load_reference():
@@ -206,15 +217,127 @@ def print_table(rows: list[dict]) -> None:
             f"{row['ours_z0_error']:9.1e} {row['scipy_z0_error']:9.1e} "
             f"{row['ours_tight_z0_error']:10.1e}  {row['reference']}{flag}"
         )
-    paper = next((row for row in rows if row["case"] == "paper"), None)
     print()
     print(f"Times are medians (tol = {TOL:g} for both solvers); errors are max |z0 - reference|.")
+
+
+#: Accuracy target of each case in the COLNEW comparison: ("abs", e) asks max |dz0| <= e,
+#: ("rel", e) asks max |dz0_i| / max(|z0_i|, 1) <= e.
+COLNEW_TARGETS = {"paper": ("abs", 1e-12)}
+DEFAULT_TARGET = ("rel", 1e-10)
+
+
+def _errors(z0, reference) -> tuple[float, float]:
+    z0, reference = np.asarray(z0, dtype=float), np.asarray(reference, dtype=float)
+    diff = np.abs(z0 - reference)
+    return float(np.max(diff)), float(np.max(diff / np.maximum(np.abs(reference), 1.0)))
+
+
+def _meets(run: dict, target: tuple[str, float]) -> bool:
+    kind, bound = target
+    return run["converged"] and run[f"{kind}_error"] <= bound
+
+
+def _fastest(runs: list[dict], target: tuple[str, float]) -> dict | None:
+    good = [run for run in runs if _meets(run, target)]
+    return min(good, key=lambda run: run["ms"]) if good else None
+
+
+def _ours_ladder(problem: bb.Problem, method: str, reference, repeats: int) -> list[dict]:
+    runs = []
+    for tol in OURS_TOLS:
+        first = bb.solve(problem, method=method, tol=tol)
+        count = repeats if first.converged else 1  # a failure is timed once
+        times, result, _ = _time(lambda t=tol: bb.solve(problem, method=method, tol=t), count)
+        abs_error, rel_error = _errors(result.z0, reference) if result.converged else (np.nan,) * 2
+        runs.append(
+            {
+                "tol": tol,
+                "converged": result.converged,
+                "ms": 1e3 * statistics.median(times),
+                "abs_error": abs_error,
+                "rel_error": rel_error,
+                "segments": result.segments,
+            }
+        )
+    return runs
+
+
+def bench_colnew(name: str, case: dict, repeats: int) -> dict:
+    """COLNEW against our shooting and hybrid on one case, over the tolerance ladders."""
+    problem = _problem(case)
+    target = COLNEW_TARGETS.get(name, DEFAULT_TARGET)
+    _progress(f"[{name}] COLNEW at tol {', '.join(f'{t:g}' for t in COLNEW_TOLS)}")
+    colnew = colnew_runner.run("case", case, COLNEW_TOLS, repeat=repeats)
+    reference = bb.solve(problem, method="shooting", tol=COLNEW_REFERENCE_TOL)
+    tightest = next((r for r in colnew if r["tol"] == min(COLNEW_TOLS) and r["converged"]), None)
+    row: dict = {
+        "case": name,
+        "target": list(target),
+        "reference_converged": reference.converged,
+        # The reference's own check: its distance to COLNEW's tightest run.
+        "reference_vs_colnew": list(_errors(reference.z0, tightest["z0"])) if tightest else None,
+    }
+    for run in colnew:
+        run["abs_error"], run["rel_error"] = (
+            _errors(run["z0"], reference.z0) if run["converged"] else (np.nan, np.nan)
+        )
+    row["colnew"] = colnew
+    for method in ("shooting", "hybrid"):
+        _progress(f"[{name}] {method} at tol {', '.join(f'{t:g}' for t in OURS_TOLS)}")
+        row[method] = _ours_ladder(problem, method, reference.z0, repeats)
+    return row
+
+
+def _cell(run: dict | None) -> str:
+    if run is None:
+        return "target not met"
+    errors = f"{run['rel_error']:.1e}/{run['abs_error']:.1e}"
+    return f"tol {run['tol']:g}: {run['ms']:.1f} ms, err {errors}"
+
+
+def print_colnew(rows: list[dict]) -> None:
+    print()
     print(
-        f"COLNEW (not installable here): ~{COLNEW_MS} ms at tol 1e-10 on the paper's problem, "
-        "measured earlier on this machine type through Python callbacks (issue reference)."
+        "COLNEW against ours at equal achieved accuracy: the fastest run of each solver over its "
+        "tolerance ladder that meets the case's target; errors are relative/absolute max over "
+        f"z(0), against our shooting at tol {COLNEW_REFERENCE_TOL:g}:"
     )
-    if paper is not None and paper["ours_converged"]:
-        print(f"COLNEW / ours on the paper's problem: {COLNEW_MS / paper['ours_ms']:.2f}x")
+    print()
+    print(
+        "| case | target | reference vs COLNEW 1e-12 (rel/abs) | COLNEW | shooting | hybrid "
+        "| COLNEW / shooting | COLNEW / hybrid |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for row in rows:
+        target = (row["target"][0], row["target"][1])
+        best = {key: _fastest(row[key], target) for key in ("colnew", "shooting", "hybrid")}
+        check = row["reference_vs_colnew"]
+        ratios = [
+            f"{best['colnew']['ms'] / best[m]['ms']:.2f}x" if best["colnew"] and best[m] else "n/a"
+            for m in ("shooting", "hybrid")
+        ]
+        print(
+            f"| {row['case']} | {target[0]} {target[1]:g} | "
+            f"{f'{check[1]:.1e}/{check[0]:.1e}' if check else 'n/a'} | {_cell(best['colnew'])} | "
+            f"{_cell(best['shooting'])} | {_cell(best['hybrid'])} | {ratios[0]} | {ratios[1]} |"
+        )
+    print()
+    print(f"At equal nominal tol {TOL:g} (errors relative/absolute, as above):")
+    print()
+    print("| case | COLNEW | shooting | hybrid | COLNEW / shooting | COLNEW / hybrid |")
+    print("|---|---|---|---|---|---|")
+    for row in rows:
+        at = {
+            key: next((r for r in row[key] if r["tol"] == TOL and r["converged"]), None)
+            for key in ("colnew", "shooting", "hybrid")
+        }
+        ratios = [
+            f"{at['colnew']['ms'] / at[m]['ms']:.2f}x" if at["colnew"] and at[m] else "n/a"
+            for m in ("shooting", "hybrid")
+        ]
+        cells = [_cell(at[key]).split(": ", 1)[-1] for key in ("colnew", "shooting", "hybrid")]
+        print(f"| {row['case']} | {' | '.join(cells)} | {ratios[0]} | {ratios[1]} |")
 
 
 def _load_casadi_peer():
@@ -352,6 +475,13 @@ def main(argv: list[str] | None = None) -> int:
     method_repeats = max(1, min(args.repeats, 7))
     methods = [bench_methods(name, CASES[name], method_repeats) for name in args.cases]
     print_methods(methods)
+    colnew_rows: list[dict] = []
+    located = colnew_runner.locate()
+    if isinstance(located, str):
+        print(f"\n{located}")
+    else:
+        colnew_rows = [bench_colnew(name, CASES[name], method_repeats) for name in args.cases]
+        print_colnew(colnew_rows)
     peer = _load_casadi_peer()
     casadi_rows: list[dict] = []
     if peer is None:
@@ -365,7 +495,6 @@ def main(argv: list[str] | None = None) -> int:
             "reference_tol": REFERENCE_TOL,
             "repeats": args.repeats,
             "scipy_repeats": args.scipy_repeats,
-            "colnew_reference_ms": COLNEW_MS,
             "versions": {
                 "ballbeam_cpp": bb.__version__,
                 "scipy": scipy.__version__,
@@ -375,6 +504,7 @@ def main(argv: list[str] | None = None) -> int:
             "machine": platform.platform(),
             "cases": rows,
             "methods": methods,
+            "colnew": colnew_rows,
             "casadi": casadi_rows,
         }
         args.json.write_text(json.dumps(_finite(document), indent=2, allow_nan=False) + "\n")

@@ -16,12 +16,16 @@ process (the Dask LocalCluster's two worker processes aside), one mode after ano
   worker processes (started once, before timing; the first run is a warm-up);
 * scipy: ``solve_bvp`` at tol 1e-10 (``tests/python/scipy_reference.py``, analytic
   Jacobians, the LQ initial guess) on a seeded random sample of the grid points, its
-  mean time per point extrapolated to the grid.
+  mean time per point extrapolated to the grid;
+* COLNEW, the paper's solver, cold (a linear initial guess) on every point at
+  ``--colnew-tol`` (1e-8, where COLNEW's z(0) is already within about 1e-12 of the exact one
+  on the paper's case), in its own venv (``tools/colnew_runner.py``); skipped with a message
+  when it is not built (``bash ../shared/peers/colnew_build.sh``).
 
 Each of our modes is timed ``--repeats`` times over the whole grid; the table shows the
 median throughput (solves per second of wall-clock time) and ratios against cold serial
-and against scipy. It also checks the modes agree: warm against cold and scipy against
-ours, as the largest relative difference of J* and z(0) over the points.
+and against scipy. It also checks the modes agree: warm against cold, and scipy and COLNEW
+against ours, as the largest relative difference of J* and z(0) over the points.
 
 Progress goes to stderr; the table to stdout.
 """
@@ -35,6 +39,7 @@ import os
 import platform
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -43,6 +48,10 @@ import numpy as np
 import ballbeam_cpp as bb
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+import colnew_runner  # noqa: E402  (tools/ is not a package)
+
 TOL = 1e-10
 
 
@@ -138,6 +147,29 @@ def _scipy_sample(ref, problems, size: int, seed: int = 20261212) -> dict:
     return {"indices": [int(i) for i in picked], "times": times, "results": results}
 
 
+def _colnew_grid(shape: tuple[int, int], tol: float) -> dict | None:
+    """COLNEW cold on every grid point (same grid and order as ``_grid``), or None."""
+    located = colnew_runner.locate()
+    if isinstance(located, str):
+        _progress(located)
+        return None
+    _progress(f"COLNEW cold on {shape[0]} x {shape[1]} points at tol {tol:g}")
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder) / "colnew.npz"
+        grid = ["--grid", f"{shape[0]}x{shape[1]}", "--out", str(out)]
+        (record,) = colnew_runner.run("grid", {}, [tol], repeat=1, extra=grid)
+        with np.load(out) as data:
+            z0 = data["z0"].reshape(-1, 8)
+    return {"tol": tol, "per_s": record["solves_per_s"], "converged": record["converged"], "z0": z0}
+
+
+def _colnew_agreement(colnew: dict, solutions: list[bb.Solution]) -> dict:
+    both = [(s.z0, z) for s, z in zip(solutions, colnew["z0"]) if s.converged and np.isfinite(z[0])]
+    ours = np.array([a for a, _ in both])
+    theirs = np.array([b for _, b in both])
+    return {"z0": _relative(ours, theirs), "points": len(both)}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--grid", default="81x41", help="points in x0_1 x x0_3 (81x41)")
@@ -150,6 +182,9 @@ def main(argv: list[str] | None = None) -> int:
         "are independent, so the sample's throughput estimates the grid's); default: all",
     )
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask LocalCluster")
+    parser.add_argument(
+        "--colnew-tol", type=float, default=1e-8, help="COLNEW's tolerance on the grid (1e-8)"
+    )
     parser.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     args = parser.parse_args(argv)
     shape = tuple(int(n) for n in args.grid.lower().split("x"))
@@ -178,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
             client.close()
             cluster.close()
 
+    colnew = _colnew_grid(shape, args.colnew_tol)
     ref = _load_reference()
     sample = _scipy_sample(ref, problems, args.scipy_sample)
     # Throughput is points over total time, so scipy's is extrapolated from the sample's mean
@@ -234,7 +270,27 @@ def main(argv: list[str] | None = None) -> int:
         f"| scipy solve_bvp (sample of {len(sample['indices'])}, extrapolated) | "
         f"{scipy_per_s:.2f} | {scipy_per_s / cold['median_per_s']:.3f}x | 1x | - | - | - | - |"
     )
+    colnew_vs_ours = None
+    if colnew is not None:
+        colnew_vs_ours = _colnew_agreement(colnew, warm["solutions"])
+        print(
+            f"| COLNEW cold, tol {colnew['tol']:g} (one run) | {colnew['per_s']:.1f} | "
+            f"{colnew['per_s'] / cold['median_per_s']:.2f}x | "
+            f"{colnew['per_s'] / scipy_per_s:.0f}x | {len(problems) - colnew['converged']} | "
+            "- | - | - |"
+        )
     print()
+    if colnew is not None and colnew_vs_ours is not None:
+        print(
+            f"ours / COLNEW (cold, tol {colnew['tol']:g}) throughput: "
+            + ", ".join(f"{m['mode']} {m['median_per_s'] / colnew['per_s']:.2f}x" for m in modes)
+        )
+        print(
+            f"ours (warm serial) vs COLNEW: max relative difference of z(0) "
+            f"{colnew_vs_ours['z0']:.2g} over {colnew_vs_ours['points']} points converged by both"
+        )
+    else:
+        print("COLNEW is not built: its row is skipped (bash ../shared/peers/colnew_build.sh)")
     threads = modes[2]["median_per_s"] / warm["median_per_s"]
     print(
         f"warm starts cut the wall time per point"
@@ -265,6 +321,10 @@ def main(argv: list[str] | None = None) -> int:
             },
             "warm_vs_cold": warm_vs_cold,
             "scipy_vs_ours": scipy_vs_ours,
+            "colnew": None
+            if colnew is None
+            else {"tol": colnew["tol"], "per_s": colnew["per_s"], "converged": colnew["converged"]},
+            "colnew_vs_ours": colnew_vs_ours,
         }
         Path(args.json).write_text(json.dumps(document, indent=2), encoding="utf-8")
     return 0
