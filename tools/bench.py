@@ -289,11 +289,21 @@ def bench_colnew(name: str, case: dict, repeats: int) -> dict:
     return row
 
 
-def _cell(run: dict | None) -> str:
+def _cell(run: dict | None, missing: str, with_tol: bool = True) -> str:
     if run is None:
-        return "target not met"
-    errors = f"{run['rel_error']:.1e}/{run['abs_error']:.1e}"
-    return f"tol {run['tol']:g}: {run['ms']:.1f} ms, err {errors}"
+        return missing
+    cell = f"{run['ms']:.1f} ms, err {run['rel_error']:.1e}/{run['abs_error']:.1e}"
+    return f"tol {run['tol']:g}: {cell}" if with_tol else cell
+
+
+def _ratios(picked: dict) -> list[str]:
+    """COLNEW's time over each of our methods' among the picked runs ("n/a" if one is None)."""
+    return [
+        f"{picked['colnew']['ms'] / picked[m]['ms']:.2f}x"
+        if picked["colnew"] and picked[m]
+        else "n/a"
+        for m in ("shooting", "hybrid")
+    ]
 
 
 def print_colnew(rows: list[dict]) -> None:
@@ -313,14 +323,14 @@ def print_colnew(rows: list[dict]) -> None:
         target = (row["target"][0], row["target"][1])
         best = {key: _fastest(row[key], target) for key in ("colnew", "shooting", "hybrid")}
         check = row["reference_vs_colnew"]
-        ratios = [
-            f"{best['colnew']['ms'] / best[m]['ms']:.2f}x" if best["colnew"] and best[m] else "n/a"
-            for m in ("shooting", "hybrid")
-        ]
+        # Without a converged reference no error is known, so no run can meet the target.
+        missing = "target not met" if row["reference_converged"] else "no reference"
+        cells = [_cell(best[key], missing) for key in ("colnew", "shooting", "hybrid")]
+        ratios = _ratios(best)
         print(
             f"| {row['case']} | {target[0]} {target[1]:g} | "
-            f"{f'{check[1]:.1e}/{check[0]:.1e}' if check else 'n/a'} | {_cell(best['colnew'])} | "
-            f"{_cell(best['shooting'])} | {_cell(best['hybrid'])} | {ratios[0]} | {ratios[1]} |"
+            f"{f'{check[1]:.1e}/{check[0]:.1e}' if check else 'n/a'} | {' | '.join(cells)} | "
+            f"{ratios[0]} | {ratios[1]} |"
         )
     print()
     print(f"At equal nominal tol {TOL:g} (errors relative/absolute, as above):")
@@ -332,11 +342,10 @@ def print_colnew(rows: list[dict]) -> None:
             key: next((r for r in row[key] if r["tol"] == TOL and r["converged"]), None)
             for key in ("colnew", "shooting", "hybrid")
         }
-        ratios = [
-            f"{at['colnew']['ms'] / at[m]['ms']:.2f}x" if at["colnew"] and at[m] else "n/a"
-            for m in ("shooting", "hybrid")
+        ratios = _ratios(at)
+        cells = [
+            _cell(at[key], "failed", with_tol=False) for key in ("colnew", "shooting", "hybrid")
         ]
-        cells = [_cell(at[key]).split(": ", 1)[-1] for key in ("colnew", "shooting", "hybrid")]
         print(f"| {row['case']} | {' | '.join(cells)} | {ratios[0]} | {ratios[1]} |")
 
 

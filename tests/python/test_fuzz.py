@@ -46,14 +46,11 @@ What the fuzzing found, and the fixes (each with a regression test here or in ct
   already did for method ``"hybrid"``.
 
 Slow but bounded: a problem whose fastest linearised mode needs the 20000-segment cap makes
-every Newton iteration integrate 20000 segments (about 1.2 million CVODES steps, 10 s). Among
-the drawn extremes, R = 1e-8 and Q = 1e8 are such problems: without a time limit, shooting
-spent 52 s failing on R = 1e-8 and the hybrid 87-143 s on R = 1e-8 and Q = 1e8 (a
-20000-interval collocation, 8 polishing iterations, then shooting from the LQ guess), about
-10 minutes of the extreme-collocation test, and 4-5 times that under the sanitizers, where CI
-saw it as a 15-minute stall. Each such solve now ends at ``SOLVE_TIME_LIMIT`` and is checked
-like any other stopped solve. Still kept out of the drawn values: alpha or beta = 1e8 (27 s for
-60 Newton iterations), Ipopt's default 3000 iterations on extreme problems (up to 50 s, e.g.
+every Newton iteration integrate 20000 segments (about 1.2 million CVODES steps). Among the
+drawn extremes, R = 1e-8 and Q = 1e8 are such problems, whose shooting and hybrid solves take
+one to two minutes to fail (docs/testing.md); each ends at ``SOLVE_TIME_LIMIT`` and is checked
+like any other stopped solve. Kept out of the drawn values: alpha or beta = 1e8 (27 s for 60
+Newton iterations), Ipopt's default 3000 iterations on extreme problems (up to 50 s, e.g.
 beta = 1e300 or T = 0.05 with collocation), ``_core.ShootingOptions.max_steps = 10`` (25 s).
 """
 
@@ -96,11 +93,11 @@ def _settings(examples: int, *, slow: bool = False) -> settings:
     )
 
 
-#: Wall-clock limit of every solve a fuzz test starts, in seconds: about 20 times the slowest
-#: quick-box solve (0.25 s), so that even under the sanitizers (4-5 times slower) those end
-#: on their own; only the extreme problems at the segment cap (see the module notes) reach it.
-#: A stopped solve must report itself as such, which the checks below verify like any other
-#: failure.
+#: Wall-clock limit of every solve a fuzz test starts, in seconds: quick-box solves take well
+#: under a second (the quick-box test's 40 take 11 s), so even under the sanitizers (4-5 times
+#: slower) they end on their own; the extreme problems at the segment cap (see the module
+#: notes) reach it. A stopped solve must report itself as such, which the checks below verify
+#: like any other failure.
 SOLVE_TIME_LIMIT = 5.0
 
 PARSING = _settings(150)
