@@ -54,6 +54,8 @@ endif()
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(SUNDIALS 6.4 CONFIG REQUIRED COMPONENTS cvodes nvecserial sunmatrixdense
              sunlinsoldense)
+# Boost.Odeint (header-only) integrates shooting's residual passes (cpp/include/ballbeam/flow.hpp).
+find_package(Boost 1.74 CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 # Ipopt 3.11 ships no CMake config on Debian 12; its pkg-config file is the supported way in.
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt>=3.11)

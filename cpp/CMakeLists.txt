@@ -3,6 +3,7 @@ add_library(ballbeam_core STATIC
   src/problem.cpp
   src/hamiltonian.cpp
   src/integrator.cpp
+  src/flow.cpp
   src/solution.cpp
   src/shooting.cpp
   src/hybrid.cpp
@@ -17,7 +18,7 @@ target_compile_options(ballbeam_core PRIVATE
   $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic>)
 target_link_libraries(ballbeam_core
   PUBLIC Eigen3::Eigen ballbeam_sanitize
-  PRIVATE SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense
+  PRIVATE Boost::headers SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense
           SUNDIALS::sunlinsoldense PkgConfig::IPOPT)
 
 if(BALLBEAM_BUILD_PYTHON)

@@ -26,12 +26,12 @@ done
 log() { echo "setup.sh: $*" >&2; }
 
 # -- 1. Debian packages ---------------------------------------------------------------------
-# Eigen, SUNDIALS (CVODES) and Ipopt are the core's dependencies; pkg-config finds Ipopt;
-# g++, make and cmake build the plain-CMake ctest tree (the wheel build gets its own cmake
-# from PyPI when the system one is too old); GoogleTest for the C++ tests; venv and the
-# headers for a Debian python3.
+# Eigen, SUNDIALS (CVODES), Boost (Odeint, header-only) and Ipopt are the core's
+# dependencies; pkg-config finds Ipopt; g++, make and cmake build the plain-CMake ctest tree
+# (the wheel build gets its own cmake from PyPI when the system one is too old); GoogleTest
+# for the C++ tests; venv and the headers for a Debian python3.
 packages=(
-  libeigen3-dev libsundials-dev coinor-libipopt-dev pkg-config
+  libeigen3-dev libsundials-dev coinor-libipopt-dev libboost-dev pkg-config
   g++ make cmake libgtest-dev
   python3-venv python3-dev
 )

@@ -10,10 +10,12 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <optional>
 #include <string>
 #include <utility>
 
 #include "ballbeam/error.hpp"
+#include "ballbeam/flow.hpp"
 #include "ballbeam/hamiltonian.hpp"
 #include "ballbeam/stop.hpp"
 
@@ -47,10 +49,9 @@ constexpr int kStallIterations = 5;
 constexpr int kDivergedTrialsPerMesh = 3;
 /// Smallest damping factor tried before the Newton method gives up.
 constexpr double kMinDamping = 1e-8;
-/// Loosest integration tolerance used by the inexact Newton iterations far from the solution.
-constexpr double kLoosestIntegrationTol = 1e-6;
 /// Step budget of the Newton iterations' integrations per segment: kStepBudgetFactor times
-/// what the initial guess needed, at least kMinStepBudget.
+/// what the initial guess needed, at least kMinStepBudget (the guess's own pass may take
+/// kFirstPassSteps).
 constexpr long kStepBudgetFactor = 20;
 constexpr long kMinStepBudget = 2000;
 constexpr long kFirstPassSteps = 10000;
@@ -58,8 +59,8 @@ constexpr long kFirstPassSteps = 10000;
 /// (or tol): each G_k amplifies a node error by up to exp(kGrowthPerSegment) ~ 20, so defects
 /// of up to 20 times the node error are what a correct linearisation predicts.
 constexpr double kResidualFactor = 20.0;
-/// An accepted step that contracted less than this takes a fresh Jacobian, not a secant update.
-constexpr double kRefreshContraction = 0.1;
+/// A secant-updated Jacobian whose line search damps below this is replaced by a fresh one.
+constexpr double kSecantDamping = 0.25;
 
 using Clock = std::chrono::steady_clock;
 using Vec = Eigen::VectorXd;
@@ -169,12 +170,14 @@ struct Propagation {
   std::string message;
   std::vector<Vec8> ends;
   std::vector<Mat8> G;
-  long max_steps = 0;     ///< most CVODES steps any one segment took
+  long max_steps = 0;     ///< most steps any one segment took
   double survived = 0.0;  ///< on failure: how long the failing segment's integration lasted
   bool stopped = false;   ///< on failure: the stop condition fired (see Integrator::set_stop)
 };
 
-Propagation propagate(Integrator& flow, const std::vector<double>& t,
+/// The segments' ends (and, for a CVODES Integrator asked for them, their sensitivities).
+template <class Integration>
+Propagation propagate(Integration& flow, const std::vector<double>& t,
                       const std::vector<Vec8>& nodes, bool sensitivities) {
   Propagation out;
   const std::size_t n = nodes.size();
@@ -211,271 +214,322 @@ struct NewtonOutcome {
   double guess_survived = -1.0;
 };
 
-/**
- * Damped Newton method with the natural monotonicity test (Deuflhard, "Newton Methods for
- * Nonlinear Problems", 2004, Sec. 3.3: the error-oriented global Newton method NLEQ-ERR).
- *
- * CVODES's forward sensitivities cost about five plain integrations per step for this small
- * system, so they are computed rarely:
- * - residual passes (plain) run at a tolerance that follows the size of the correction (an
- *   inexact Newton method) and reach `itol_final` before convergence is declared;
- * - sensitivity passes run at a looser tolerance kJacobianTol: an error of relative size e in
- *   the Jacobian only slows the contraction by about e;
- * - between them each block G_k is corrected by the secant (Broyden) rank-one update from the
- *   accepted step, which keeps the block sparsity (as in multiple-shooting codes since Bock's
- *   MUSCOD); a fresh sensitivity pass is taken only when an updated Jacobian fails the
- *   monotonicity test.
- */
-/// The CVODES memories of one solve: plain residual passes and sensitivity passes.
+/// The integrators of one solve: the RKF78 flow for residual passes (flow.hpp), CVODES for
+/// the sensitivity passes that give the Newton matrix.
 struct Flows {
-  Integrator plain;
+  Flow residual;
   Integrator sensitivity;
 };
 
-/// `max_diverged`: consecutive failed trial integrations in one iteration after which the
-/// mesh is given up (0: never; the damping goes on down to kMinDamping).
-NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
-                     std::vector<Vec8> nodes, double tol, int max_iter, double itol_final,
-                     double jacobian_tol, bool verbose, StopCondition& stop, int max_diverged = 0) {
-  NewtonOutcome out;
-  NewtonMatrix lu;
-  Vec S = sys.pack(nodes);
-  double itol = kLoosestIntegrationTol;
-  const double jtol = std::max(itol_final, jacobian_tol);
-  std::vector<Mat8> G;
-  std::string message;
+struct NewtonSettings {
+  double tol = 1e-10;          ///< on the scaled correction
+  int max_iter = 100;          ///< Newton iterations
+  double jacobian_tol = 1e-4;  ///< CVODES tolerance of the sensitivity passes
+  bool verbose = false;
+  /// Consecutive failed trial integrations in one iteration after which the mesh is given
+  /// up (0: never; the damping goes on down to kMinDamping).
+  int max_diverged = 0;
+};
 
-  auto fail = [&](Status status, std::string why) {
-    out.status = status;
-    out.message = std::move(why);
-    out.nodes = sys.unpack(S, x0);
-    return out;
-  };
-  // The stop condition fired (polled here or inside CVODES): say where.
-  auto stopped = [&](int it) {
-    return fail(stop.status(), stop.describe() +
-                                   (it == 0 ? std::string(" at the initial guess")
-                                            : " in Newton iteration " + std::to_string(it)) +
-                                   " on " + std::to_string(sys.segments()) + " segments");
-  };
-  auto residual_at = [&](const std::vector<Vec8>& z, Propagation& prop) {
-    flows.plain.set_tolerances(itol, itol);
-    prop = propagate(flows.plain, sys.times(), z, false);
-    return prop.ok;
-  };
-  auto fresh_jacobian = [&](const std::vector<Vec8>& z) {
-    flows.sensitivity.set_tolerances(jtol, jtol);
-    Propagation prop = propagate(flows.sensitivity, sys.times(), z, true);
-    ++out.jacobians;
-    if (prop.stopped) return stop.status();
-    if (!prop.ok) {
-      message = "sensitivity integration failed: " + prop.message;
-      return Status::IntegrationFailure;
-    }
-    G = std::move(prop.G);
-    if (!lu.factorize(sys.jacobian(G))) {
-      message = "the Newton matrix is singular";
-      return Status::SingularJacobian;
-    }
-    return Status::Converged;
-  };
-  auto jacobian_failed = [&](Status st, int it) {
-    return stop.stopped() ? stopped(it) : fail(st, message + " at iteration " + std::to_string(it));
-  };
+/**
+ * Damped Newton method on one mesh with the natural monotonicity test (Deuflhard, "Newton
+ * Methods for Nonlinear Problems", 2004, Sec. 3.3: the error-oriented global Newton method
+ * NLEQ-ERR).
+ *
+ * Residual passes run on the RKF78 flow at the solve's integration tolerance; they cost tens
+ * of microseconds. CVODES's sensitivity passes cost about fifty times as much, so they are
+ * taken rarely and at the looser `jacobian_tol` (an error of relative size e in the Jacobian
+ * only slows the contraction by about e): between them each block G_k is corrected by the
+ * secant (Broyden) rank-one update from the accepted step, which keeps the block sparsity (as
+ * in multiple-shooting codes since Bock's MUSCOD), and a fresh pass is taken only when an
+ * updated Jacobian fails the monotonicity test or contracts slowly.
+ */
+class Newton {
+ public:
+  Newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0, const NewtonSettings& settings,
+         StopCondition& stop)
+      : sys_(sys), flows_(flows), x0_(x0), settings_(settings), stop_(stop) {}
 
-  // The guess's own integration gets a budget too (kFirstPassSteps per segment): an LQ guess
-  // far from the nonlinear solution can drive the beam into ever faster spinning.
-  flows.plain.set_max_steps(kFirstPassSteps);
-  Propagation current;
-  if (stop.poll()) return stopped(0);
-  if (!residual_at(nodes, current)) {
-    if (current.stopped) return stopped(0);
-    out.guess_survived = current.survived;
-    return fail(Status::IntegrationFailure,
-                "integration from the initial guess failed: " + current.message);
+  NewtonOutcome run(const std::vector<Vec8>& guess) {
+    S_ = sys_.pack(guess);
+    if (stop_.poll()) return stopped(0);
+    if (std::optional<NewtonOutcome> failed = start(guess)) return *failed;
+    for (int it = 1; it <= settings_.max_iter; ++it) {
+      out_.iterations = it;
+      if (stop_.poll()) return stopped(it);
+      if (!lu_.correction(F_, dx_)) {
+        return fail(Status::SingularJacobian, "the Newton matrix is singular");
+      }
+      scale_ = S_.cwiseAbs().cwiseMax(1.0);
+      norm_dx_ = scaled_norm(dx_, scale_);
+      predict_damping();
+      Trial trial;
+      const Step step = damped_step(it, trial);
+      if (step == Step::Failed) return failure_;
+      if (step == Step::RetryFresh) {
+        if (!refresh_jacobian(sys_.unpack(S_, x0_), it)) return failure_;
+        prev_norm_ = 0.0;
+        continue;
+      }
+      if (std::optional<NewtonOutcome> done = accept(trial, it)) return *done;
+    }
+    return fail(Status::MaxIterations,
+                "no convergence in " + std::to_string(settings_.max_iter) + " Newton iterations");
   }
-  Vec F = sys.residual(nodes, current.ends);
-  double residual_itol = itol;  // the tolerance F (and current) was integrated at
-  // A trial point whose segments need far more steps than the guess's is diverging (or
-  // oscillating ever faster): cut it short and damp, rather than spend the user's step budget.
-  // The factor allows for the tolerance tightening from kLoosestIntegrationTol to itol_final.
-  const long budget = std::max(kMinStepBudget, kStepBudgetFactor * current.max_steps);
-  flows.plain.set_max_steps(budget);
-  flows.sensitivity.set_max_steps(budget);
-  if (const Status st = fresh_jacobian(nodes); st != Status::Converged) {
-    return stop.stopped() ? stopped(0) : fail(st, message + " at the initial guess");
-  }
-  bool fresh = true;
 
-  double lambda = 1.0;
-  int small_steps = 0;
-  double prev_norm = 0.0, prev_bar_norm = 0.0;
-  Vec prev_bar, dx, dx_bar;
-  for (int it = 1; it <= max_iter; ++it) {
-    out.iterations = it;
-    if (stop.poll()) return stopped(it);
-    if (!lu.correction(F, dx))
-      return fail(Status::SingularJacobian, "the Newton matrix is singular");
-    const Vec scale = S.cwiseAbs().cwiseMax(1.0);
-    double norm_dx = scaled_norm(dx, scale);
-
-    // Tighten the residual integration as the iteration converges: the next correction is
-    // expected to be about norm_dx^2 and the flow must be more accurate than that.
-    itol = std::min(itol, std::clamp(1e-2 * norm_dx * norm_dx, itol_final, kLoosestIntegrationTol));
-
-    // Deuflhard's prediction of the damping factor from the last two corrections.
-    if (prev_norm > 0.0) {
-      const double denom = scaled_norm(prev_bar - dx, scale) * norm_dx;
-      const double mu = denom > 0.0 ? prev_norm * prev_bar_norm / denom * lambda : 1.0;
-      lambda = std::min(1.0, mu);
-    }
-    lambda = std::max(lambda, kMinDamping);
-
-    bool accepted = false, retry_fresh = false;
-    Vec S_trial;
-    std::vector<Vec8> trial_nodes;
-    Propagation trial;
+ private:
+  struct Trial {
+    Vec S;
+    std::vector<Vec8> nodes;
+    Propagation prop;
+    Vec dx_bar;  ///< simplified correction at the trial point
     double norm_bar = 0.0;
+  };
+  enum class Step { Accepted, RetryFresh, Failed };
+
+  NewtonOutcome fail(Status status, std::string why) {
+    out_.status = status;
+    out_.message = std::move(why);
+    out_.nodes = sys_.unpack(S_, x0_);
+    return out_;
+  }
+
+  /// The stop condition fired (polled here or inside an integration): say where.
+  NewtonOutcome stopped(int it) {
+    return fail(stop_.status(), stop_.describe() +
+                                    (it == 0 ? std::string(" at the initial guess")
+                                             : " in Newton iteration " + std::to_string(it)) +
+                                    " on " + std::to_string(sys_.segments()) + " segments");
+  }
+
+  /// Integrate the guess, set the step budgets from it and take the first Jacobian.
+  std::optional<NewtonOutcome> start(const std::vector<Vec8>& guess) {
+    // The guess's own integration gets a budget too (kFirstPassSteps per segment): an LQ
+    // guess far from the nonlinear solution can drive the beam into ever faster spinning.
+    flows_.residual.set_max_steps(kFirstPassSteps);
+    if (!residual_at(guess, current_)) {
+      if (current_.stopped) return stopped(0);
+      out_.guess_survived = current_.survived;
+      return fail(Status::IntegrationFailure,
+                  "integration from the initial guess failed: " + current_.message);
+    }
+    F_ = sys_.residual(guess, current_.ends);
+    // A trial point whose segments need far more steps than the guess's is diverging (or
+    // oscillating ever faster): cut it short and damp, rather than spend the step budget.
+    const long budget = std::max(kMinStepBudget, kStepBudgetFactor * current_.max_steps);
+    flows_.residual.set_max_steps(budget);
+    flows_.sensitivity.set_max_steps(budget);
+    if (!refresh_jacobian(guess, 0)) return failure_;
+    return std::nullopt;
+  }
+
+  bool residual_at(const std::vector<Vec8>& z, Propagation& prop) {
+    prop = propagate(flows_.residual, sys_.times(), z, false);
+    return prop.ok;
+  }
+
+  /// A CVODES sensitivity pass and the factorisation of its Newton matrix; false (with
+  /// failure_ set) when either fails.
+  bool refresh_jacobian(const std::vector<Vec8>& z, int it) {
+    const double jtol = settings_.jacobian_tol;
+    flows_.sensitivity.set_tolerances(jtol, jtol);
+    Propagation prop = propagate(flows_.sensitivity, sys_.times(), z, true);
+    ++out_.jacobians;
+    fresh_ = true;
+    const std::string where =
+        it == 0 ? std::string(" at the initial guess") : " at iteration " + std::to_string(it);
+    if (prop.stopped || stop_.stopped()) {
+      failure_ = stopped(it);
+      return false;
+    }
+    if (!prop.ok) {
+      failure_ = fail(Status::IntegrationFailure,
+                      "sensitivity integration failed: " + prop.message + where);
+      return false;
+    }
+    G_ = std::move(prop.G);
+    if (!lu_.factorize(sys_.jacobian(G_))) {
+      failure_ = fail(Status::SingularJacobian, "the Newton matrix is singular" + where);
+      return false;
+    }
+    return true;
+  }
+
+  /// Deuflhard's prediction of the damping factor from the last two corrections.
+  void predict_damping() {
+    if (prev_norm_ > 0.0) {
+      const double denom = scaled_norm(prev_bar_ - dx_, scale_) * norm_dx_;
+      const double mu = denom > 0.0 ? prev_norm_ * prev_bar_norm_ / denom * lambda_ : 1.0;
+      lambda_ = std::min(1.0, mu);
+    }
+    lambda_ = std::max(lambda_, kMinDamping);
+  }
+
+  /// The line search: damp until the simplified correction shrinks (the monotonicity test).
+  Step damped_step(int it, Trial& trial) {
     int diverged = 0;
-    while (!accepted && !retry_fresh) {
-      S_trial = S + lambda * dx;
-      trial_nodes = sys.unpack(S_trial, x0);
-      const bool integrated = residual_at(trial_nodes, trial);
-      if (trial.stopped) return stopped(it);
-      if (!integrated && verbose) {
+    while (true) {
+      trial.S = S_ + lambda_ * dx_;
+      trial.nodes = sys_.unpack(trial.S, x0_);
+      const bool integrated = residual_at(trial.nodes, trial.prop);
+      if (trial.prop.stopped) {
+        failure_ = stopped(it);
+        return Step::Failed;
+      }
+      if (!integrated && settings_.verbose) {
         std::fprintf(stderr, "  newton %3d  segments %4d  lambda %.3g  integration failed: %s\n",
-                     it, sys.segments(), lambda, trial.message.c_str());
+                     it, sys_.segments(), lambda_, trial.prop.message.c_str());
       }
       diverged = integrated ? 0 : diverged + 1;
-      if (max_diverged > 0 && diverged >= max_diverged) {
-        return fail(Status::IntegrationFailure,
-                    "the damped Newton steps diverged (" + std::to_string(diverged) +
-                        " trial integrations failed in iteration " + std::to_string(it) +
-                        ", the last down to lambda " + std::to_string(lambda) +
-                        "): " + trial.message);
+      if (settings_.max_diverged > 0 && diverged >= settings_.max_diverged) {
+        failure_ = fail(Status::IntegrationFailure,
+                        "the damped Newton steps diverged (" + std::to_string(diverged) +
+                            " trial integrations failed in iteration " + std::to_string(it) +
+                            ", the last down to lambda " + std::to_string(lambda_) +
+                            "): " + trial.prop.message);
+        return Step::Failed;
       }
       if (integrated) {
-        if (!lu.correction(sys.residual(trial_nodes, trial.ends), dx_bar)) {
-          return fail(Status::SingularJacobian, "the Newton matrix became singular");
+        if (!lu_.correction(sys_.residual(trial.nodes, trial.prop.ends), trial.dx_bar)) {
+          failure_ = fail(Status::SingularJacobian, "the Newton matrix became singular");
+          return Step::Failed;
         }
-        norm_bar = scaled_norm(dx_bar, scale);
-        const double theta = norm_bar / norm_dx;
-        if (verbose) {
-          std::fprintf(stderr,
-                       "  newton %3d  segments %4d  |dx| %.3e  lambda %.3g  |dx_bar| %.3e  "
-                       "theta %.3f  %s  itol %.0e\n",
-                       it, sys.segments(), norm_dx, lambda, norm_bar, theta,
-                       fresh ? "fresh " : "secant", itol);
-        }
-        if (theta <= 1.0 - lambda / 4.0 || (lambda == 1.0 && norm_bar <= tol)) {
-          accepted = true;
-          break;
-        }
-        if (residual_itol > itol) {
-          // The correction came from a residual integrated more loosely than the trial's.
-          // Near convergence that residual's error can exceed the correction (e.g. x0 =
-          // (0, 0, 0.1, 0): |dx| 3.7e-6 from a residual at 1e-6, then theta 1.4 however
-          // damped). Integrate it at this tolerance and try the step again.
-          const std::vector<Vec8> here = sys.unpack(S, x0);
-          if (!residual_at(here, current)) {
-            if (current.stopped) return stopped(it);
-            return fail(Status::IntegrationFailure,
-                        "integration of the current iterate failed: " + current.message);
-          }
-          residual_itol = itol;
-          F = sys.residual(here, current.ends);
-          if (!lu.correction(F, dx)) {
-            return fail(Status::SingularJacobian, "the Newton matrix is singular");
-          }
-          norm_dx = scaled_norm(dx, scale);
-          continue;
+        trial.norm_bar = scaled_norm(trial.dx_bar, scale_);
+        const double theta = trial.norm_bar / norm_dx_;
+        log_step(it, trial.norm_bar, theta);
+        if (theta <= 1.0 - lambda_ / 4.0 || (lambda_ == 1.0 && trial.norm_bar <= settings_.tol)) {
+          return Step::Accepted;
         }
       }
-      if (!fresh) {
-        retry_fresh = true;  // the updated Jacobian may be the culprit: take a fresh one
-      } else if (!integrated) {
-        lambda *= 0.5;
-      } else {
-        const double w = scaled_norm(dx_bar - (1.0 - lambda) * dx, scale);
-        const double mu = w > 0.0 ? 0.5 * norm_dx * lambda * lambda / w : 0.5 * lambda;
-        lambda = std::max(std::min(mu, 0.5 * lambda), 0.1 * lambda);
-      }
-      if (!accepted && lambda < kMinDamping) {
-        return integrated
-                   ? fail(Status::LineSearchFailure, "no damped Newton step reduced the correction")
-                   : fail(Status::IntegrationFailure,
-                          "integration failed for every damped step: " + trial.message);
+      // A secant-updated Jacobian is damped like a fresh one, down to kSecantDamping; below
+      // that it is likely the culprit and a fresh one is taken.
+      if (!fresh_ && lambda_ <= kSecantDamping) return Step::RetryFresh;
+      lambda_ = reduced_damping(integrated, trial);
+      if (lambda_ < kMinDamping) {
+        failure_ =
+            integrated
+                ? fail(Status::LineSearchFailure, "no damped Newton step reduced the correction")
+                : fail(Status::IntegrationFailure,
+                       "integration failed for every damped step: " + trial.prop.message);
+        return Step::Failed;
       }
     }
-    if (retry_fresh) {
-      if (const Status st = fresh_jacobian(sys.unpack(S, x0)); st != Status::Converged) {
-        return jacobian_failed(st, it);
-      }
-      fresh = true;
-      prev_norm = 0.0;
-      continue;
-    }
+  }
 
-    const std::vector<Vec8> old_nodes = sys.unpack(S, x0);
+  /// The damping after a rejected trial: halved when the trial did not integrate, otherwise
+  /// Deuflhard's a posteriori estimate, kept within [0.1, 0.5] of the last.
+  double reduced_damping(bool integrated, const Trial& trial) const {
+    if (!integrated) return 0.5 * lambda_;
+    const double w = scaled_norm(trial.dx_bar - (1.0 - lambda_) * dx_, scale_);
+    const double mu = w > 0.0 ? 0.5 * norm_dx_ * lambda_ * lambda_ / w : 0.5 * lambda_;
+    return std::max(std::min(mu, 0.5 * lambda_), 0.1 * lambda_);
+  }
+
+  void log_step(int it, double norm_bar, double theta) const {
+    if (!settings_.verbose) return;
+    std::fprintf(stderr,
+                 "  newton %3d  segments %4d  |dx| %.3e  lambda %.3g  |dx_bar| %.3e  "
+                 "theta %.3f  %s\n",
+                 it, sys_.segments(), norm_dx_, lambda_, norm_bar, theta,
+                 fresh_ ? "fresh " : "secant");
+  }
+
+  /// Converged when what remains after applying the simplified correction is within tol:
+  /// about theta * norm_bar for an iteration contracting by theta (Deuflhard's a posteriori
+  /// estimate), asked to be a tenth of tol, or norm_bar itself below tol. The defects must
+  /// agree with the correction's size too: a secant-updated Jacobian could otherwise make a
+  /// correction look smaller than the error it leaves.
+  bool converged(const Trial& trial) const {
+    const double tol = settings_.tol;
+    const double theta = trial.norm_bar / norm_dx_;
+    const bool small_correction =
+        trial.norm_bar <= tol ||
+        (theta <= 0.5 && theta / (1.0 - theta) * trial.norm_bar <= 0.1 * tol);
+    return lambda_ == 1.0 && small_correction &&
+           scaled_norm(F_, scale_) <= kResidualFactor * std::max(tol, trial.norm_bar);
+  }
+
+  /// Take the accepted trial; returns the outcome when the iteration ends here.
+  std::optional<NewtonOutcome> accept(Trial& trial, int it) {
     // Stalled: heavily damped steps, again and again, mean the guess is outside Newton's
     // region of convergence on this mesh; say so early so that a finer mesh or the
     // continuation can take over.
-    small_steps = lambda < kStallDamping ? small_steps + 1 : 0;
-    if (small_steps >= kStallIterations) {
+    small_steps_ = lambda_ < kStallDamping ? small_steps_ + 1 : 0;
+    if (small_steps_ >= kStallIterations) {
       return fail(Status::LineSearchFailure, "the Newton iteration stalled (damping below " +
                                                  std::to_string(kStallDamping) + " for " +
                                                  std::to_string(kStallIterations) + " iterations)");
     }
-    S = S_trial;
-    F = sys.residual(trial_nodes, trial.ends);
-    residual_itol = itol;
-    // Converged when what remains after applying the simplified correction is within
-    // tolerance: about theta * norm_bar for an iteration contracting by theta (Deuflhard's a
-    // posteriori estimate), asked to be a tenth of tol, or norm_bar itself below tol. The
-    // defects must agree with the correction's size too: a secant-updated Jacobian could
-    // otherwise make a correction look smaller than the error it leaves.
-    const double theta = norm_bar / norm_dx;
-    const bool small_correction =
-        norm_bar <= tol || (theta <= 0.5 && theta / (1.0 - theta) * norm_bar <= 0.1 * tol);
-    if (lambda == 1.0 && small_correction && itol <= itol_final &&
-        scaled_norm(F, scale) <= kResidualFactor * std::max(tol, norm_bar)) {
-      S += dx_bar;
-      out.status = Status::Converged;
-      out.message = "converged in " + std::to_string(it) + " Newton iterations";
-      out.nodes = sys.unpack(S, x0);
-      return out;
+    const std::vector<Vec8> old_nodes = sys_.unpack(S_, x0_);
+    S_ = trial.S;
+    F_ = sys_.residual(trial.nodes, trial.prop.ends);
+    if (converged(trial)) {
+      S_ += trial.dx_bar;
+      out_.status = Status::Converged;
+      out_.message = "converged in " + std::to_string(it) + " Newton iterations";
+      out_.nodes = sys_.unpack(S_, x0_);
+      return out_;
     }
-    if (norm_bar > kRefreshContraction * norm_dx) {
-      // Slow contraction: a fresh Jacobian costs less than the iterations it saves.
-      current = std::move(trial);
-      if (const Status st = fresh_jacobian(trial_nodes); st != Status::Converged) {
-        return jacobian_failed(st, it);
-      }
-      fresh = true;
-      prev_norm = norm_dx;
-      prev_bar = dx_bar;
-      prev_bar_norm = norm_bar;
-      continue;
+    // Every accepted step updates the Jacobian: a residual pass costs a fiftieth of a
+    // sensitivity pass, so slow contraction is cheaper than a fresh Jacobian.
+    secant_update(old_nodes, trial);
+    current_ = std::move(trial.prop);
+    if (!lu_.factorize(sys_.jacobian(G_))) {
+      if (!refresh_jacobian(trial.nodes, it)) return failure_;
+    } else {
+      fresh_ = false;
     }
-    // Secant update of each block: G_k dz_k must reproduce the observed change of phi_k.
-    for (std::size_t k = 0; k < G.size(); ++k) {
-      const Vec8 dz = trial_nodes[k] - old_nodes[k];
-      const double dz2 = dz.squaredNorm();
-      if (dz2 > 0.0) G[k] += ((trial.ends[k] - current.ends[k]) - G[k] * dz) * dz.transpose() / dz2;
-    }
-    current = std::move(trial);
-    if (!lu.factorize(sys.jacobian(G))) {
-      if (const Status st = fresh_jacobian(sys.unpack(S, x0)); st != Status::Converged) {
-        return jacobian_failed(st, it);
-      }
-    }
-    fresh = false;
-    prev_norm = norm_dx;
-    prev_bar = dx_bar;
-    prev_bar_norm = norm_bar;
+    prev_norm_ = norm_dx_;
+    prev_bar_ = trial.dx_bar;
+    prev_bar_norm_ = trial.norm_bar;
+    return std::nullopt;
   }
-  return fail(Status::MaxIterations,
-              "no convergence in " + std::to_string(max_iter) + " Newton iterations");
+
+  /// Secant update of each block: G_k dz_k must reproduce the observed change of phi_k.
+  void secant_update(const std::vector<Vec8>& old_nodes, const Trial& trial) {
+    for (std::size_t k = 0; k < G_.size(); ++k) {
+      const Vec8 dz = trial.nodes[k] - old_nodes[k];
+      const double dz2 = dz.squaredNorm();
+      if (dz2 > 0.0) {
+        G_[k] += ((trial.prop.ends[k] - current_.ends[k]) - G_[k] * dz) * dz.transpose() / dz2;
+      }
+    }
+  }
+
+  const ShootingSystem& sys_;
+  Flows& flows_;
+  const Vec4 x0_;
+  const NewtonSettings settings_;
+  StopCondition& stop_;
+
+  NewtonOutcome out_;
+  NewtonOutcome failure_;
+  NewtonMatrix lu_;
+  std::vector<Mat8> G_;
+  Vec S_, F_, dx_, scale_;
+  Propagation current_;  ///< the residual pass at S_
+  double norm_dx_ = 0.0;
+  double lambda_ = 1.0;
+  bool fresh_ = true;
+  int small_steps_ = 0;
+  double prev_norm_ = 0.0, prev_bar_norm_ = 0.0;
+  Vec prev_bar_;
+};
+
+NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
+                     const std::vector<Vec8>& guess, const NewtonSettings& settings,
+                     StopCondition& stop) {
+  return Newton(sys, flows, x0, settings, stop).run(guess);
+}
+
+NewtonSettings newton_settings(const ShootingOptions& options) {
+  NewtonSettings settings;
+  settings.tol = options.tol;
+  settings.max_iter = options.max_iter;
+  // Values below the integration tolerance act as that tolerance (shooting.hpp).
+  settings.jacobian_tol = std::max(options.jacobian_tol, integration_tol_for(options.tol));
+  settings.verbose = options.verbose;
+  return settings;
 }
 
 std::vector<double> uniform_nodes(double T, int n_seg) {
@@ -486,7 +540,7 @@ std::vector<double> uniform_nodes(double T, int n_seg) {
 }
 
 /// Final, sensitivity-free pass at the solve tolerance: trajectory, cost, diagnostics.
-void finish(Solution& sol, Integrator& flow, const ShootingOptions& options) {
+void finish(Solution& sol, Flow& flow, const ShootingOptions& options) {
   const Problem& p = sol.problem;
   const int n_seg = sol.segments();
   int n_out = options.output_points;
@@ -655,7 +709,7 @@ namespace {
  */
 NewtonOutcome continuation(const Problem& problem, const ShootingSystem& sys, Flows& flows,
                            const std::vector<Vec8>& lq, const ShootingOptions& options,
-                           double itol_final, int& iterations, int& steps, StopCondition& stop) {
+                           int& iterations, int& steps, StopCondition& stop) {
   Vec8 zf = Vec8::Zero();
   zf.head<4>() = problem.xf();
   const Vec4 dx0 = problem.x0() - problem.xf();
@@ -679,11 +733,12 @@ NewtonOutcome continuation(const Problem& problem, const ShootingSystem& sys, Fl
       predicted[k] = done[k] + (s - s_done) * tangent[k];
     }
     const bool final_step = s >= 1.0;
-    last =
-        newton(sys, flows, problem.xf() + s * dx0, predicted, final_step ? options.tol : loose_tol,
-               std::min(options.max_iter, kContinuationNewtonIterations),
-               final_step ? itol_final : integration_tol_for(loose_tol), options.jacobian_tol,
-               options.verbose, stop);
+    NewtonSettings settings = newton_settings(options);
+    settings.tol = final_step ? options.tol : loose_tol;
+    settings.max_iter = std::min(options.max_iter, kContinuationNewtonIterations);
+    const double itol = integration_tol_for(settings.tol);
+    flows.residual.set_tolerances(itol, itol);
+    last = newton(sys, flows, problem.xf() + s * dx0, predicted, settings, stop);
     if (options.verbose) {
       std::fprintf(stderr, "continuation s = %.6f: %s\n", s, last.message.c_str());
     }
@@ -727,6 +782,156 @@ double minimum_time_hint(const Problem& p) {
   return (-v + 2.0 * std::sqrt(v * v / 2.0 - a * d)) / a;
 }
 
+/// CVODES settings of the sensitivity passes (reported as the solution's integrator) and the
+/// RKF78 settings of the residual and final passes, both at the solve's integration tolerance.
+IntegratorSettings sensitivity_settings(const ShootingOptions& options) {
+  IntegratorSettings settings;
+  settings.max_steps = options.max_steps;
+  settings.lmm = options.lmm;
+  settings.corrector = options.corrector;
+  settings.rtol = settings.atol = integration_tol_for(options.tol);
+  settings.sensitivities = true;
+  settings.quadrature = false;
+  return settings;
+}
+
+FlowSettings flow_settings(const ShootingOptions& options) {
+  FlowSettings settings;
+  settings.max_steps = options.max_steps;
+  settings.rtol = settings.atol = integration_tol_for(options.tol);
+  return settings;
+}
+
+/// Where the mesh ladder (and the continuation) ended: the outcome and its mesh.
+struct MeshOutcome {
+  NewtonOutcome result;
+  std::vector<double> t;
+  int iterations = 0;
+  int continuation_steps = 0;
+};
+
+/// Newton from the LQ guess (or the user's nodes) on one mesh.
+NewtonOutcome newton_on_mesh(const Problem& problem, const ShootingOptions& options, Flows& flows,
+                             StopCondition& stop, const std::vector<double>& t, int max_diverged) {
+  std::vector<Vec8> guess;
+  std::string why;
+  if (!options.initial_nodes.empty()) {
+    guess = options.initial_nodes;
+    guess[0].head<4>() = problem.x0();
+  } else if (!try_lq_guess(problem, t, guess, why)) {
+    NewtonOutcome failed;
+    failed.status = Status::SingularJacobian;
+    failed.message = why + " (on " + std::to_string(t.size() - 1) + " segments)";
+    return failed;
+  }
+  NewtonSettings settings = newton_settings(options);
+  settings.max_diverged = max_diverged;
+  const ShootingSystem sys(problem, t);
+  return newton(sys, flows, problem.x0(), guess, settings, stop);
+}
+
+/**
+ * Meshes to try, finer each time: shorter segments make the shooting system more nearly
+ * linear in its unknowns, which widens Newton's region of convergence (in the limit it is a
+ * collocation method's). The mesh doubles after a failed Newton iteration; when the guess
+ * itself cannot be integrated over a segment (it spins the beam ever faster), the next mesh
+ * has segments of half the time it lasted. A user's mesh (or initial guess) is tried alone.
+ */
+MeshOutcome mesh_ladder(const Problem& problem, const ShootingOptions& options, Flows& flows,
+                        StopCondition& stop) {
+  const bool user_mesh = options.segments > 0 || !options.initial_nodes.empty();
+  int n_seg = !options.initial_nodes.empty() ? static_cast<int>(options.initial_nodes.size())
+              : options.segments > 0         ? options.segments
+                                             : automatic_segments(problem);
+  MeshOutcome out;
+  for (int attempt = 0;; ++attempt) {
+    out.t = uniform_nodes(problem.T(), n_seg);
+    if (stop.poll()) {
+      out.result.status = stop.status();
+      out.result.message = stop.describe() + " before the Newton iteration on " +
+                           std::to_string(n_seg) + " segments";
+      return out;
+    }
+    const bool refinable =
+        !user_mesh && attempt + 1 < kMeshAttempts && 2 * n_seg <= kMaxRefinedSegments;
+    out.result = newton_on_mesh(problem, options, flows, stop, out.t,
+                                refinable ? kDivergedTrialsPerMesh : 0);
+    out.iterations += out.result.iterations;
+    if (options.verbose) {
+      std::fprintf(stderr, "mesh of %d segments: %s\n", n_seg, out.result.message.c_str());
+    }
+    if (out.result.status == Status::Converged || stop.stopped() || user_mesh ||
+        attempt + 1 >= kMeshAttempts) {
+      return out;
+    }
+    int next = 2 * n_seg;
+    if (out.result.guess_survived > 0.0) {
+      const double wanted = std::ceil(2.0 * problem.T() / out.result.guess_survived);
+      next = std::max(next, static_cast<int>(std::min(wanted, 1e9)));
+    }
+    if (next > kMaxRefinedSegments) return out;
+    n_seg = next;
+  }
+}
+
+/// The continuation in x0 on the ladder's last mesh, when the ladder failed. Continuation
+/// costs tens of Newton solves: on meshes beyond kMaxContinuationSegments (very long horizons
+/// with very fast modes) the failure is reported instead of taking minutes.
+void continue_if_failed(const Problem& problem, const ShootingOptions& options, Flows& flows,
+                        StopCondition& stop, MeshOutcome& mesh) {
+  if (mesh.result.status == Status::Converged || stop.stopped() || !options.continuation ||
+      static_cast<int>(mesh.t.size()) - 1 > kMaxContinuationSegments) {
+    return;
+  }
+  std::vector<Vec8> lq;
+  std::string why;
+  if (!try_lq_guess(problem, mesh.t, lq, why)) return;
+  const ShootingSystem sys(problem, mesh.t);
+  mesh.result = continuation(problem, sys, flows, lq, options, mesh.iterations,
+                             mesh.continuation_steps, stop);
+}
+
+/// The final pass over the converged nodes (trajectory, cost, diagnostics) and the
+/// independent check of what the Newton method claims.
+IntegratorStats certify(Solution& sol, const ShootingOptions& options, StopCondition& stop) {
+  Flow flow(sol.problem, flow_settings(options));
+  flow.set_stop(&stop);
+  finish(sol, flow, options);
+  if (stop.stopped()) {
+    sol.status = stop.status();
+    sol.message =
+        stop.describe() + " in the final integration, after the Newton method " + sol.message;
+  }
+  if (sol.continuation_steps > 0) {
+    sol.message += " after " + std::to_string(sol.continuation_steps) + " continuation steps";
+  }
+  // The defects of the final integration, relative to the solution's size, must be of the
+  // integration tolerance's order (they are ~1e-11 for the paper's case at tol 1e-10).
+  // sqrt(tol) only flags a wrong answer, never a merely imprecise one.
+  double size = 1.0;
+  for (const Vec8& z : sol.z) size = std::max(size, z.cwiseAbs().maxCoeff());
+  if (sol.converged() && !(sol.boundary_residual <= std::sqrt(options.tol) * size)) {
+    sol.status = Status::IntegrationFailure;
+    sol.message =
+        "the converged nodes do not integrate to a continuous trajectory "
+        "(boundary residual " +
+        std::to_string(sol.boundary_residual) + ")";
+  }
+  return flow.stats();
+}
+
+/// A failed solve whose horizon is shorter than gravity allows says so.
+void explain_failure(Solution& sol) {
+  const Problem& problem = sol.problem;
+  if (const double tmin = minimum_time_hint(problem); problem.T() < 1.5 * tmin) {
+    sol.message += "; note: T = " + std::to_string(problem.T()) + " is close to or below " +
+                   std::to_string(tmin) +
+                   " s, the least time in which gravity alone (acceleration <= alpha beta) can "
+                   "bring the ball to rest at xf1; the centrifugal term only pushes the ball "
+                   "away from the pivot, so the target may be unreachable";
+  }
+}
+
 }  // namespace
 
 Solution solve_shooting(const Problem& problem, const ShootingOptions& options) {
@@ -741,144 +946,30 @@ Solution solve_shooting(const Problem& problem, const ShootingOptions& options,
   const auto start = Clock::now();
   Solution sol;
   sol.problem = problem;
-
-  IntegratorSettings settings;
-  settings.max_steps = options.max_steps;
-  settings.lmm = options.lmm;
-  settings.corrector = options.corrector;
-  settings.rtol = settings.atol = integration_tol_for(options.tol);
-  settings.sensitivities = false;
-  settings.quadrature = false;
-  const double itol_final = settings.rtol;
-  IntegratorSettings sens_settings = settings;
-  sens_settings.sensitivities = true;
-  Flows flows{Integrator(problem, settings), Integrator(problem, sens_settings)};
-  flows.plain.set_stop(&stop);
+  Flows flows{Flow(problem, flow_settings(options)),
+              Integrator(problem, sensitivity_settings(options))};
+  flows.residual.set_stop(&stop);
   flows.sensitivity.set_stop(&stop);
 
-  // Meshes to try, finer each time: shorter segments make the shooting system more nearly
-  // linear in its unknowns, which widens Newton's region of convergence (in the limit it is
-  // a collocation method's). The mesh doubles after a failed Newton iteration; when the guess
-  // itself cannot be integrated over a segment (it spins the beam ever faster), the next mesh
-  // has segments of half the time it lasted. A user's mesh (or initial guess) is tried alone.
-  const int n_auto = options.segments > 0 ? options.segments : automatic_segments(problem);
-  const bool user_mesh = options.segments > 0 || !options.initial_nodes.empty();
-  int n_seg =
-      options.initial_nodes.empty() ? n_auto : static_cast<int>(options.initial_nodes.size());
+  MeshOutcome mesh = mesh_ladder(problem, options, flows, stop);
+  continue_if_failed(problem, options, flows, stop, mesh);
 
-  NewtonOutcome result;
-  int iterations = 0;
-  std::vector<double> t;
-  std::vector<Vec8> guess;
-  for (int attempt = 0;; ++attempt) {
-    t = uniform_nodes(problem.T(), n_seg);
-    if (stop.poll()) {
-      result.status = stop.status();
-      result.message = stop.describe() + " before the Newton iteration on " +
-                       std::to_string(n_seg) + " segments";
-      break;
-    }
-    std::string why;
-    bool have_guess = true;
-    if (!options.initial_nodes.empty()) {
-      guess = options.initial_nodes;
-      guess[0].head<4>() = problem.x0();
-    } else {
-      have_guess = try_lq_guess(problem, t, guess, why);
-    }
-    if (have_guess) {
-      const ShootingSystem sys(problem, t);
-      const bool refinable =
-          !user_mesh && attempt + 1 < kMeshAttempts && 2 * n_seg <= kMaxRefinedSegments;
-      result = newton(sys, flows, problem.x0(), guess, options.tol, options.max_iter, itol_final,
-                      options.jacobian_tol, options.verbose, stop,
-                      refinable ? kDivergedTrialsPerMesh : 0);
-      iterations += result.iterations;
-    } else {
-      result = NewtonOutcome{};
-      result.status = Status::SingularJacobian;
-      result.message = why + " (on " + std::to_string(n_seg) + " segments)";
-    }
-    if (options.verbose) {
-      std::fprintf(stderr, "mesh of %d segments: %s\n", n_seg, result.message.c_str());
-    }
-    if (result.status == Status::Converged || stop.stopped() || user_mesh ||
-        attempt + 1 >= kMeshAttempts) {
-      break;
-    }
-    int next = 2 * n_seg;
-    if (result.guess_survived > 0.0) {
-      const double wanted = std::ceil(2.0 * problem.T() / result.guess_survived);
-      next = std::max(next, static_cast<int>(std::min(wanted, 1e9)));
-    }
-    if (next > kMaxRefinedSegments) break;
-    n_seg = next;
-  }
-
-  // Continuation costs tens of Newton solves: on meshes beyond kMaxContinuationSegments (very
-  // long horizons with very fast modes) a failure is reported instead of taking minutes.
-  const int n_final = static_cast<int>(t.size()) - 1;
-  if (result.status != Status::Converged && !stop.stopped() && options.continuation &&
-      n_final <= kMaxContinuationSegments) {
-    std::vector<Vec8> lq;
-    std::string why;
-    if (try_lq_guess(problem, t, lq, why)) {
-      const ShootingSystem sys(problem, t);
-      int steps = 0;
-      result = continuation(problem, sys, flows, lq, options, itol_final, iterations, steps, stop);
-      sol.continuation_steps = steps;
-    }
-  }
-
-  sol.status = result.status;
-  sol.message = result.message;
-  sol.iterations = iterations;
-  sol.integrator = settings;
+  sol.status = mesh.result.status;
+  sol.message = mesh.result.message;
+  sol.iterations = mesh.iterations;
+  sol.continuation_steps = mesh.continuation_steps;
+  sol.integrator = sensitivity_settings(options);
   IntegratorStats final_stats;
   if (sol.converged()) {
-    sol.node_times = t;
-    sol.nodes = result.nodes;
+    sol.node_times = mesh.t;
+    sol.nodes = mesh.result.nodes;
     sol.z0 = sol.nodes[0];
-    IntegratorSettings cost_settings = settings;
-    cost_settings.quadrature = true;
-    Integrator flow(problem, cost_settings);
-    flow.set_stop(&stop);
-    finish(sol, flow, options);
-    final_stats = flow.stats();
-    if (stop.stopped()) {
-      sol.status = stop.status();
-      sol.message =
-          stop.describe() + " in the final integration, after the Newton method " + sol.message;
-    }
-    if (sol.continuation_steps > 0) {
-      sol.message += " after " + std::to_string(sol.continuation_steps) + " continuation steps";
-    }
-    // An independent check of what the Newton method claims: the defects of the final
-    // integration, relative to the solution's size, must be of the integration tolerance's
-    // order (they are ~1e-11 for the paper's case at tol 1e-10). sqrt(tol) only flags a
-    // wrong answer, never a merely imprecise one.
-    double size = 1.0;
-    for (const Vec8& z : sol.z) size = std::max(size, z.cwiseAbs().maxCoeff());
-    if (sol.converged() && !(sol.boundary_residual <= std::sqrt(options.tol) * size)) {
-      sol.status = Status::IntegrationFailure;
-      sol.message =
-          "the converged nodes do not integrate to a continuous trajectory "
-          "(boundary residual " +
-          std::to_string(sol.boundary_residual) + ")";
-    }
+    final_stats = certify(sol, options, stop);
   }
-  if (!sol.converged() && !stop.stopped()) {
-    if (const double tmin = minimum_time_hint(problem); problem.T() < 1.5 * tmin) {
-      sol.message += "; note: T = " + std::to_string(problem.T()) + " is close to or below " +
-                     std::to_string(tmin) +
-                     " s, the least time in which gravity alone (acceleration <= alpha beta) can "
-                     "bring the ball to rest at xf1; the centrifugal term only pushes the ball "
-                     "away from the pivot, so the target may be unreachable";
-    }
-  }
+  if (!sol.converged() && !stop.stopped()) explain_failure(sol);
   // No trajectory of this problem to show: the numbers say so rather than look perfect.
   if (!sol.converged()) sol.discard_answer();
-  sol.stats = flows.plain.stats() + flows.sensitivity.stats() + final_stats;
+  sol.stats = flows.residual.stats() + flows.sensitivity.stats() + final_stats;
   sol.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
   return sol;
 }

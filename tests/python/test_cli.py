@@ -181,7 +181,9 @@ def test_help(capsys: pytest.CaptureFixture[str]) -> None:
 def test_non_convergence_exits_1_and_prints_the_result(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    code, out, _ = run(capsys, "solve", "--max-iter", "1")
+    # One Newton iteration per mesh and no continuation: the paper's case needs about 14.
+    # (With continuation, 17 short steps of 1 iteration each reach it.)
+    code, out, _ = run(capsys, "solve", "--max-iter", "1", "--no-continuation")
     assert code == 1
     status = summary_field(out, "status")
     assert status != "converged"
@@ -355,7 +357,9 @@ def test_output_written_when_not_converged(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     target = tmp_path / "failed.json"
-    code, _, _ = run(capsys, "solve", "--max-iter", "1", "--output", str(target))
+    code, _, _ = run(
+        capsys, "solve", "--max-iter", "1", "--no-continuation", "--output", str(target)
+    )
     assert code == 1
     assert json.loads(target.read_text(encoding="utf-8"))["converged"] is False
 
@@ -375,7 +379,7 @@ def test_module_entry_point() -> None:
     ("argv", "code", "message"),
     [
         (["solve", "--x0", "-1.5,0.4,0.1,-0.2", "--T", "-1"], 2, "T must be a finite number"),
-        (["solve", "--max-iter", "1"], 1, ""),
+        (["solve", "--max-iter", "1", "--no-continuation"], 1, ""),
         (["solve", "--what"], 2, "unrecognized arguments"),
     ],
 )

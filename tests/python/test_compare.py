@@ -159,7 +159,9 @@ def test_cli_table_and_exit_code(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 0
     assert err == ""
     lines = out.splitlines()
-    assert lines[0].startswith("J* = 8.36495000092")
+    head = lines[0].split()
+    assert head[:2] == ["J*", "="]
+    assert float(head[2]) == pytest.approx(PAPER_COST, rel=COST_RTOL)
     assert lines[1].split()[:3] == ["controller", "J", "J/J*"]
     assert lines[2].startswith("lqr ")
     assert lines[3].startswith("linear ")

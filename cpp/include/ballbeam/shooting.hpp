@@ -10,9 +10,16 @@
  *     x-part of phi_{N-1}(z_{N-1}) - xf = 0        (terminal state)
  *
  * Their Jacobian is block bidiagonal with the sensitivity matrices G_k = d phi_k / d z_k
- * from CVODES; it is factorised by a sparse LU. The Newton method is damped with
- * Deuflhard's natural monotonicity test (the simplified Newton correction must shrink),
- * which is affine invariant and so insensitive to the very different scales of x and lambda.
+ * from CVODES's forward sensitivities; it is factorised by a sparse LU. The Newton method is
+ * damped with Deuflhard's natural monotonicity test (the simplified Newton correction must
+ * shrink), which is affine invariant and so insensitive to the very different scales of x
+ * and lambda.
+ *
+ * The residuals phi_k(z_k) are integrated by an explicit Runge-Kutta-Fehlberg 7(8) method on
+ * fixed-size states (flow.hpp), about fifty times cheaper per pass than CVODES for this
+ * 8-dimensional system. A CVODES sensitivity pass, now the expensive part, is taken at the
+ * initial guess and afterwards only when a secant-updated Jacobian fails: every accepted step
+ * corrects each G_k by Broyden's rank-one update (docs/design-shooting.md).
  *
  * The paper (Section 3) warns that single shooting is unreliable because z' = F(z) is
  * unstable (eigenvalues of both signs, e.g. +-1.88 for its case); segments are chosen so that
@@ -50,10 +57,11 @@ struct ShootingOptions {
   int max_continuation_steps = 40;
   Lmm lmm = Lmm::Adams;
   Corrector corrector = Corrector::Newton;
-  /// Tolerance of the sensitivity (Jacobian) integrations: an error e in the Jacobian slows
-  /// the Newton contraction by about e times the conditioning, and costs nothing in accuracy.
-  /// Finite, in (0, 1]; values below the integration tolerance act as that tolerance.
-  double jacobian_tol = 1e-4;
+  /// Tolerance of the CVODES sensitivity (Jacobian) passes: an error e in the Jacobian slows
+  /// the Newton contraction by about e times the conditioning, and costs nothing in accuracy
+  /// (the residuals are integrated at the solve's tolerance). Finite, in (0, 1]; values below
+  /// the integration tolerance act as that tolerance.
+  double jacobian_tol = 1e-3;
   bool verbose = false;  ///< log the Newton iterations to stderr
   /// Wall-clock limit of the whole solve in seconds, >= 0; 0 or inf: none. When it runs out
   /// the solve returns Status::TimeLimit (see stop.hpp).
