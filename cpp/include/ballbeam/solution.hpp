@@ -42,7 +42,7 @@ struct Solution {
   /// [x(0), lambda(0)]. When the solve did not converge, z0, cost, boundary_residual and
   /// hamiltonian_spread are NaN and there are no nodes or trajectory.
   Vec8 z0 = Vec8::Zero();
-  double cost = 0.0;  ///< J, integrated as a CVODES quadrature
+  double cost = 0.0;  ///< J, integrated along with the state in the final pass
   /// max |.| of x(0) - x0, x(T) - xf and the matching defects between segments, from the
   /// final, sensitivity-free integration at the solve tolerance
   double boundary_residual = 0.0;
