@@ -42,15 +42,16 @@ from ballbeam_cpp.cli import main
 HARD = Problem(T=20.0, x0=(-3.0, 0.5, 0.3, -0.5), Q=(10.0, 1.0, 10.0, 1.0), R=0.1)
 
 #: Solves of at least ~2 s to interrupt, and what they are made of (measured as above):
-#: shooting with R = 0.01, 4.5 s of CVODES integrations (429 segments, 51 Newton
-#: iterations); collocation with mesh refinement from 400 intervals to tol 1e-10, 3.2 s in 10
-#: Ipopt solves of at most 1334 intervals (a poll per Ipopt iteration, the longest step being
-#: one solve's set-up, below 0.2 s); the hybrid with R = 0.003, 2.3 s (coarse collocation on
-#: 1920 intervals, then shooting).
+#: shooting with R = 0.01 and T = 45, 3.0 s (1942 segments, 41 Newton iterations; with the
+#: RKF78 residual passes the T = 20 case takes under 1 s); collocation with mesh refinement
+#: from 400 intervals to tol 1e-10, 3.2 s in 10 Ipopt solves of at most 1334 intervals (a poll
+#: per Ipopt iteration, the longest step being one solve's set-up, below 0.2 s); the hybrid on
+#: shooting's problem, 3.6 s (coarse collocation on 1136 intervals, then shooting on 568
+#: segments).
 LONG: dict[str, tuple[Problem, dict[str, Any]]] = {
-    "shooting": (HARD.replace(R=0.01), {}),
+    "shooting": (HARD.replace(R=0.01, T=45.0), {}),
     "collocation": (HARD, {"intervals": 400, "mesh_tol": 1e-10}),
-    "hybrid": (HARD.replace(R=0.003), {}),
+    "hybrid": (HARD.replace(R=0.01, T=45.0), {}),
 }
 
 #: When the interrupt comes: well inside every solve above.
@@ -58,7 +59,7 @@ DELAY_S = 0.2
 
 #: An interrupted solve's CPU time against the whole solve's: interrupted after DELAY_S
 #: (0.2 s) with at most ~0.3 s of work to the next poll (an Ipopt set-up), it uses under
-#: 0.5 s of the >= 2.3 s; a half leaves a factor of 2 for noise and faster machines.
+#: 0.5 s of the >= 3 s; a half leaves a factor of 2 for noise and faster machines.
 STOPPED_WORK_FRACTION = 0.5
 
 
@@ -216,7 +217,7 @@ def test_ctrl_c_stops_a_long_solve_promptly(method: str) -> None:
 
 # -- Ctrl-C in solve_many and sweeps ------------------------------------------------------
 
-#: Four hard points (shooting, several seconds each), one per chunk, on two threads.
+#: Four hard points (shooting, 1.3-3 s each), one per chunk, on two threads.
 BATCH = [LONG["shooting"][0].replace(x0=(-3.0 + 0.1 * i, 0.5, 0.3, -0.5)) for i in range(4)]
 
 
@@ -233,7 +234,7 @@ def test_ctrl_c_stops_solve_many_and_its_threads() -> None:
     with interrupt_main_after(DELAY_S), pytest.raises(KeyboardInterrupt):
         ballbeam_cpp.solve_many(BATCH, workers=2, chunk_size=1, progress=False)
     # The worker threads' solves stopped through the batch's token and were joined: the
-    # process did less work than one of the four points needs alone (about 4.5 s of CPU).
+    # process did less work than one of the four points needs alone (about 3 s of CPU).
     assert threading.active_count() == baseline
     assert time.process_time() - cpu < STOPPED_WORK_FRACTION * one_point_cpu
     # And the process is fine: a batch solves as usual afterwards.
