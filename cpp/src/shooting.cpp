@@ -51,9 +51,10 @@ constexpr int kDivergedTrialsPerMesh = 3;
 constexpr double kMinDamping = 1e-8;
 /// Step budget of the Newton iterations' integrations per segment: kStepBudgetFactor times
 /// what the initial guess needed, at least kMinStepBudget (the guess's own pass may take
-/// kFirstPassSteps).
-constexpr long kStepBudgetFactor = 20;
-constexpr long kMinStepBudget = 2000;
+/// kFirstPassSteps). Residuals are integrated at one tolerance throughout, so a trial that
+/// needs several times the guess's steps is spinning up, not merely more accurate.
+constexpr long kStepBudgetFactor = 4;
+constexpr long kMinStepBudget = 1000;
 constexpr long kFirstPassSteps = 10000;
 /// Convergence also asks the scaled defects to be below kResidualFactor times the correction
 /// (or tol): each G_k amplifies a node error by up to exp(kGrowthPerSegment) ~ 20, so defects
@@ -250,10 +251,12 @@ class Newton {
          StopCondition& stop)
       : sys_(sys), flows_(flows), x0_(x0), settings_(settings), stop_(stop) {}
 
-  NewtonOutcome run(const std::vector<Vec8>& guess) {
+  /// `approximate_G`: blocks to start the secant updates from instead of a CVODES pass (the
+  /// LQ guess's linearised flow); empty: a CVODES pass at the guess.
+  NewtonOutcome run(const std::vector<Vec8>& guess, const std::vector<Mat8>& approximate_G) {
     S_ = sys_.pack(guess);
     if (stop_.poll()) return stopped(0);
-    if (std::optional<NewtonOutcome> failed = start(guess)) return *failed;
+    if (std::optional<NewtonOutcome> failed = start(guess, approximate_G)) return *failed;
     for (int it = 1; it <= settings_.max_iter; ++it) {
       out_.iterations = it;
       if (stop_.poll()) return stopped(it);
@@ -303,7 +306,8 @@ class Newton {
   }
 
   /// Integrate the guess, set the step budgets from it and take the first Jacobian.
-  std::optional<NewtonOutcome> start(const std::vector<Vec8>& guess) {
+  std::optional<NewtonOutcome> start(const std::vector<Vec8>& guess,
+                                     const std::vector<Mat8>& approximate_G) {
     // The guess's own integration gets a budget too (kFirstPassSteps per segment): an LQ
     // guess far from the nonlinear solution can drive the beam into ever faster spinning.
     flows_.residual.set_max_steps(kFirstPassSteps);
@@ -319,6 +323,15 @@ class Newton {
     const long budget = std::max(kMinStepBudget, kStepBudgetFactor * current_.max_steps);
     flows_.residual.set_max_steps(budget);
     flows_.sensitivity.set_max_steps(budget);
+    // The linearised flow's blocks are the LQ guess's own Jacobian: when they serve, the
+    // secant updates correct them and no CVODES pass is needed until a step fails with them.
+    if (approximate_G.size() == guess.size()) {
+      G_ = approximate_G;
+      if (lu_.factorize(sys_.jacobian(G_))) {
+        fresh_ = false;
+        return std::nullopt;
+      }
+    }
     if (!refresh_jacobian(guess, 0)) return failure_;
     return std::nullopt;
   }
@@ -380,6 +393,8 @@ class Newton {
         std::fprintf(stderr, "  newton %3d  segments %4d  lambda %.3g  integration failed: %s\n",
                      it, sys_.segments(), lambda_, trial.prop.message.c_str());
       }
+      // A trial that diverges with a secant-updated (or linearised) Jacobian blames it.
+      if (!integrated && !fresh_) return Step::RetryFresh;
       diverged = integrated ? 0 : diverged + 1;
       if (settings_.max_diverged > 0 && diverged >= settings_.max_diverged) {
         failure_ = fail(Status::IntegrationFailure,
@@ -518,8 +533,8 @@ class Newton {
 
 NewtonOutcome newton(const ShootingSystem& sys, Flows& flows, const Vec4& x0,
                      const std::vector<Vec8>& guess, const NewtonSettings& settings,
-                     StopCondition& stop) {
-  return Newton(sys, flows, x0, settings, stop).run(guess);
+                     StopCondition& stop, const std::vector<Mat8>& approximate_G = {}) {
+  return Newton(sys, flows, x0, settings, stop).run(guess, approximate_G);
 }
 
 NewtonSettings newton_settings(const ShootingOptions& options) {
@@ -643,7 +658,15 @@ int automatic_segments(const Problem& p) {
   return static_cast<int>(std::min(n, static_cast<double>(kMaxSegments)));
 }
 
-std::vector<Vec8> lq_guess(const Problem& p, const std::vector<double>& t) {
+namespace {
+
+/// The LQ guess and the blocks Phi_k of the linearised flow it was solved with.
+struct LqSolution {
+  std::vector<Vec8> nodes;
+  std::vector<Mat8> G;
+};
+
+LqSolution lq_solution(const Problem& p, const std::vector<double>& t) {
   // With w = z - zf the linearised system is w' = M w + c; over a segment of length h,
   // exp([[M, c], [0, 0]] h) = [[Phi, psi], [0, 1]] gives w(t + h) = Phi w(t) + psi.
   // The linear multiple-shooting system is then solved exactly by one Newton step from w = 0.
@@ -674,7 +697,13 @@ std::vector<Vec8> lq_guess(const Problem& p, const std::vector<double>& t) {
   if (!lu.factorize(sys.jacobian(G)) || !lu.correction(sys.residual(nodes, ends), dS)) {
     throw Error("the linear-quadratic guess is singular");
   }
-  return sys.unpack(sys.pack(nodes) + dS, p.x0());
+  return {sys.unpack(sys.pack(nodes) + dS, p.x0()), std::move(G)};
+}
+
+}  // namespace
+
+std::vector<Vec8> lq_guess(const Problem& p, const std::vector<double>& t) {
+  return lq_solution(p, t).nodes;
 }
 
 namespace {
@@ -683,9 +712,11 @@ namespace {
 /// mesh, which for a valid problem is an algorithmic failure (extreme parameters make the
 /// linearised flow overflow or its shooting matrix singular), not a usage error.
 bool try_lq_guess(const Problem& p, const std::vector<double>& t, std::vector<Vec8>& guess,
-                  std::string& why) {
+                  std::string& why, std::vector<Mat8>* blocks = nullptr) {
   try {
-    guess = lq_guess(p, t);
+    LqSolution lq = lq_solution(p, t);
+    guess = std::move(lq.nodes);
+    if (blocks != nullptr) *blocks = std::move(lq.G);
   } catch (const Error& error) {
     why = error.what();
     return false;
@@ -814,11 +845,12 @@ struct MeshOutcome {
 NewtonOutcome newton_on_mesh(const Problem& problem, const ShootingOptions& options, Flows& flows,
                              StopCondition& stop, const std::vector<double>& t, int max_diverged) {
   std::vector<Vec8> guess;
+  std::vector<Mat8> lq_blocks;
   std::string why;
   if (!options.initial_nodes.empty()) {
     guess = options.initial_nodes;
     guess[0].head<4>() = problem.x0();
-  } else if (!try_lq_guess(problem, t, guess, why)) {
+  } else if (!try_lq_guess(problem, t, guess, why, &lq_blocks)) {
     NewtonOutcome failed;
     failed.status = Status::SingularJacobian;
     failed.message = why + " (on " + std::to_string(t.size() - 1) + " segments)";
@@ -827,7 +859,7 @@ NewtonOutcome newton_on_mesh(const Problem& problem, const ShootingOptions& opti
   NewtonSettings settings = newton_settings(options);
   settings.max_diverged = max_diverged;
   const ShootingSystem sys(problem, t);
-  return newton(sys, flows, problem.x0(), guess, settings, stop);
+  return newton(sys, flows, problem.x0(), guess, settings, stop, lq_blocks);
 }
 
 /**

@@ -70,7 +70,8 @@ TEST(Shooting, ADivergingCoarseMeshIsGivenUpEarly) {
   // damped trial steps spin the beam up until each integration runs out of its step budget.
   // Trying them down to lambda = 1e-8 cost 872 661 CVODES steps (3.4 s) before the mesh was
   // refined; giving the mesh up after 3 failed trials in a row costs a few thousand. Counted
-  // in steps, not seconds: 37 708 in all now, the 16-segment mesh that converges included.
+  // in steps, not seconds: 85 860 in all now (RKF78 residual steps, each a tenth of a CVODES
+  // step's cost, and CVODES sensitivity steps), the 16-segment mesh that converges included.
   const bb::Problem p(0.7143, 9.81, 6.0, bb::Vec4(4.0, 0.0, -0.3, 0.0), bb::Vec4::Zero(),
                       bb::Vec4::Ones(), 1.0);
   const bb::Solution sol = bb::solve_shooting(p);

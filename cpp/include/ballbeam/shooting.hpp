@@ -17,9 +17,11 @@
  *
  * The residuals phi_k(z_k) are integrated by an explicit Runge-Kutta-Fehlberg 7(8) method on
  * fixed-size states (flow.hpp), about fifty times cheaper per pass than CVODES for this
- * 8-dimensional system. A CVODES sensitivity pass, now the expensive part, is taken at the
- * initial guess and afterwards only when a secant-updated Jacobian fails: every accepted step
- * corrects each G_k by Broyden's rank-one update (docs/design-shooting.md).
+ * 8-dimensional system. A CVODES sensitivity pass, now the expensive part, is taken only when
+ * the Jacobian in hand fails (a trial diverges, or the line search damps below 0.25): every
+ * accepted step corrects each G_k by Broyden's rank-one update, and from the LQ guess the
+ * first Jacobian is the linearised flow's exp(M h) that the guess was solved with
+ * (docs/design-shooting.md).
  *
  * The paper (Section 3) warns that single shooting is unreliable because z' = F(z) is
  * unstable (eigenvalues of both signs, e.g. +-1.88 for its case); segments are chosen so that
@@ -55,8 +57,11 @@ struct ShootingOptions {
   int output_points = 0;     ///< trajectory points; 0: automatic
   bool continuation = true;  ///< homotopy in x0 when Newton fails from the LQ guess
   int max_continuation_steps = 40;
+  /// Method and corrector of the CVODES sensitivity passes. The fixed-point corrector needs no
+  /// linear solves, which are a quarter of a pass with the dense Newton corrector for this
+  /// non-stiff system (docs/design-shooting.md).
   Lmm lmm = Lmm::Adams;
-  Corrector corrector = Corrector::Newton;
+  Corrector corrector = Corrector::FixedPoint;
   /// Tolerance of the CVODES sensitivity (Jacobian) passes: an error e in the Jacobian slows
   /// the Newton contraction by about e times the conditioning, and costs nothing in accuracy
   /// (the residuals are integrated at the solve's tolerance). Finite, in (0, 1]; values below
