@@ -478,6 +478,16 @@ class Newton {
     const std::vector<Vec8> old_nodes = sys_.unpack(S_, x0_);
     S_ = trial.S;
     F_ = sys_.residual(trial.nodes, trial.prop.ends);
+    // Convergence is judged with a Jacobian that a CVODES pass stands behind: the linearised
+    // blocks, secant-updated, can make a correction look far smaller than the error it leaves
+    // (x0 = (1.8, 0, 0.28, 0) "converged" in 6 iterations 2.3e-8 from the solution at tol
+    // 1e-10). Their first convergence takes a fresh pass and one more step instead.
+    if (converged(trial) && out_.jacobians == 0) {
+      current_ = std::move(trial.prop);
+      if (!refresh_jacobian(trial.nodes, it)) return failure_;
+      prev_norm_ = 0.0;
+      return std::nullopt;
+    }
     if (converged(trial)) {
       S_ += trial.dx_bar;
       out_.status = Status::Converged;
