@@ -482,13 +482,14 @@ class Newton {
     // blocks, secant-updated, can make a correction look far smaller than the error it leaves
     // (x0 = (1.8, 0, 0.28, 0) "converged" in 6 iterations 2.3e-8 from the solution at tol
     // 1e-10). Their first convergence takes a fresh pass and one more step instead.
-    if (converged(trial) && out_.jacobians == 0) {
+    const bool done = converged(trial);
+    if (done && out_.jacobians == 0) {
       current_ = std::move(trial.prop);
       if (!refresh_jacobian(trial.nodes, it)) return failure_;
       prev_norm_ = 0.0;
       return std::nullopt;
     }
-    if (converged(trial)) {
+    if (done) {
       S_ += trial.dx_bar;
       out_.status = Status::Converged;
       out_.message = "converged in " + std::to_string(it) + " Newton iterations";

@@ -11,15 +11,11 @@
 #include "ballbeam/integrator.hpp"
 #include "ballbeam/stop.hpp"
 
+#include "paper.hpp"
+
 namespace bb = ballbeam;
 
 namespace {
-
-bb::Vec8 paper_z0() {
-  bb::Vec8 z;
-  z << 2, 0, 0, 0, 8.525772371443, 6.960732795714, -22.53455679375, -4.002366083995;
-  return z;
-}
 
 bb::SegmentRequest span(double t0, double t1, const bb::Vec8& z0) {
   bb::SegmentRequest r;

@@ -6,17 +6,9 @@
 #include "ballbeam/error.hpp"
 #include "ballbeam/hybrid.hpp"
 
+#include "paper.hpp"
+
 namespace bb = ballbeam;
-
-namespace {
-
-bb::Vec8 paper_z0() {
-  bb::Vec8 z;
-  z << 2, 0, 0, 0, 8.525772371443, 6.960732795714, -22.53455679375, -4.002366083995;
-  return z;
-}
-
-}  // namespace
 
 TEST(Hybrid, ReproducesThePapersInitialCostate) {
   const bb::HybridResult res = bb::solve_hybrid(bb::Problem{});

@@ -9,16 +9,13 @@
 #include "ballbeam/hamiltonian.hpp"
 #include "ballbeam/shooting.hpp"
 
+#include "paper.hpp"
+
 namespace bb = ballbeam;
 
 namespace {
 
 // Palmer & Feng (1999), Section 4: COLNEW's z(0) and the optimal cost.
-bb::Vec8 paper_z0() {
-  bb::Vec8 z;
-  z << 2, 0, 0, 0, 8.525772371443, 6.960732795714, -22.53455679375, -4.002366083995;
-  return z;
-}
 constexpr double kPaperCost = 8.36495000092;
 
 }  // namespace
