@@ -10,6 +10,7 @@ add_library(ballbeam_core STATIC
   src/collocation.cpp
   src/simulate.cpp
   src/stop.cpp
+  src/options.cpp
 )
 target_include_directories(ballbeam_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_features(ballbeam_core PUBLIC cxx_std_17)
@@ -32,6 +33,7 @@ if(BALLBEAM_BUILD_PYTHON)
     bindings/bind_simulate.cpp
     bindings/pickle_state.cpp
     bindings/bind_stop.cpp
+    bindings/bind_options.cpp
   )
   target_link_libraries(_core PRIVATE ballbeam_core)
   install(TARGETS _core DESTINATION ballbeam_cpp)

@@ -26,27 +26,24 @@ Eigen::VectorXd to_array(const std::vector<double>& v) {
 }  // namespace
 
 void bind_collocation(py::module_& m) {
+  const auto doc = [](const char* name) { return option_doc(OptionScope::Collocation, name); };
   py::class_<CollocationOptions>(m, "CollocationOptions",
                                  "Options of the Hermite-Simpson collocation solver (Ipopt).")
       .def(py::init<>())
-      .def_readwrite("intervals", &CollocationOptions::intervals,
-                     "Mesh intervals N; 0: automatic (see automatic_intervals).")
-      .def_readwrite("tol", &CollocationOptions::tol, "Ipopt 'tol', in (0, 1e-2].")
-      .def_readwrite("max_iter", &CollocationOptions::max_iter, "Ipopt 'max_iter', in [0, 100000].")
-      .def_readwrite("print_level", &CollocationOptions::print_level,
-                     "Ipopt 'print_level', in [0, 12]; 0 prints nothing at all.")
+      .def_readwrite("intervals", &CollocationOptions::intervals, doc("intervals"))
+      .def_readwrite("tol", &CollocationOptions::tol, doc("tol"))
+      .def_readwrite("max_iter", &CollocationOptions::max_iter, doc("max_iter"))
+      .def_readwrite("print_level", &CollocationOptions::print_level, doc("print_level"))
       .def_readwrite("linear_solver", &CollocationOptions::linear_solver,
                      "Ipopt 'linear_solver' (e.g. 'mumps').")
       .def_readwrite("umax", &CollocationOptions::umax, "Bound |u| <= umax (> 0); None: none.")
       .def_readwrite("theta_max", &CollocationOptions::theta_max,
                      "Bound |x3| <= theta_max (> 0); None: none.")
       .def_readwrite("r_max", &CollocationOptions::r_max, "Bound |x1| <= r_max (> 0); None: none.")
-      .def_readwrite("mesh_tol", &CollocationOptions::mesh_tol,
-                     "Mesh refinement tolerance; 0: solve on the given mesh only.")
+      .def_readwrite("mesh_tol", &CollocationOptions::mesh_tol, doc("mesh_tol"))
       .def_readwrite("max_mesh_iterations", &CollocationOptions::max_mesh_iterations,
-                     "Re-solves allowed by mesh refinement, in [0, 100].")
-      .def_readwrite("max_time", &CollocationOptions::max_time,
-                     "Wall-clock limit of the whole call in seconds, >= 0; 0 or inf: none.")
+                     doc("max_mesh_iterations"))
+      .def_readwrite("max_time", &CollocationOptions::max_time, doc("max_time"))
       .def_readwrite("cancel", &CollocationOptions::cancel,
                      "A CancelToken that stops the solve when set; None: none.")
       .def("validate", &CollocationOptions::validate,

@@ -60,24 +60,22 @@ void bind_shooting(py::module_& m) {
       .value("newton", Corrector::Newton)
       .value("fixed_point", Corrector::FixedPoint);
 
+  const auto doc = [](const char* name) { return option_doc(OptionScope::Shooting, name); };
   py::class_<ShootingOptions>(m, "ShootingOptions", "Options of the multiple-shooting solver.")
       .def(py::init<>())
-      .def_readwrite("tol", &ShootingOptions::tol, "Newton tolerance, in (0, 1e-2].")
-      .def_readwrite("max_iter", &ShootingOptions::max_iter, "Newton iterations per step.")
-      .def_readwrite("segments", &ShootingOptions::segments, "Shooting segments; 0: automatic.")
-      .def_readwrite("max_steps", &ShootingOptions::max_steps, "CVODES steps per segment.")
-      .def_readwrite("output_points", &ShootingOptions::output_points,
-                     "Trajectory points; 0: automatic.")
-      .def_readwrite("continuation", &ShootingOptions::continuation,
-                     "Fall back to a homotopy in x0 when Newton fails from the LQ guess.")
-      .def_readwrite("max_continuation_steps", &ShootingOptions::max_continuation_steps)
+      .def_readwrite("tol", &ShootingOptions::tol, doc("tol"))
+      .def_readwrite("max_iter", &ShootingOptions::max_iter, doc("max_iter"))
+      .def_readwrite("segments", &ShootingOptions::segments, doc("segments"))
+      .def_readwrite("max_steps", &ShootingOptions::max_steps, doc("max_steps"))
+      .def_readwrite("output_points", &ShootingOptions::output_points, doc("output_points"))
+      .def_readwrite("continuation", &ShootingOptions::continuation, doc("continuation"))
+      .def_readwrite("max_continuation_steps", &ShootingOptions::max_continuation_steps,
+                     doc("max_continuation_steps"))
       .def_readwrite("lmm", &ShootingOptions::lmm)
       .def_readwrite("corrector", &ShootingOptions::corrector)
-      .def_readwrite("jacobian_tol", &ShootingOptions::jacobian_tol,
-                     "Tolerance of the sensitivity integrations, in (0, 1].")
-      .def_readwrite("verbose", &ShootingOptions::verbose, "Log the Newton iterations to stderr.")
-      .def_readwrite("max_time", &ShootingOptions::max_time,
-                     "Wall-clock limit of the solve in seconds, >= 0; 0 or inf: none.")
+      .def_readwrite("jacobian_tol", &ShootingOptions::jacobian_tol, doc("jacobian_tol"))
+      .def_readwrite("verbose", &ShootingOptions::verbose, doc("verbose"))
+      .def_readwrite("max_time", &ShootingOptions::max_time, doc("max_time"))
       .def_readwrite("cancel", &ShootingOptions::cancel,
                      "A CancelToken that stops the solve when set; None: none.")
       .def_property(

@@ -7,6 +7,7 @@ PYBIND11_MODULE(_core, m) {
   // InvalidArgument derives from std::invalid_argument, which pybind11 translates to
   // ValueError; Error gets its own Python type.
   py::register_exception<ballbeam::Error>(m, "BallBeamError", PyExc_RuntimeError);
+  ballbeam::bindings::bind_options(m);
   ballbeam::bindings::bind_stop(m);  // CancelToken, used by the options
   ballbeam::bindings::bind_problem(m);
   ballbeam::bindings::bind_shooting(m);  // Status and ShootingResult, used by the next

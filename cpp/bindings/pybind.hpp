@@ -13,7 +13,15 @@
 
 namespace py = pybind11;
 
+namespace ballbeam {
+enum class OptionScope;
+}
+
 namespace ballbeam::bindings {
+
+/// The docstring of an options struct's member: its doc and rule from the option table.
+const char* option_doc(OptionScope scope, const char* name);
+void bind_options(py::module_& m);
 
 void bind_problem(py::module_& m);
 void bind_shooting(py::module_& m);

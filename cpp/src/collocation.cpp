@@ -748,20 +748,16 @@ std::pair<std::vector<double>, std::vector<double>> refine(const Problem& p,
 }  // namespace
 
 void CollocationOptions::validate() const {
-  if (intervals < 0 || intervals > kMaxCollocationIntervals) {
-    throw InvalidArgument("intervals must be 0 (automatic) or in [1, " +
-                          std::to_string(kMaxCollocationIntervals) + "], got " +
-                          std::to_string(intervals));
-  }
-  if (!(tol > 0.0 && tol <= 1e-2)) {
-    throw InvalidArgument("tol must be in (0, 1e-2], got " + format(tol));
-  }
-  if (max_iter < 0 || max_iter > 100000) {
-    throw InvalidArgument("max_iter must be in [0, 100000], got " + std::to_string(max_iter));
-  }
-  if (print_level < 0 || print_level > 12) {
-    throw InvalidArgument("print_level must be in [0, 12], got " + std::to_string(print_level));
-  }
+  const auto check = [](const char* name, double value) {
+    check_option(OptionScope::Collocation, name, value);
+  };
+  check("intervals", intervals);
+  check("tol", tol);
+  check("max_iter", max_iter);
+  check("print_level", print_level);
+  check("mesh_tol", mesh_tol);
+  check("max_mesh_iterations", max_mesh_iterations);
+  check("max_time", max_time);
   if (linear_solver.empty()) throw InvalidArgument("linear_solver must not be empty");
   const auto positive = [](const char* name, const std::optional<double>& v) {
     if (v && !(std::isfinite(*v) && *v > 0.0)) {
@@ -771,14 +767,6 @@ void CollocationOptions::validate() const {
   positive("umax", umax);
   positive("theta_max", theta_max);
   positive("r_max", r_max);
-  if (!(std::isfinite(mesh_tol) && mesh_tol >= 0.0)) {
-    throw InvalidArgument("mesh_tol must be a finite number >= 0, got " + format(mesh_tol));
-  }
-  if (max_mesh_iterations < 0 || max_mesh_iterations > 100) {
-    throw InvalidArgument("max_mesh_iterations must be in [0, 100], got " +
-                          std::to_string(max_mesh_iterations));
-  }
-  validate_max_time(max_time);
 }
 
 int automatic_intervals(const Problem& problem) {
@@ -864,8 +852,8 @@ int check_derivatives(const Problem& problem, int intervals, const std::string& 
   if (output_file.empty()) throw InvalidArgument("output_file must not be empty");
   CollocationOptions o = options;
   o.print_level = 0;
-  o.max_iter = 0;
   o.validate();
+  o.max_iter = 0;  // Ipopt checks the derivatives at the starting point and stops
   const std::lock_guard<std::mutex> lock(ipopt_mutex());  // see ipopt_mutex()
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app = make_app(o);
   app->Options()->SetStringValue("derivative_test", "second-order");

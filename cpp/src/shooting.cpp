@@ -17,6 +17,7 @@
 #include "ballbeam/error.hpp"
 #include "ballbeam/flow.hpp"
 #include "ballbeam/hamiltonian.hpp"
+#include "ballbeam/options.hpp"
 #include "ballbeam/stop.hpp"
 
 namespace ballbeam {
@@ -29,7 +30,6 @@ constexpr double kGrowthPerSegment = 3.0;
 /// Segments no longer than this, whatever the linearised growth: the nonlinear term
 /// alpha x1 x4^2 can grow faster than the linearisation at the target predicts.
 constexpr double kMaxSegmentLength = 1.5;
-constexpr int kMaxSegments = 20000;
 /// The automatic mesh is refined at most kMeshAttempts - 1 times, and to at most
 /// kMaxRefinedSegments segments, before continuation is tried.
 constexpr int kMeshAttempts = 5;
@@ -618,32 +618,17 @@ void finish(Solution& sol, Flow& flow, const ShootingOptions& options) {
 }  // namespace
 
 void ShootingOptions::validate() const {
-  if (!(tol > 0.0 && tol <= 1e-2)) {
-    throw InvalidArgument("tol must be in (0, 1e-2], got " + std::to_string(tol));
-  }
-  if (max_iter < 1 || max_iter > 100000) {
-    throw InvalidArgument("max_iter must be in [1, 100000], got " + std::to_string(max_iter));
-  }
-  if (segments < 0 || segments > kMaxSegments) {
-    throw InvalidArgument("segments must be 0 (automatic) or in [1, " +
-                          std::to_string(kMaxSegments) + "], got " + std::to_string(segments));
-  }
-  if (max_steps < 10) {
-    throw InvalidArgument("max_steps must be >= 10, got " + std::to_string(max_steps));
-  }
-  if (output_points != 0 && (output_points < 2 || output_points > 10000000)) {
-    throw InvalidArgument("output_points must be 0 (automatic) or in [2, 10000000], got " +
-                          std::to_string(output_points));
-  }
-  validate_max_time(max_time);
-  if (!(std::isfinite(jacobian_tol) && jacobian_tol > 0.0 && jacobian_tol <= 1.0)) {
-    throw InvalidArgument("jacobian_tol must be a finite number in (0, 1], got " +
-                          std::to_string(jacobian_tol));
-  }
-  if (max_continuation_steps < 1) {
-    throw InvalidArgument("max_continuation_steps must be >= 1, got " +
-                          std::to_string(max_continuation_steps));
-  }
+  const auto check = [](const char* name, double value) {
+    check_option(OptionScope::Shooting, name, value);
+  };
+  check("tol", tol);
+  check("max_iter", max_iter);
+  check("segments", segments);
+  check("max_steps", static_cast<double>(max_steps));
+  check("output_points", output_points);
+  check("max_continuation_steps", max_continuation_steps);
+  check("jacobian_tol", jacobian_tol);
+  check("max_time", max_time);
   if (!initial_nodes.empty()) {
     if (static_cast<int>(initial_nodes.size()) > kMaxSegments) {
       throw InvalidArgument("initial_nodes must have at most " + std::to_string(kMaxSegments) +

@@ -34,6 +34,8 @@ __all__: list[str] = [
     "linear_feedback",
     "open_loop",
     "open_loop_cubic",
+    "option_allows",
+    "option_table",
     "running_cost",
     "simulate",
     "solve_collocation",
@@ -255,7 +257,7 @@ class ShootingOptions:
     @property
     def continuation(self) -> bool:
         """
-        Fall back to a homotopy in x0 when Newton fails from the LQ guess.
+        fall back to a homotopy in x0 when Newton fails from the linear-quadratic guess; must be True or False.
         """
     @continuation.setter
     def continuation(self, arg0: bool) -> None: ...
@@ -272,60 +274,63 @@ class ShootingOptions:
     @property
     def jacobian_tol(self) -> float:
         """
-        Tolerance of the sensitivity integrations, in (0, 1].
+        tolerance of the CVODES sensitivity passes that give the Newton matrix; must be a finite number in (0, 1].
         """
     @jacobian_tol.setter
     def jacobian_tol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None: ...
     @property
-    def max_continuation_steps(self) -> int: ...
+    def max_continuation_steps(self) -> int:
+        """
+        steps of that homotopy; must be an integer >= 1.
+        """
     @max_continuation_steps.setter
     def max_continuation_steps(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
     @property
     def max_iter(self) -> int:
         """
-        Newton iterations per step.
+        Newton iterations per mesh and per continuation step; must be an integer in [1, 100000].
         """
     @max_iter.setter
     def max_iter(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
     @property
     def max_steps(self) -> int:
         """
-        CVODES steps per segment.
+        integration steps allowed per segment; must be an integer >= 10.
         """
     @max_steps.setter
     def max_steps(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
     @property
     def max_time(self) -> float:
         """
-        Wall-clock limit of the solve in seconds, >= 0; 0 or inf: none.
+        wall-clock limit of the whole solve; must be 0 (no limit) or a finite number of seconds > 0.
         """
     @max_time.setter
     def max_time(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None: ...
     @property
     def output_points(self) -> int:
         """
-        Trajectory points; 0: automatic.
+        size of the output grid; must be 0 (automatic) or an integer in [2, 10000000].
         """
     @output_points.setter
     def output_points(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
     @property
     def segments(self) -> int:
         """
-        Shooting segments; 0: automatic.
+        number of shooting segments; must be 0 (automatic) or an integer in [1, 20000].
         """
     @segments.setter
     def segments(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
     @property
     def tol(self) -> float:
         """
-        Newton tolerance, in (0, 1e-2].
+        Newton tolerance on the scaled correction of the shooting unknowns; must be a finite number in (0, 0.01].
         """
     @tol.setter
     def tol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None: ...
     @property
     def verbose(self) -> bool:
         """
-        Log the Newton iterations to stderr.
+        log each mesh, continuation step and Newton iteration to stderr; must be True or False.
         """
     @verbose.setter
     def verbose(self, arg0: bool) -> None: ...
@@ -400,7 +405,7 @@ class CollocationOptions:
     @property
     def intervals(self) -> int:
         """
-        Mesh intervals N; 0: automatic (see automatic_intervals).
+        collocation mesh intervals; must be 0 (automatic) or an integer in [1, 200000].
         """
     @intervals.setter
     def intervals(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
@@ -414,35 +419,35 @@ class CollocationOptions:
     @property
     def max_iter(self) -> int:
         """
-        Ipopt 'max_iter', in [0, 100000].
+        Ipopt iterations of each collocation solve; must be an integer in [1, 100000].
         """
     @max_iter.setter
     def max_iter(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
     @property
     def max_mesh_iterations(self) -> int:
         """
-        Re-solves allowed by mesh refinement, in [0, 100].
+        re-solves allowed by mesh refinement; must be an integer in [0, 100].
         """
     @max_mesh_iterations.setter
     def max_mesh_iterations(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
     @property
     def max_time(self) -> float:
         """
-        Wall-clock limit of the whole call in seconds, >= 0; 0 or inf: none.
+        wall-clock limit of the whole call, all refinement solves included; must be 0 (no limit) or a finite number of seconds > 0.
         """
     @max_time.setter
     def max_time(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None: ...
     @property
     def mesh_tol(self) -> float:
         """
-        Mesh refinement tolerance; 0: solve on the given mesh only.
+        refine the mesh until every interval's error estimate is at most this; must be 0 (no refinement) or a finite number in (0, 0.01].
         """
     @mesh_tol.setter
     def mesh_tol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None: ...
     @property
     def print_level(self) -> int:
         """
-        Ipopt 'print_level', in [0, 12]; 0 prints nothing at all.
+        Ipopt's print_level; 0 prints nothing; must be an integer in [0, 12].
         """
     @print_level.setter
     def print_level(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
@@ -463,7 +468,7 @@ class CollocationOptions:
     @property
     def tol(self) -> float:
         """
-        Ipopt 'tol', in (0, 1e-2].
+        Ipopt's tol; must be a finite number in (0, 0.01].
         """
     @tol.setter
     def tol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None: ...
@@ -784,6 +789,28 @@ def open_loop_cubic(
 ) -> Controller:
     """
     Open-loop u(t) by cubic Hermite interpolation of u and du/dt in the table.
+    """
+
+def option_allows(
+    scope: str, name: str, value: typing.SupportsFloat | typing.SupportsIndex
+) -> bool:
+    """
+    Whether the core accepts ``value`` for the option (0 included where it is ``unset``).
+    """
+
+def option_table() -> list:
+    """
+    The solvers' numeric options, each declared once in the core (options.hpp).
+
+    Returns
+    -------
+    list of dict
+        One dict per option, shooting's first: ``name``, ``scope`` ("shooting" or
+        "collocation": the options struct), ``kind`` ("real", "integer" or "flag"), ``default``,
+        ``lowest``, ``highest`` (inf: no upper bound), ``lowest_open``, ``unset`` (what the value 0
+        means when it is outside the range, e.g. "automatic"; None: 0 is not special), ``unit``,
+        ``doc`` (one line), ``range_text`` ("an integer in [1, 20000]") and ``rule`` (the core's
+        message: "must be 0 (automatic) or an integer in [1, 20000]").
     """
 
 def running_cost(

@@ -46,12 +46,11 @@ from .solution import Solution, Status
 from .solve import (
     METHODS,
     _checked,
-    _integer,
+    _flag,
     _invalid,
     _iterations,
+    _number,
     _shooting_options,
-    _time_limit,
-    _tolerance,
     solve,
 )
 
@@ -199,12 +198,10 @@ class _Solver:
         self.options = dict(options) if cancel is None else {**options, "cancel": cancel}
         if self.warm_start:
             max_iter = _iterations(options.get("max_iter"), "shooting")
-            points = _integer("output_points", options.get("output_points"), 2, optional=True)
-            verbose = options.get("verbose", False)
-            if not isinstance(verbose, (bool, np.bool_)):
-                raise _invalid("verbose", verbose)
-            self.max_iter, self.output_points, self.verbose = max_iter, points, bool(verbose)
-            self.max_time = _time_limit(options.get("max_time"))
+            points = int(_number("output_points", options.get("output_points")))
+            verbose = _flag("verbose", options.get("verbose", False))
+            self.max_iter, self.output_points, self.verbose = max_iter, points, verbose
+            self.max_time = float(_number("max_time", options.get("max_time")))
 
     def _warm(
         self, problem: Problem, previous: Solution, before: Solution | None = None
@@ -390,7 +387,7 @@ class _Batch:
                 )
         if not isinstance(method, str) or method not in METHODS:
             raise _invalid("method", method)
-        self.tol = _tolerance(tol)
+        self.tol = float(_number("tol", tol))
         if isinstance(chunk_size, bool) or not isinstance(chunk_size, numbers.Integral):
             raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
         if chunk_size < 1:

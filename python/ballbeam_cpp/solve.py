@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import numbers
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 
@@ -19,44 +18,70 @@ __all__ = ["MAX_TOL", "METHODS", "OPTION_RULES", "CancelToken", "solve"]
 #: Names accepted by ``solve(method=...)``.
 METHODS: Final[tuple[str, ...]] = ("shooting", "collocation", "hybrid")
 
-#: Loosest tolerance accepted; the C++ core refuses looser ones.
-MAX_TOL: Final[float] = 1.0e-2
-
-#: Largest value of each integer option: the C++ core's own limits (ShootingOptions::validate
-#: and kMaxCollocationIntervals), so that Python's error names the same range the core checks.
-_HIGHEST: Final[dict[str, int]] = {
-    "max_iter": 100_000,
-    "segments": 20_000,
-    "output_points": 10_000_000,
-    "intervals": 200_000,
+#: The core's option table (options.hpp), by (scope, name): every default, range and rule
+#: below comes from it.
+_TABLE: Final[dict[tuple[str, str], dict[str, Any]]] = {
+    (row["scope"], row["name"]): row for row in _core.option_table()
 }
 
-#: Largest ``max_iter`` the core accepts (for Newton and for Ipopt alike).
-_MAX_ITER: Final[int] = _HIGHEST["max_iter"]
+#: Which options struct of the core each keyword of :func:`solve` is checked against (the
+#: ranges of the names both structs have agree).
+_SCOPE: Final[dict[str, str]] = {
+    "tol": "shooting",
+    "max_iter": "shooting",
+    "segments": "shooting",
+    "output_points": "shooting",
+    "continuation": "shooting",
+    "verbose": "shooting",
+    "max_time": "shooting",
+    "intervals": "collocation",
+    "mesh_tol": "collocation",
+}
+
+#: What ``None`` means for an option the core gives no ``unset`` value (Python's convention).
+_NONE_MEANS: Final[dict[str, str]] = {"max_iter": "the method's default"}
+
+
+def _options_struct(method: str) -> str:
+    """The core's options struct (a scope of the table) that a method's solves read."""
+    return "collocation" if method == "collocation" else "shooting"
+
+
+def _spec(name: str) -> dict[str, Any]:
+    return _TABLE[(_SCOPE[name], name)]
+
+
+#: Loosest tolerance accepted (the core's kMaxTol).
+MAX_TOL: Final[float] = float(_spec("tol")["highest"])
+
+#: Largest value of each bounded integer option, from the core's table.
+_HIGHEST: Final[dict[str, int]] = {
+    name: int(_spec(name)["highest"])
+    for name in ("max_iter", "segments", "output_points", "intervals")
+}
 
 #: What ``max_iter=None`` means for each method: Newton iterations per mesh and continuation
 #: step for shooting (and the hybrid's polish), Ipopt's own default for collocation.
-_DEFAULT_MAX_ITER: Final[dict[str, int]] = {"shooting": 100, "collocation": 3000, "hybrid": 100}
-
-#: Largest collocation mesh (the core's kMaxCollocationIntervals).
-_MAX_COLLOCATION_INTERVALS: Final[int] = _HIGHEST["intervals"]
+_DEFAULT_MAX_ITER: Final[dict[str, int]] = {
+    method: int(_TABLE[(_options_struct(method), "max_iter")]["default"]) for method in METHODS
+}
 
 #: Ipopt's print_level with ``verbose``: one line per iteration plus the summary.
 _IPOPT_VERBOSE_PRINT_LEVEL: Final[int] = 5
 
+
+def _rule(name: str) -> str:
+    """The core's rule in Python's words: ``None`` where the core has 0 (or a default)."""
+    spec = _spec(name)
+    meaning = spec["unset"] or _NONE_MEANS.get(name)
+    return "must be " + (f"None ({meaning}) or " if meaning else "") + str(spec["range_text"])
+
+
 #: What each option must be, as used in the error messages ("<option> <rule>, got <value>").
 OPTION_RULES: Final[dict[str, str]] = {
     "method": "must be one of " + ", ".join(repr(m) for m in METHODS),
-    "tol": f"must be a finite number in (0, {MAX_TOL:g}]",
-    "max_iter": f"must be None (the method's default) or an integer in [1, {_MAX_ITER}]",
-    "max_time": "must be None (no limit) or a finite number of seconds > 0",
     "cancel": "must be None or a ballbeam_cpp.CancelToken",
-    "segments": f"must be None (automatic) or an integer in [1, {_HIGHEST['segments']}]",
-    "intervals": f"must be None (automatic) or an integer in [1, {_HIGHEST['intervals']}]",
-    "output_points": f"must be None (automatic) or an integer in [2, {_HIGHEST['output_points']}]",
-    "continuation": "must be True or False",
-    "verbose": "must be True or False",
-    "mesh_tol": f"must be None (no refinement) or a finite number in (0, {MAX_TOL:g}]",
+    **{name: _rule(name) for name in _SCOPE},
 }
 
 
@@ -64,37 +89,31 @@ def _invalid(name: str, value: object) -> ValueError:
     return ValueError(f"{name} {OPTION_RULES[name]}, got {value!r}")
 
 
-def _tolerance(value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise _invalid("tol", value)
-    tol = float(value)
-    if not (math.isfinite(tol) and 0.0 < tol <= MAX_TOL):
-        raise _invalid("tol", tol)
-    return tol
+def _number(name: str, value: object) -> float | int:
+    """Validate a numeric option against the core's table; ``None`` becomes the core's 0 where
+    the option has an ``unset`` meaning."""
+    spec = _spec(name)
+    if value is None and spec["unset"]:
+        return 0
+    number: float | int
+    if isinstance(value, bool):
+        raise _invalid(name, value)
+    if isinstance(value, numbers.Integral) and spec["kind"] == "integer":
+        number = int(value)
+    elif isinstance(value, numbers.Real) and spec["kind"] == "real":
+        number = float(value)
+    else:
+        raise _invalid(name, value)
+    # 0 is the core's "unset", which Python spells None.
+    if (number == 0 and spec["unset"]) or not _core.option_allows(spec["scope"], name, number):
+        raise _invalid(name, number)
+    return number
 
 
-def _mesh_tolerance(value: object) -> float:
-    """Validate ``mesh_tol``; ``None`` (no refinement) becomes the core's 0."""
-    if value is None:
-        return 0.0
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise _invalid("mesh_tol", value)
-    mesh_tol = float(value)
-    if not (math.isfinite(mesh_tol) and 0.0 < mesh_tol <= MAX_TOL):
-        raise _invalid("mesh_tol", mesh_tol)
-    return mesh_tol
-
-
-def _time_limit(value: object) -> float:
-    """Validate ``max_time``; ``None`` (no limit) becomes the core's 0."""
-    if value is None:
-        return 0.0
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise _invalid("max_time", value)
-    seconds = float(value)
-    if not (math.isfinite(seconds) and seconds > 0.0):
-        raise _invalid("max_time", seconds)
-    return seconds
+def _flag(name: str, value: object) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise _invalid(name, value)
+    return bool(value)
 
 
 def _cancel_token(value: object) -> _core.CancelToken | None:
@@ -103,24 +122,11 @@ def _cancel_token(value: object) -> _core.CancelToken | None:
     raise _invalid("cancel", value)
 
 
-def _integer(name: str, value: object, lowest: int, *, optional: bool) -> int:
-    """Validate an integer option (in ``[lowest, _HIGHEST[name]]``); ``None`` (automatic)
-    becomes the core's 0."""
-    if value is None and optional:
-        return 0
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise _invalid(name, value)
-    number = int(value)
-    if not lowest <= number <= _HIGHEST[name]:
-        raise _invalid(name, number)
-    return number
-
-
 def _iterations(value: object, method: str) -> int:
     """Validate ``max_iter``; ``None`` becomes the method's default."""
     if value is None:
         return _DEFAULT_MAX_ITER[method]
-    return _integer("max_iter", value, 1, optional=False)
+    return int(_number("max_iter", value))
 
 
 def _refuse_limits(problem: Problem, method: str) -> None:
@@ -229,19 +235,17 @@ def _checked(
         raise TypeError(f"problem must be a Problem or None, got {type(problem).__name__}")
     if not isinstance(method, str) or method not in METHODS:
         raise _invalid("method", method)
-    tolerance = _tolerance(tol)
+    tolerance = float(_number("tol", tol))
     iterations = _iterations(max_iter, method)
-    n_segments = _integer("segments", segments, 1, optional=True)
-    n_points = _integer("output_points", output_points, 2, optional=True)
-    if not isinstance(continuation, (bool, np.bool_)):
-        raise _invalid("continuation", continuation)
-    if not isinstance(verbose, (bool, np.bool_)):
-        raise _invalid("verbose", verbose)
-    n_intervals = _integer("intervals", intervals, 1, optional=True)
-    refine = _mesh_tolerance(mesh_tol)
+    n_segments = int(_number("segments", segments))
+    n_points = int(_number("output_points", output_points))
+    _flag("continuation", continuation)
+    _flag("verbose", verbose)
+    n_intervals = int(_number("intervals", intervals))
+    refine = float(_number("mesh_tol", mesh_tol))
     if refine and method != "collocation":
         raise ValueError(f"mesh_tol applies to method 'collocation' only, got method {method!r}")
-    seconds = _time_limit(max_time)
+    seconds = float(_number("max_time", max_time))
     token = _cancel_token(cancel)
     if method != "collocation":
         _refuse_limits(problem, method)

@@ -79,6 +79,7 @@
 #include <string>
 #include <vector>
 
+#include "ballbeam/options.hpp"
 #include "ballbeam/problem.hpp"
 #include "ballbeam/solution.hpp"
 #include "ballbeam/stop.hpp"
@@ -86,26 +87,27 @@
 
 namespace ballbeam {
 
-/// Largest mesh accepted (and the cap of the automatic one): 5 (2N + 1) unknowns.
-inline constexpr int kMaxCollocationIntervals = 200000;
-
+/// The collocation options; the numeric ones' defaults, ranges and docs are declared in
+/// options.hpp.
 struct CollocationOptions {
-  int intervals = 0;    ///< mesh intervals N; 0: automatic (see automatic_intervals)
-  double tol = 1e-10;   ///< Ipopt "tol", in (0, 1e-2]
-  int max_iter = 3000;  ///< Ipopt "max_iter", in [0, 100000]
-  int print_level = 0;  ///< Ipopt "print_level", in [0, 12]; 0 prints nothing at all
+  /// Mesh intervals N; 0: automatic (see automatic_intervals).
+  int intervals = static_cast<int>(option_default(OptionScope::Collocation, "intervals"));
+  double tol = option_default(OptionScope::Collocation, "tol");  ///< Ipopt "tol"
+  int max_iter = static_cast<int>(option_default(OptionScope::Collocation, "max_iter"));
+  /// Ipopt "print_level"; 0 prints nothing at all.
+  int print_level = static_cast<int>(option_default(OptionScope::Collocation, "print_level"));
   std::string linear_solver = "mumps";  ///< Ipopt "linear_solver"
   std::optional<double> umax;           ///< |u| <= umax, > 0
   std::optional<double> theta_max;      ///< |x3| <= theta_max, > 0
   std::optional<double> r_max;          ///< |x1| <= r_max, > 0
   /// Mesh refinement: 0 solves on the given mesh only; > 0 refines the intervals whose error
-  /// estimate exceeds mesh_tol and re-solves, until none does or max_mesh_iterations.
-  /// Finite, >= 0. See "Mesh refinement" above.
-  double mesh_tol = 0.0;
-  int max_mesh_iterations = 10;  ///< re-solves allowed by mesh refinement, in [0, 100]
-  /// Wall-clock limit of the whole call (all refinement solves) in seconds, >= 0; 0 or inf:
-  /// none. Status::TimeLimit when it runs out (polled once per Ipopt iteration, stop.hpp).
-  double max_time = 0.0;
+  /// estimate exceeds mesh_tol and re-solves, until none does or max_mesh_iterations. See
+  /// "Mesh refinement" above.
+  double mesh_tol = option_default(OptionScope::Collocation, "mesh_tol");
+  int max_mesh_iterations =
+      static_cast<int>(option_default(OptionScope::Collocation, "max_mesh_iterations"));
+  /// Status::TimeLimit when it runs out (polled once per Ipopt iteration, stop.hpp).
+  double max_time = option_default(OptionScope::Collocation, "max_time");
   /// When set (from any thread), the solve returns Status::Interrupted soon after.
   std::shared_ptr<CancelToken> cancel;
   /// Polled like `cancel`; true means interrupted (see ShootingOptions::interrupted).

@@ -43,20 +43,23 @@
 #include <vector>
 
 #include "ballbeam/integrator.hpp"
+#include "ballbeam/options.hpp"
 #include "ballbeam/problem.hpp"
 #include "ballbeam/solution.hpp"
 #include "ballbeam/stop.hpp"
 
 namespace ballbeam {
 
+/// The shooting options; their defaults, ranges and docs are declared in options.hpp.
 struct ShootingOptions {
-  double tol = 1e-10;        ///< Newton tolerance on the scaled correction, in (0, 1e-2]
-  int max_iter = 100;        ///< Newton iterations per mesh and per continuation step
-  int segments = 0;          ///< 0: automatic
-  long max_steps = 100000;   ///< CVODES steps per segment
-  int output_points = 0;     ///< trajectory points; 0: automatic
-  bool continuation = true;  ///< homotopy in x0 when Newton fails from the LQ guess
-  int max_continuation_steps = 40;
+  double tol = option_default(OptionScope::Shooting, "tol");
+  int max_iter = static_cast<int>(option_default(OptionScope::Shooting, "max_iter"));
+  int segments = static_cast<int>(option_default(OptionScope::Shooting, "segments"));
+  long max_steps = static_cast<long>(option_default(OptionScope::Shooting, "max_steps"));
+  int output_points = static_cast<int>(option_default(OptionScope::Shooting, "output_points"));
+  bool continuation = option_default(OptionScope::Shooting, "continuation") != 0.0;
+  int max_continuation_steps =
+      static_cast<int>(option_default(OptionScope::Shooting, "max_continuation_steps"));
   /// Method and corrector of the CVODES sensitivity passes. The fixed-point corrector needs no
   /// linear solves, which are a quarter of a pass with the dense Newton corrector for this
   /// non-stiff system (docs/design-shooting.md).
@@ -64,13 +67,12 @@ struct ShootingOptions {
   Corrector corrector = Corrector::FixedPoint;
   /// Tolerance of the CVODES sensitivity (Jacobian) passes: an error e in the Jacobian slows
   /// the Newton contraction by about e times the conditioning, and costs nothing in accuracy
-  /// (the residuals are integrated at the solve's tolerance). Finite, in (0, 1]; values below
-  /// the integration tolerance act as that tolerance.
-  double jacobian_tol = 1e-3;
-  bool verbose = false;  ///< log the Newton iterations to stderr
-  /// Wall-clock limit of the whole solve in seconds, >= 0; 0 or inf: none. When it runs out
-  /// the solve returns Status::TimeLimit (see stop.hpp).
-  double max_time = 0.0;
+  /// (the residuals are integrated at the solve's tolerance). Values below the integration
+  /// tolerance act as that tolerance.
+  double jacobian_tol = option_default(OptionScope::Shooting, "jacobian_tol");
+  bool verbose = option_default(OptionScope::Shooting, "verbose") != 0.0;
+  /// When it runs out the solve returns Status::TimeLimit (see stop.hpp).
+  double max_time = option_default(OptionScope::Shooting, "max_time");
   /// When set (from any thread), the solve returns Status::Interrupted soon after.
   std::shared_ptr<CancelToken> cancel;
   /// Polled like `cancel`; true means interrupted (the Python binding's Ctrl-C check). It is
