@@ -405,7 +405,7 @@ class CollocationOptions:
     @property
     def intervals(self) -> int:
         """
-        collocation mesh intervals; must be 0 (automatic) or an integer in [1, 200000].
+        mesh intervals; must be 0 (automatic) or an integer in [1, 200000].
         """
     @intervals.setter
     def intervals(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
@@ -433,7 +433,7 @@ class CollocationOptions:
     @property
     def max_time(self) -> float:
         """
-        wall-clock limit of the whole call, all refinement solves included; must be 0 (no limit) or a finite number of seconds > 0.
+        wall-clock limit of the whole solve; must be 0 (no limit) or a finite number of seconds > 0.
         """
     @max_time.setter
     def max_time(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None: ...

@@ -44,6 +44,7 @@ from . import _core
 from .problem import Problem
 from .solution import Solution, Status
 from .solve import (
+    DEFAULT_TOL,
     METHODS,
     _checked,
     _flag,
@@ -520,7 +521,7 @@ def _client(client: object) -> Any:
 def solve_many(
     problems: Iterable[Problem],
     method: str = "shooting",
-    tol: float = 1e-10,
+    tol: float = DEFAULT_TOL,
     *,
     workers: int | None = None,
     warm_start: bool = True,

@@ -29,10 +29,10 @@ import numpy as np
 
 from . import _core
 from .compare import ComparisonReport, compare
-from .io import OUTPUT_SUFFIXES, output_format, write_output
+from .io import OUTPUT_SUFFIXES, check_file_name, write_output
 from .problem import FIELD_RULES, LIMITS, Problem
 from .solution import Solution
-from .solve import METHODS, OPTION_RULES, solve
+from .solve import DEFAULT_TOL, METHODS, OPTION_RULES, option_help, option_kind, solve
 
 __all__ = ["main"]
 
@@ -44,46 +44,24 @@ _EXIT_USAGE: Final[int] = 2
 #: Exit status of a command stopped by Ctrl-C (the shell's 128 + SIGINT).
 _EXIT_INTERRUPTED: Final[int] = 130
 
-#: Options that take a value; a value that starts with "-" (a negative number) is attached
-#: to them before argparse sees it, since argparse would take "-1.5,0.4,0.1,-0.2" for an
-#: option.
-_VALUE_OPTIONS: Final[frozenset[str]] = frozenset(
-    {
-        "--alpha",
-        "--beta",
-        "--T",
-        "--x0",
-        "--xf",
-        "--Q",
-        "--R",
-        "--method",
-        "--tol",
-        "--max-iter",
-        "--max-time",
-        "--segments",
-        "--intervals",
-        "--mesh-tol",
-        "--output-points",
-        "--output",
-        "--umax",
-        "--theta-max",
-        "--r-max",
-        "--controller",
-        "--gain",
-        "--period",
-        "--plot",
-        "--fps",
-        "--vary",
-        "--workers",
-        "--chunk-size",
-        "--dask",
-    }
-)
 _NEGATIVE_VALUE: Final[re.Pattern[str]] = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
 
 
-def _attach_negative_values(argv: Sequence[str]) -> list[str]:
-    """Rewrite ``--x0 -1.5,0.4`` as ``--x0=-1.5,0.4`` for every value-taking option."""
+def _value_options(parser: argparse.ArgumentParser) -> set[str]:
+    """The flags that take a value, in ``parser`` and its subcommands."""
+    flags: set[str] = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                flags |= _value_options(sub)
+        elif action.option_strings and action.nargs != 0:
+            flags.update(action.option_strings)
+    return flags
+
+
+def _attach_negative_values(argv: Sequence[str], value_options: set[str]) -> list[str]:
+    """Rewrite ``--x0 -1.5,0.4`` as ``--x0=-1.5,0.4`` for every value-taking option, since
+    argparse would take "-1.5,0.4,0.1,-0.2" for an option."""
     result: list[str] = []
     index = 0
     while index < len(argv):
@@ -92,7 +70,7 @@ def _attach_negative_values(argv: Sequence[str]) -> list[str]:
             result.extend(argv[index:])
             break
         following = argv[index + 1] if index + 1 < len(argv) else None
-        if item in _VALUE_OPTIONS and following is not None and _NEGATIVE_VALUE.match(following):
+        if item in value_options and following is not None and _NEGATIVE_VALUE.match(following):
             result.append(f"{item}={following}")
             index += 2
         else:
@@ -192,6 +170,19 @@ def _add_problem_arguments(cmd: argparse.ArgumentParser) -> None:
         )
 
 
+#: The solver flags: the options of :func:`solve` (help, ranges and defaults from the core's
+#: option table) with their metavars.
+_SOLVER_FLAGS: Final[tuple[tuple[str, str], ...]] = (
+    ("tol", "NUM"),
+    ("max_iter", "N"),
+    ("max_time", "S"),
+    ("segments", "N"),
+    ("intervals", "N"),
+    ("mesh_tol", "TOL"),
+    ("output_points", "N"),
+)
+
+
 def _add_solver_arguments(cmd: argparse.ArgumentParser, *, output_points: bool) -> None:
     """The solver flags shared by ``solve`` and ``sweep``."""
     solver = cmd.add_argument_group("solver")
@@ -202,64 +193,27 @@ def _add_solver_arguments(cmd: argparse.ArgumentParser, *, output_points: bool) 
         help=f"one of {', '.join(METHODS)} (default: shooting); only collocation models "
         "the limits --umax, --theta-max, --r-max",
     )
-    solver.add_argument(
-        "--tol",
-        type=_scalar("tol", OPTION_RULES["tol"]),
-        default=1e-10,
-        metavar="NUM",
-        help="tolerance on the boundary residuals (collocation: Ipopt's tol), in (0, 1e-2] "
-        "(default: 1e-10)",
-    )
-    solver.add_argument(
-        "--max-iter",
-        type=_integer("max_iter"),
-        metavar="N",
-        help="iteration limit: Newton iterations per mesh and continuation step of shooting "
-        "and the hybrid (default: 100), Ipopt iterations of collocation (default: 3000)",
-    )
-    solver.add_argument(
-        "--max-time",
-        type=_scalar("max_time", OPTION_RULES["max_time"]),
-        metavar="S",
-        help="wall-clock limit of each solve in seconds; when it runs out the status is "
-        "time_limit (default: none)",
-    )
-    solver.add_argument(
-        "--segments",
-        type=_integer("segments"),
-        metavar="N",
-        help="number of shooting segments (default: chosen from T)",
-    )
-    solver.add_argument(
-        "--intervals",
-        type=_integer("intervals"),
-        metavar="N",
-        help="collocation mesh intervals (default: chosen from T)",
-    )
-    solver.add_argument(
-        "--mesh-tol",
-        type=_scalar("mesh_tol", OPTION_RULES["mesh_tol"]),
-        metavar="TOL",
-        help="collocation: refine the mesh until every interval's error estimate is below TOL",
-    )
-    if output_points:
+    for name, metavar in _SOLVER_FLAGS:
+        if name == "output_points" and not output_points:
+            continue
+        integer = option_kind(name) == "integer"
         solver.add_argument(
-            "--output-points",
-            type=_integer("output_points"),
-            metavar="N",
-            help="size of the output grid (default: chosen by the solver)",
+            f"--{name.replace('_', '-')}",
+            type=_integer(name) if integer else _scalar(name, OPTION_RULES[name]),
+            default=DEFAULT_TOL if name == "tol" else None,
+            metavar=metavar,
+            help=option_help(name),
         )
     solver.add_argument(
         "--no-continuation",
         dest="continuation",
         action="store_false",
-        help="do not fall back to a homotopy in x0 when Newton fails",
+        help=f"do not {option_help('continuation')}",
     )
     solver.add_argument(
         "--verbose",
         action="store_true",
-        help="log each mesh, continuation step and Newton iteration to stderr; for "
-        "collocation, Ipopt's iteration log (also on stderr)",
+        help=option_help("verbose") + "; for collocation, Ipopt's iteration log (also on stderr)",
     )
 
 
@@ -326,16 +280,13 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _check_plot_path(path: str | None, suffixes: tuple[str, ...] = (".png",)) -> None:
+def _check_plot_path(
+    path: str | None, suffixes: tuple[str, ...] = (".png",), name: str = "plot"
+) -> None:
     """Refuse a figure path before any work is done (a usage error, exit 2)."""
     if path is None:
         return
-    if Path(path).suffix.lower() not in suffixes:
-        raise ValueError(
-            f"plot must be a file name ending in {' or '.join(suffixes)}, got {path!r}"
-        )
-    if not Path(path).parent.is_dir():
-        raise ValueError(f"plot folder {str(Path(path).parent)!r} does not exist")
+    check_file_name(name, path, suffixes)
     try:
         import matplotlib  # noqa: F401
         import PIL  # noqa: F401
@@ -381,10 +332,7 @@ def _solve_command(args: argparse.Namespace) -> int:
         problem = _problem(args)
         _check_plot_path(args.plot)
         if args.output is not None:
-            output_format(args.output)
-            folder = Path(args.output).parent
-            if not folder.is_dir():
-                raise ValueError(f"output folder {str(folder)!r} does not exist")
+            check_file_name("output", args.output, OUTPUT_SUFFIXES)
         solution = solve(
             problem,
             method=args.method,
@@ -439,7 +387,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     arguments = list(sys.argv[1:] if argv is None else argv)
     parser = _build_parser()
     try:
-        args = parser.parse_args(_attach_negative_values(arguments))
+        args = parser.parse_args(_attach_negative_values(arguments, _value_options(parser)))
     except SystemExit as exit_:  # argparse exits on errors (2), --help and --version (0)
         code = exit_.code
         return code if isinstance(code, int) else (0 if code is None else _EXIT_USAGE)
@@ -631,13 +579,7 @@ def _compare_command(args: argparse.Namespace) -> int:
     try:
         problem = _problem(args)
         if args.output is not None:
-            suffix = Path(args.output).suffix.lower()
-            if suffix not in (".csv", ".json"):
-                raise ValueError(
-                    f"output must be a file name ending in .csv or .json, got {args.output!r}"
-                )
-            if not Path(args.output).parent.is_dir():
-                raise ValueError(f"output folder {str(Path(args.output).parent)!r} does not exist")
+            check_file_name("output", args.output, (".csv", ".json"))
         _check_plot_path(args.plot)
         # The controllers' names, gains and modules are checked before the (slower) optimum.
         chosen = _controllers(args, problem)
@@ -722,7 +664,7 @@ def _animate_command(args: argparse.Namespace) -> int:
     prefix = f"{PROG} animate"
     try:
         problem = _problem(args)
-        _check_plot_path(args.output, (".gif", ".mp4"))
+        _check_plot_path(args.output, (".gif", ".mp4"), name="output")
         if args.fps < 1 or args.fps > 120:
             raise ValueError(f"fps must be an integer in [1, 120], got {args.fps}")
         if args.controller is not None and len(args.controller) != 1:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Final
 
@@ -11,13 +12,58 @@ import numpy as np
 
 from .solution import Solution, json_list
 
-__all__ = ["CSV_HEADER", "OUTPUT_SUFFIXES", "output_format", "solution_document", "write_output"]
+__all__ = [
+    "CSV_HEADER",
+    "OUTPUT_SUFFIXES",
+    "check_file_name",
+    "output_format",
+    "solution_document",
+    "write_output",
+]
 
 #: File suffixes :func:`write_output` understands.
 OUTPUT_SUFFIXES: Final[tuple[str, ...]] = (".json", ".csv", ".npz")
 
 #: Columns of the CSV file, one row per point of the output grid.
 CSV_HEADER: Final[str] = "t,x1,x2,x3,x4,lambda1,lambda2,lambda3,lambda4,u"
+
+
+def check_file_name(
+    name: str, path: str | os.PathLike[str], suffixes: Sequence[str], *, folder: bool = True
+) -> str:
+    """Refuse a file name whose suffix is not one of ``suffixes`` (or, with ``folder``, whose
+    folder does not exist), before any work is done.
+
+    Parameters
+    ----------
+    name : str
+        What the file is, for the message (``"output"``, ``"plot"``).
+    path : str or path-like
+        The file name.
+    suffixes : sequence of str
+        The suffixes allowed, lower-case with their dot.
+    folder : bool, default True
+        Also require the folder to exist.
+
+    Returns
+    -------
+    str
+        The suffix, lower-cased.
+
+    Raises
+    ------
+    ValueError
+        ``"<name> must be a file name ending in <suffixes>, got <path>"``, or ``"<name> folder
+        <folder> does not exist"``.
+    """
+    suffix = Path(path).suffix.lower()
+    if suffix not in suffixes:
+        allowed = " or ".join(suffixes) if len(suffixes) == 2 else ", ".join(suffixes)
+        raise ValueError(f"{name} must be a file name ending in {allowed}, got {str(path)!r}")
+    parent = Path(path).parent
+    if folder and not parent.is_dir():
+        raise ValueError(f"{name} folder {str(parent)!r} does not exist")
+    return suffix
 
 
 def output_format(path: str | os.PathLike[str]) -> str:
@@ -38,11 +84,7 @@ def output_format(path: str | os.PathLike[str]) -> str:
     ValueError
         If the suffix is none of these; the message names ``output``.
     """
-    suffix = Path(path).suffix.lower()
-    if suffix not in OUTPUT_SUFFIXES:
-        allowed = ", ".join(OUTPUT_SUFFIXES)
-        raise ValueError(f"output must be a file name ending in {allowed}, got {str(path)!r}")
-    return suffix
+    return check_file_name("output", path, OUTPUT_SUFFIXES, folder=False)
 
 
 def solution_document(solution: Solution) -> dict[str, Any]:

@@ -13,7 +13,16 @@ from ._core import CancelToken  # a flag any thread may set to stop solves (solv
 from .problem import Problem
 from .solution import CoreResult, Solution
 
-__all__ = ["MAX_TOL", "METHODS", "OPTION_RULES", "CancelToken", "solve"]
+__all__ = [
+    "DEFAULT_TOL",
+    "MAX_TOL",
+    "METHODS",
+    "OPTION_RULES",
+    "CancelToken",
+    "option_help",
+    "option_kind",
+    "solve",
+]
 
 #: Names accepted by ``solve(method=...)``.
 METHODS: Final[tuple[str, ...]] = ("shooting", "collocation", "hybrid")
@@ -66,6 +75,9 @@ _DEFAULT_MAX_ITER: Final[dict[str, int]] = {
     method: int(_TABLE[(_options_struct(method), "max_iter")]["default"]) for method in METHODS
 }
 
+#: The default tolerance of every method.
+DEFAULT_TOL: Final[float] = float(_spec("tol")["default"])
+
 #: Ipopt's print_level with ``verbose``: one line per iteration plus the summary.
 _IPOPT_VERBOSE_PRINT_LEVEL: Final[int] = 5
 
@@ -83,6 +95,31 @@ OPTION_RULES: Final[dict[str, str]] = {
     "cancel": "must be None or a ballbeam_cpp.CancelToken",
     **{name: _rule(name) for name in _SCOPE},
 }
+
+
+def option_help(name: str) -> str:
+    """A one-line description of a :func:`solve` option from the core's table: what it means
+    for each method, its range and its default (the CLI's help)."""
+    spec = _spec(name)
+    other = _TABLE.get(("collocation" if spec["scope"] == "shooting" else "shooting", name))
+    only_collocation = other is None and spec["scope"] == "collocation"
+    docs = [("collocation: " if only_collocation else "") + str(spec["doc"])]
+    if other is not None and other["doc"] != spec["doc"]:
+        docs.append(f"{other['scope']}: {other['doc']}")
+    if spec["kind"] == "flag":
+        return "; ".join(docs)
+    if spec["unset"]:
+        default = str(spec["unset"])
+    elif name == "max_iter":
+        default = ", ".join(f"{method} {value}" for method, value in _DEFAULT_MAX_ITER.items())
+    else:
+        default = f"{spec['default']:g}"
+    return "; ".join(docs) + f"; {spec['range_text']} (default: {default})"
+
+
+def option_kind(name: str) -> str:
+    """``"real"``, ``"integer"`` or ``"flag"``: the kind of a :func:`solve` option."""
+    return str(_spec(name)["kind"])
 
 
 def _invalid(name: str, value: object) -> ValueError:
@@ -266,7 +303,7 @@ def _checked(
 def solve(
     problem: Problem | None = None,
     method: str = "shooting",
-    tol: float = 1e-10,
+    tol: float = DEFAULT_TOL,
     *,
     max_iter: int | None = None,
     segments: int | None = None,

@@ -33,8 +33,10 @@ import numpy as np
 import numpy.typing as npt
 
 from .batch import _Batch, _client, _progress_bar, _workers
+from .io import check_file_name
 from .problem import Problem
 from .solution import Solution
+from .solve import DEFAULT_TOL
 
 __all__ = ["PARAMETERS", "SweepResult", "parse_vary", "read_sweep", "run_sweep"]
 
@@ -373,11 +375,7 @@ def _journal(path: Path) -> Path:
 
 
 def _check_suffix(path: Path) -> None:
-    if path.suffix.lower() not in SUFFIXES:
-        raise ValueError(
-            f"output must be a file name ending in {', '.join(SUFFIXES)}, got {str(path)!r}"
-        )
-    if path.suffix.lower() == ".parquet":
+    if check_file_name("output", path, SUFFIXES, folder=False) == ".parquet":
         try:
             import pyarrow  # noqa: F401
         except ImportError:
@@ -546,7 +544,7 @@ def run_sweep(
     vary: Mapping[str, Sequence[float]],
     output: str | os.PathLike[str],
     method: str = "shooting",
-    tol: float = 1e-10,
+    tol: float = DEFAULT_TOL,
     *,
     workers: int | None = None,
     warm_start: bool = True,

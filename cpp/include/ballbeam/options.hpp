@@ -82,7 +82,7 @@ inline constexpr OptionSpec kOptionTable[] = {
     {"max_time", OptionScope::Shooting, OptionKind::Real, 0, 0.0, kNoBound, true, "no limit",
      "seconds", "wall-clock limit of the whole solve"},
     {"intervals", OptionScope::Collocation, OptionKind::Integer, 0, 1, kMaxCollocationIntervals,
-     false, "automatic", nullptr, "collocation mesh intervals"},
+     false, "automatic", nullptr, "mesh intervals"},
     {"tol", OptionScope::Collocation, OptionKind::Real, 1e-10, 0.0, kMaxTol, true, nullptr,
      nullptr, "Ipopt's tol"},
     {"max_iter", OptionScope::Collocation, OptionKind::Integer, 3000, 1, 100000, false, nullptr,
@@ -95,7 +95,7 @@ inline constexpr OptionSpec kOptionTable[] = {
     {"max_mesh_iterations", OptionScope::Collocation, OptionKind::Integer, 10, 0, 100, false,
      nullptr, nullptr, "re-solves allowed by mesh refinement"},
     {"max_time", OptionScope::Collocation, OptionKind::Real, 0, 0.0, kNoBound, true, "no limit",
-     "seconds", "wall-clock limit of the whole call, all refinement solves included"},
+     "seconds", "wall-clock limit of the whole solve"},
 };
 // clang-format on
 
