@@ -43,19 +43,9 @@ import numpy.typing as npt
 from . import _core
 from .problem import Problem
 from .solution import Solution, Status
-from .solve import (
-    DEFAULT_TOL,
-    METHODS,
-    _checked,
-    _flag,
-    _invalid,
-    _iterations,
-    _number,
-    _shooting_options,
-    solve,
-)
+from .solve import DEFAULT_TOL, check_options, solve
 
-__all__ = ["solve_many"]
+__all__ = ["Batch", "checked_client", "progress_bar", "solve_many", "worker_count"]
 
 #: Methods whose solves can start from shooting nodes (the hybrid polishes by shooting).
 _WARM_METHODS: Final[frozenset[str]] = frozenset({"shooting", "hybrid"})
@@ -171,11 +161,6 @@ def _solve_order(problems: Sequence[Problem]) -> list[int]:
     return order
 
 
-def _marked(solution: Solution, start: str) -> Solution:
-    solution._start = start
-    return solution
-
-
 class _Solver:
     """Solves one chunk: warm from the previous point, else cold, else the hybrid.
 
@@ -197,12 +182,12 @@ class _Solver:
         self.min_segments = 0  # the chunk's finest warm mesh so far (see _SLOW_WARM_ITERATIONS)
         self.cancel = cancel
         self.options = dict(options) if cancel is None else {**options, "cancel": cancel}
-        if self.warm_start:
-            max_iter = _iterations(options.get("max_iter"), "shooting")
-            points = int(_number("output_points", options.get("output_points")))
-            verbose = _flag("verbose", options.get("verbose", False))
-            self.max_iter, self.output_points, self.verbose = max_iter, points, verbose
-            self.max_time = float(_number("max_time", options.get("max_time")))
+        # What a warm start keeps of the batch's options: it is shooting on its own mesh.
+        self.warm_options = {
+            name: self.options[name]
+            for name in ("max_iter", "output_points", "verbose", "max_time", "cancel")
+            if name in self.options
+        }
 
     def _warm(
         self, problem: Problem, previous: Solution, before: Solution | None = None
@@ -246,30 +231,14 @@ class _Solver:
         nodes = previous(times)
         if before is not None and step != 0.0:
             nodes = nodes + step * (nodes - before(times))
-        nodes = np.ascontiguousarray(nodes.T)
-        nodes[0, :4] = problem.x0
-        options = _shooting_options(
+        solution = solve(
+            problem,
+            "shooting",
             self.tol,
-            self.max_iter,
-            nodes.shape[0],
-            self.output_points,
-            False,
-            self.verbose,
-            self.max_time,
-            self.cancel,
-        )
-        options.initial_nodes = nodes
-        result = _core.solve_shooting(problem.to_core(), options)
-        recorded = {
-            "max_iter": self.max_iter,
-            "segments": nodes.shape[0],
-            "output_points": self.output_points or None,
-            "continuation": False,
-            "max_time": self.max_time or None,
-        }
-        solution = Solution(
-            result, problem, method="shooting", tol=self.tol, options=recorded, start="warm"
-        )
+            initial_guess=np.ascontiguousarray(nodes.T),
+            continuation=False,
+            **self.warm_options,
+        ).with_start("warm")
         return solution if self._final(solution) else None
 
     def _final(self, solution: Solution) -> bool:
@@ -312,10 +281,10 @@ class _Solver:
             if self.warm_start and last is not None:
                 solution = self._continued(problem, last, _CONTINUATION_DEPTH, before)
             if solution is None:
-                solution = _marked(solve(problem, self.method, self.tol, **self.options), "cold")
+                solution = solve(problem, self.method, self.tol, **self.options).with_start("cold")
                 if not self._final(solution) and self.method == "shooting":
                     fallback = solve(problem, "hybrid", self.tol, **self.options)
-                    solution = _marked(fallback, "fallback")
+                    solution = fallback.with_start("fallback")
                     self._final(solution)  # raises if the batch was cancelled meanwhile
             solutions.append(solution)
             if solution.converged:
@@ -341,7 +310,7 @@ def _solve_chunk(
     return str(_core.__version__), solver.chunk(problems)
 
 
-def _progress_bar(total: int, done: int, enabled: bool, label: str) -> Any:
+def progress_bar(total: int, done: int, enabled: bool, label: str) -> Any:
     """A tqdm bar on stderr with count, rate and ETA (a disabled one when not ``enabled``)."""
     from tqdm import tqdm
 
@@ -357,7 +326,7 @@ def _progress_bar(total: int, done: int, enabled: bool, label: str) -> Any:
     )
 
 
-class _Batch:
+class Batch:
     """A validated batch: its problems, solve settings and canonical chunks.
 
     The chunks depend only on the set of problems and ``chunk_size``; :meth:`stream` solves
@@ -386,9 +355,10 @@ class _Batch:
                 raise TypeError(
                     f"problems[{index}] must be a Problem, got {type(problem).__name__}"
                 )
-        if not isinstance(method, str) or method not in METHODS:
-            raise _invalid("method", method)
-        self.tol = float(_number("tol", tol))
+        # The options are checked as solve() checks them (for the paper's problem when there
+        # are no points, else for every point below).
+        check_options(None, method, tol=tol, **{**options, "cancel": None})
+        self.tol = float(tol)
         if isinstance(chunk_size, bool) or not isinstance(chunk_size, numbers.Integral):
             raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
         if chunk_size < 1:
@@ -402,7 +372,7 @@ class _Batch:
         # Every point is checked as solve() would check it, so that a bad option or a limit
         # the method cannot model is an error now, not in a worker after hours of solving.
         for problem in problems:
-            _checked(problem, method, self.tol, **options)
+            check_options(problem, method, tol=self.tol, **options)
         self.problems = list(problems)
         self.method = method
         self.warm_start = bool(warm_start)
@@ -502,7 +472,9 @@ class _Batch:
                 client.cancel(list(live))
 
 
-def _workers(workers: object) -> int:
+def worker_count(workers: object) -> int:
+    """The number of threads for ``workers`` (``None``: one per CPU); refuses anything but an
+    integer >= 1."""
     if workers is None:
         return os.cpu_count() or 1
     if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
@@ -510,7 +482,8 @@ def _workers(workers: object) -> int:
     return int(workers)
 
 
-def _client(client: object) -> Any:
+def checked_client(client: object) -> Any:
+    """``client`` if it is ``None`` or looks like a Dask client (it has ``submit``)."""
     if client is not None and not callable(getattr(client, "submit", None)):
         raise ValueError(
             f"client must be None or a dask.distributed.Client, got {type(client).__name__}"
@@ -593,17 +566,17 @@ def solve_many(
     """
     if not isinstance(progress, (bool, np.bool_)):
         raise ValueError(f"progress must be True or False, got {progress!r}")
-    threads = _workers(workers)
-    dask_client = _client(client)
+    threads = worker_count(workers)
+    dask_client = checked_client(client)
     try:
         points = iter(problems)
     except TypeError:
         raise TypeError(
             f"problems must be an iterable of Problem, got {type(problems).__name__}"
         ) from None
-    run = _Batch(list(points), method, tol, warm_start, chunk_size, dict(solve_options))
+    run = Batch(list(points), method, tol, warm_start, chunk_size, dict(solve_options))
     results: list[Solution | None] = [None] * len(run.problems)
-    with _progress_bar(len(results), 0, bool(progress), "solve_many") as bar:
+    with progress_bar(len(results), 0, bool(progress), "solve_many") as bar:
         for chunk, solutions in run.stream(run.chunks, threads, dask_client):
             # Each chunk's solutions land at their input indices, whatever the finishing order.
             for index, solution in zip(chunk, solutions):

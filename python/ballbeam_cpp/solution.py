@@ -7,6 +7,7 @@ method-independent record that :class:`Solution` exposes.
 
 from __future__ import annotations
 
+import copy
 import enum
 import math
 import numbers
@@ -409,6 +410,25 @@ class Solution:
         shooting failed); ``None`` for a solution of :func:`ballbeam_cpp.solve`."""
         return self._start
 
+    def with_start(self, start: str | None) -> Solution:
+        """A copy labelled with how a batch obtained it.
+
+        Parameters
+        ----------
+        start : {"warm", "cold", "fallback"} or None
+            See :attr:`start`.
+
+        Returns
+        -------
+        Solution
+            The same solution (sharing its read-only arrays) with :attr:`start` set.
+        """
+        if start not in _STARTS:
+            raise ValueError(f"start must be one of {_STARTS!r}, got {start!r}")
+        twin = copy.copy(self)
+        twin._start = start
+        return twin
+
     @property
     def limits(self) -> dict[str, float]:
         """The problem's active limits (``umax``, ``theta_max``, ``r_max``), by name."""
@@ -628,7 +648,6 @@ class Solution:
         }
 
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
-        # start is read now, not at construction: solve_many sets it after the solve.
         return (
             _restore,
             (self._result, self._problem, self._method, self._tol, self._options, self._start),

@@ -7,6 +7,7 @@ import numbers
 from typing import Any, Final
 
 import numpy as np
+import numpy.typing as npt
 
 from . import _core
 from ._core import CancelToken  # a flag any thread may set to stop solves (solve(cancel=))
@@ -19,6 +20,7 @@ __all__ = [
     "METHODS",
     "OPTION_RULES",
     "CancelToken",
+    "check_options",
     "option_help",
     "option_kind",
     "solve",
@@ -242,6 +244,60 @@ class _Checked:
     verbose: bool
     max_time: float  # 0: no limit
     cancel: _core.CancelToken | None
+    initial_nodes: npt.NDArray[np.float64] | None  # shooting's starting nodes, (segments, 8)
+
+
+def _initial_nodes(
+    guess: object, problem: Problem, method: str, segments: int
+) -> npt.NDArray[np.float64] | None:
+    """Shooting's starting nodes z(t_k), k = 0..N-1, on N uniform segments, from a previous
+    solution (its dense output, on its own nodes unless ``segments`` asks for others) or
+    from node values; the first node's state becomes the problem's x0."""
+    if guess is None:
+        return None
+    if method != "shooting":
+        raise ValueError(f"initial_guess applies to method 'shooting' only, got method {method!r}")
+    if isinstance(guess, Solution):
+        if not guess.converged:
+            raise ValueError("initial_guess must be a converged Solution (or node values)")
+        if guess.problem.T != problem.T:
+            raise ValueError(
+                f"initial_guess must solve a problem with T = {problem.T!r}, "
+                f"got a solution for T = {guess.problem.T!r}"
+            )
+        own = guess.method != "collocation" and segments in (0, guess.segments)
+        count = segments or min(guess.segments, _HIGHEST["segments"])
+        times = guess.node_times[:-1] if own else np.linspace(0.0, problem.T, count + 1)[:-1]
+        nodes = np.ascontiguousarray(guess(times).T)
+    else:
+        nodes = np.array(guess, dtype=np.float64) if _is_numeric(guess) else np.empty(0)
+        rows = nodes.shape[0] if nodes.ndim == 2 else 0
+        if nodes.ndim != 2 or nodes.shape[1] != 8 or not 1 <= rows <= _HIGHEST["segments"]:
+            raise ValueError(
+                "initial_guess must be a Solution or node values of shape (segments, 8) "
+                f"with 1 to {_HIGHEST['segments']} rows, got {_describe(guess)}"
+            )
+        if not np.all(np.isfinite(nodes)):
+            raise ValueError("initial_guess must have finite node values")
+        if segments not in (0, rows):
+            raise ValueError(
+                f"segments must be None or the {rows} rows of initial_guess, got {segments}"
+            )
+    nodes[0, :4] = problem.x0
+    return nodes
+
+
+def _is_numeric(value: object) -> bool:
+    try:
+        return np.asarray(value).dtype.kind in "iuf"
+    except (TypeError, ValueError):  # ragged sequences
+        return False
+
+
+def _describe(value: object) -> str:
+    if _is_numeric(value):
+        return f"an array of shape {np.asarray(value).shape}"
+    return type(value).__name__
 
 
 def _checked(
@@ -258,6 +314,7 @@ def _checked(
     verbose: object = False,
     max_time: object = None,
     cancel: object = None,
+    initial_guess: object = None,
 ) -> _Checked:
     """Validate a solve's arguments as :func:`solve` does, without solving.
 
@@ -297,7 +354,29 @@ def _checked(
         bool(verbose),
         seconds,
         token,
+        _initial_nodes(initial_guess, problem, method, n_segments),
     )
+
+
+def check_options(problem: Problem | None = None, method: str = "shooting", **options: Any) -> None:
+    """Validate the arguments of :func:`solve` without solving (e.g. before a long batch).
+
+    Parameters
+    ----------
+    problem : Problem, optional
+        ``None`` means the paper's problem.
+    method : str, default "shooting"
+        As in :func:`solve`.
+    **options
+        Any other arguments of :func:`solve`, by name (``tol`` included).
+
+    Raises
+    ------
+    TypeError, ValueError
+        As :func:`solve` would, for the same arguments.
+    """
+    tol = options.pop("tol", DEFAULT_TOL)
+    _checked(Problem() if problem is None else problem, method, tol, **options)
 
 
 def solve(
@@ -314,6 +393,7 @@ def solve(
     verbose: bool = False,
     max_time: float | None = None,
     cancel: CancelToken | None = None,
+    initial_guess: Solution | npt.ArrayLike | None = None,
 ) -> Solution:
     """Solve the ball-and-beam optimal control problem.
 
@@ -369,6 +449,15 @@ def solve(
         Stops the solve soon after ``cancel.set()`` is called from any thread; it then
         reports ``Status.interrupted``. For solves in worker threads, where Ctrl-C cannot
         reach them.
+    initial_guess : Solution or array_like, optional
+        Shooting only: start Newton from a previous converged solution with the same ``T``
+        (its dense output at its own shooting nodes, or at ``segments`` uniform ones; a
+        collocation solution needs ``segments`` or gives its mesh's count), or from node
+        values ``z(t_k)`` of shape ``(segments, 8)`` at uniform nodes ``t_k = k T /
+        segments``. The first node's state is replaced by ``x0``. ``None``: the
+        linear-quadratic guess and the solver's own mesh. A warm start from a neighbouring
+        problem usually converges in a few iterations; see
+        :func:`ballbeam_cpp.solve_many` for whole batches.
 
     Returns
     -------
@@ -412,6 +501,7 @@ def solve(
         verbose=verbose,
         max_time=max_time,
         cancel=cancel,
+        initial_guess=initial_guess,
     )
     tolerance, iterations, n_segments = checked.tol, checked.max_iter, checked.segments
     n_points, n_intervals, refine = checked.output_points, checked.intervals, checked.mesh_tol
@@ -439,6 +529,9 @@ def solve(
             seconds,
             token,
         )
+        if checked.initial_nodes is not None:
+            shooting.initial_nodes = checked.initial_nodes
+            n_segments = checked.initial_nodes.shape[0]
         recorded = {
             "max_iter": iterations,
             "segments": n_segments or None,

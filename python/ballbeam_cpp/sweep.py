@@ -32,7 +32,7 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from .batch import _Batch, _client, _progress_bar, _workers
+from .batch import Batch, checked_client, progress_bar, worker_count
 from .io import check_file_name
 from .problem import Problem
 from .solution import Solution
@@ -605,14 +605,14 @@ def run_sweep(
         raise ValueError(
             f"output {str(target)!r} exists: resume it (resume=True, --resume) or remove it"
         )
-    threads = _workers(workers)
-    dask_client = _client(client)
+    threads = worker_count(workers)
+    dask_client = checked_client(client)
     names = [name for name, _ in axes]
     problems = [
         _point(base, dict(zip(names, values)))
         for values in itertools.product(*(values for _, values in axes))
     ]
-    batch = _Batch(problems, method, tol, warm_start, chunk_size, dict(solve_options))
+    batch = Batch(problems, method, tol, warm_start, chunk_size, dict(solve_options))
     planned = [
         {"index": i, **_problem_values(p), "method": method, "tol": batch.tol}
         for i, p in enumerate(problems)
@@ -626,7 +626,7 @@ def run_sweep(
     complete = False
     failed = sum(1 for row in recorded if not row["converged"])
     try:
-        with _progress_bar(size, len(done), progress, "sweep") as bar:
+        with progress_bar(size, len(done), progress, "sweep") as bar:
             if failed:
                 bar.set_postfix(failed=failed)
             for chunk, solutions in _stream(batch, todo, threads, dask_client):
@@ -647,7 +647,7 @@ def run_sweep(
 
 
 def _stream(
-    batch: _Batch, chunks: Sequence[list[int]], workers: int, client: Any
+    batch: Batch, chunks: Sequence[list[int]], workers: int, client: Any
 ) -> Iterator[tuple[list[int], list[Solution]]]:
     """The chunks' results as they finish (a seam the interruption tests cut into)."""
     stream = batch.stream(chunks, workers, client)
