@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Static checks, as .ci/run runs them: ruff (lint and format), mypy --strict on the package,
-# clang-format on every C++ file, and the generated _core stubs up to date with the module.
+# clang-format on every C++ file, and the generated _core stubs and docs/options.md up to date
+# with the module.
 # The tools are pinned in the [dev] extra that tools/setup.sh installs into .venv.
 #
 # Usage: bash tools/lint.sh [--fix]   (--fix rewrites what ruff and clang-format can fix)
@@ -17,6 +18,7 @@ if [[ "${1:-}" == "--fix" ]]; then
   "$bin/ruff" format python tests tools
   "$bin/clang-format" -i "${cpp_files[@]}"
   bash tools/stubs.sh
+  "$bin/python" tools/options_doc.py
   exit 0
 fi
 
@@ -29,6 +31,7 @@ run "$bin/ruff" format --check python tests tools
 run "$bin/mypy"
 run "$bin/clang-format" --dry-run --Werror "${cpp_files[@]}"
 run bash tools/stubs.sh --check
+run "$bin/python" tools/options_doc.py --check
 if ((status != 0)); then
   log "some checks failed (bash tools/lint.sh --fix repairs formatting and the stubs)"
 fi
