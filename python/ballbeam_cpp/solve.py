@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
+from collections.abc import Callable
 from typing import Any, Final
 
 import numpy as np
@@ -182,51 +183,13 @@ def _refuse_limits(problem: Problem, method: str) -> None:
         )
 
 
-def _shooting_options(
-    tol: float,
-    max_iter: int,
-    segments: int,
-    output_points: int,
-    continuation: bool,
-    verbose: bool,
-    max_time: float = 0.0,
-    cancel: _core.CancelToken | None = None,
-) -> _core.ShootingOptions:
-    options = _core.ShootingOptions()
-    options.tol = tol
-    options.max_iter = max_iter
-    options.segments = segments
-    options.output_points = output_points
-    options.continuation = continuation
-    options.verbose = verbose
-    options.max_time = max_time
-    if cancel is not None:
-        options.cancel = cancel
-    return options
-
-
-def _collocation_options(
-    problem: Problem,
-    tol: float,
-    intervals: int,
-    verbose: bool,
-    mesh_tol: float = 0.0,
-    max_iter: int = _DEFAULT_MAX_ITER["collocation"],
-    max_time: float = 0.0,
-    cancel: _core.CancelToken | None = None,
-) -> _core.CollocationOptions:
-    options = _core.CollocationOptions()
-    options.tol = tol
-    options.intervals = intervals
-    options.mesh_tol = mesh_tol
-    options.max_iter = max_iter
-    options.max_time = max_time
-    if cancel is not None:
-        options.cancel = cancel
-    options.umax = problem.umax
-    options.theta_max = problem.theta_max
-    options.r_max = problem.r_max
-    options.print_level = _IPOPT_VERBOSE_PRINT_LEVEL if verbose else 0
+def _core_options(struct: Callable[[], Any], **fields: Any) -> Any:
+    """A core options struct with ``fields`` set (those that are ``None`` keep the core's
+    default)."""
+    options = struct()
+    for name, value in fields.items():
+        if value is not None:
+            setattr(options, name, value)
     return options
 
 
@@ -503,48 +466,57 @@ def solve(
         cancel=cancel,
         initial_guess=initial_guess,
     )
-    tolerance, iterations, n_segments = checked.tol, checked.max_iter, checked.segments
-    n_points, n_intervals, refine = checked.output_points, checked.intervals, checked.mesh_tol
-    seconds, token = checked.max_time, checked.cancel
+    return _run(problem, method, checked)
 
+
+def _run(problem: Problem, method: str, checked: _Checked) -> Solution:
+    """The solve itself, from validated options."""
+    common = {"tol": checked.tol, "max_iter": checked.max_iter, "max_time": checked.max_time}
+    ipopt_log = _IPOPT_VERBOSE_PRINT_LEVEL if checked.verbose else 0
     core = problem.to_core()
     if method == "collocation":
-        options = _collocation_options(
-            problem, tolerance, n_intervals, bool(verbose), refine, iterations, seconds, token
+        options = _core_options(
+            _core.CollocationOptions,
+            **common,
+            intervals=checked.intervals,
+            mesh_tol=checked.mesh_tol,
+            cancel=checked.cancel,
+            umax=problem.umax,
+            theta_max=problem.theta_max,
+            r_max=problem.r_max,
+            print_level=ipopt_log,
         )
         result: CoreResult = _core.solve_collocation(core, options)
         recorded: dict[str, int | float | bool | None] = {
-            "max_iter": iterations,
-            "intervals": n_intervals or None,
-            "mesh_tol": refine or None,
+            "max_iter": checked.max_iter,
+            "intervals": checked.intervals or None,
+            "mesh_tol": checked.mesh_tol or None,
         }
     else:
-        shooting = _shooting_options(
-            tolerance,
-            iterations,
-            n_segments,
-            n_points,
-            bool(continuation),
-            bool(verbose),
-            seconds,
-            token,
+        nodes = checked.initial_nodes
+        shooting = _core_options(
+            _core.ShootingOptions,
+            **common,
+            segments=checked.segments,
+            output_points=checked.output_points,
+            continuation=checked.continuation,
+            verbose=checked.verbose,
+            cancel=checked.cancel,
+            initial_nodes=nodes,
         )
-        if checked.initial_nodes is not None:
-            shooting.initial_nodes = checked.initial_nodes
-            n_segments = checked.initial_nodes.shape[0]
         recorded = {
-            "max_iter": iterations,
-            "segments": n_segments or None,
-            "output_points": n_points or None,
-            "continuation": bool(continuation),
+            "max_iter": checked.max_iter,
+            "segments": (checked.segments if nodes is None else nodes.shape[0]) or None,
+            "output_points": checked.output_points or None,
+            "continuation": checked.continuation,
         }
         if method == "shooting":
             result = _core.solve_shooting(core, shooting)
         else:
-            coarse = _core.CollocationOptions()
-            coarse.intervals = n_intervals
-            coarse.print_level = _IPOPT_VERBOSE_PRINT_LEVEL if verbose else 0
+            coarse = _core_options(
+                _core.CollocationOptions, intervals=checked.intervals, print_level=ipopt_log
+            )
             result = _core.solve_hybrid(core, shooting, coarse)
-            recorded["intervals"] = n_intervals or None
-    recorded["max_time"] = seconds or None
-    return Solution(result, problem, method=method, tol=tolerance, options=recorded)
+            recorded["intervals"] = checked.intervals or None
+    recorded["max_time"] = checked.max_time or None
+    return Solution(result, problem, method=method, tol=checked.tol, options=recorded)
