@@ -4,6 +4,7 @@
 #include "ballbeam/error.hpp"
 #include "ballbeam/shooting.hpp"
 #include "ballbeam/solution.hpp"
+#include "ballbeam/status.hpp"
 #include "interrupt.hpp"
 #include "pickle_state.hpp"
 #include "pybind.hpp"
@@ -41,16 +42,8 @@ py::dict stats_dict(const IntegratorStats& s) {
 }  // namespace
 
 void bind_shooting(py::module_& m) {
-  py::enum_<Status>(m, "Status", "Algorithmic outcome of a solve.")
-      .value("converged", Status::Converged)
-      .value("max_iterations", Status::MaxIterations)
-      .value("integration_failure", Status::IntegrationFailure)
-      .value("singular_jacobian", Status::SingularJacobian)
-      .value("line_search_failure", Status::LineSearchFailure)
-      .value("continuation_failure", Status::ContinuationFailure)
-      .value("infeasible", Status::Infeasible)
-      .value("time_limit", Status::TimeLimit)
-      .value("interrupted", Status::Interrupted);
+  py::enum_<Status> status(m, "Status", "Algorithmic outcome of a solve.");
+  for (const StatusName& entry : kStatusNames) status.value(entry.name, entry.status);
 
   py::enum_<Lmm>(m, "Lmm", "CVODES linear multistep family.")
       .value("adams", Lmm::Adams)

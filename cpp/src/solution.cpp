@@ -10,30 +10,6 @@
 
 namespace ballbeam {
 
-const char* status_name(Status status) {
-  switch (status) {
-    case Status::Converged:
-      return "converged";
-    case Status::MaxIterations:
-      return "max_iterations";
-    case Status::IntegrationFailure:
-      return "integration_failure";
-    case Status::SingularJacobian:
-      return "singular_jacobian";
-    case Status::LineSearchFailure:
-      return "line_search_failure";
-    case Status::ContinuationFailure:
-      return "continuation_failure";
-    case Status::Infeasible:
-      return "infeasible";
-    case Status::TimeLimit:
-      return "time_limit";
-    case Status::Interrupted:
-      return "interrupted";
-  }
-  return "unknown";
-}
-
 void Solution::discard_answer() {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   z0.setConstant(nan);

@@ -11,7 +11,7 @@ import enum
 import math
 import numbers
 from collections.abc import Callable, Mapping
-from typing import Any, Union
+from typing import TYPE_CHECKING, Any, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -22,25 +22,32 @@ from .problem import Problem, _has_bool
 __all__ = ["Solution", "Status"]
 
 
-class Status(str, enum.Enum):
+if TYPE_CHECKING:
+
+    class _StatusMembers(enum.EnumMeta):
+        """For mypy only: the members are made at import time, so any attribute is one."""
+
+        def __getattr__(cls, name: str) -> Status: ...
+
+else:
+    _StatusMembers = enum.EnumMeta
+
+
+class Status(str, enum.Enum, metaclass=_StatusMembers):
     """Outcome of a solve; mirrors ``ballbeam_cpp._core.Status``.
 
     A member is also the string of its name, so ``solution.status == "converged"`` holds
-    and the status serialises to JSON as that string.
+    and the status serialises to JSON as that string. The members are those of
+    ``_core.Status`` in its order: the C++ core lists the names once (status.hpp).
     """
 
-    converged = "converged"
-    max_iterations = "max_iterations"
-    integration_failure = "integration_failure"
-    singular_jacobian = "singular_jacobian"
-    line_search_failure = "line_search_failure"
-    continuation_failure = "continuation_failure"
-    infeasible = "infeasible"
-    time_limit = "time_limit"
-    interrupted = "interrupted"
+    _value_: str
+    _ignore_ = "_name"
+    for _name in _core.Status.__members__:
+        vars()[_name] = _name
 
     def __str__(self) -> str:
-        return self.value
+        return self._value_
 
 
 def _frozen(value: object, shape: tuple[int, ...] | None = None) -> npt.NDArray[np.float64]:

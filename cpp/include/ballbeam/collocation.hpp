@@ -80,7 +80,7 @@
 #include <vector>
 
 #include "ballbeam/problem.hpp"
-#include "ballbeam/solution.hpp"
+#include "ballbeam/status.hpp"
 #include "ballbeam/stop.hpp"
 #include "ballbeam/types.hpp"
 

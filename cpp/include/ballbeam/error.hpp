@@ -5,7 +5,7 @@
  * Exceptions are for misuse (invalid input) and for failures of the libraries we call
  * (a SUNDIALS call that returns an error flag outside the integration itself). Algorithmic
  * outcomes of a solve (no convergence, an integration that fails) are not exceptions: they are
- * reported through Status in the result (see solution.hpp).
+ * reported through Status in the result (see status.hpp).
  */
 #ifndef BALLBEAM_ERROR_HPP
 #define BALLBEAM_ERROR_HPP

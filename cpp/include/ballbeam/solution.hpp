@@ -11,28 +11,10 @@
 
 #include "ballbeam/integrator.hpp"
 #include "ballbeam/problem.hpp"
+#include "ballbeam/status.hpp"
 #include "ballbeam/types.hpp"
 
 namespace ballbeam {
-
-/// Algorithmic outcome of a solve.
-enum class Status {
-  Converged,            ///< the Newton method met the tolerance
-  MaxIterations,        ///< the iteration limit was reached first
-  IntegrationFailure,   ///< CVODES could not integrate a segment (e.g. a diverged trajectory)
-  SingularJacobian,     ///< the Newton matrix could not be factorised
-  LineSearchFailure,    ///< no damped Newton step reduced the error
-  ContinuationFailure,  ///< the homotopy in x0 stalled before reaching the problem's x0
-  Infeasible,           ///< the constraints cannot be met (collocation with state bounds)
-  TimeLimit,            ///< max_time ran out first (see stop.hpp)
-  Interrupted,          ///< stopped by a cancel token or an interruption (Ctrl-C)
-};
-
-/// The last Status value (pickled states store a status as its integer, at most this).
-inline constexpr Status kLastStatus = Status::Interrupted;
-
-/// Name of a status, as used in the Python API and the JSON output ("converged", ...).
-const char* status_name(Status status);
 
 struct Solution {
   Status status = Status::MaxIterations;

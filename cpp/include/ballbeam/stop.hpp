@@ -29,7 +29,7 @@
 #include <optional>
 #include <string>
 
-#include "ballbeam/solution.hpp"
+#include "ballbeam/status.hpp"
 
 namespace ballbeam {
 
