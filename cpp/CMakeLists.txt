@@ -2,6 +2,7 @@
 add_library(ballbeam_core STATIC
   src/problem.cpp
   src/hamiltonian.cpp
+  src/cvodes.cpp
   src/integrator.cpp
   src/flow.cpp
   src/solution.cpp

@@ -1,9 +1,5 @@
 #include "ballbeam/simulate.hpp"
 
-#include <cvodes/cvodes.h>
-#include <nvector/nvector_serial.h>
-#include <sundials/sundials_context.h>
-#include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
 #include <algorithm>
@@ -15,21 +11,14 @@
 
 #include "ballbeam/error.hpp"
 #include "ballbeam/hamiltonian.hpp"
-#include "sundials_support.hpp"
+#include "cvodes.hpp"
 
 namespace ballbeam {
 namespace {
 
-using namespace ballbeam::sundials;  // check, check_ptr, flag_name, capture_error, deleters
+using namespace ballbeam::sundials;  // Cvodes, check, flag_name, guarded, view
 
 constexpr int kNx = 4;
-
-Eigen::Map<const Vec4> view(N_Vector v) {
-  return Eigen::Map<const Vec4>(N_VGetArrayPointer(v));
-}
-Eigen::Map<Vec4> view_mut(N_Vector v) {
-  return Eigen::Map<Vec4>(N_VGetArrayPointer(v));
-}
 
 /// State shared with the C callbacks of one simulation.
 struct Callback {
@@ -56,26 +45,23 @@ struct Callback {
   }
 };
 
-// The callbacks below never let an exception escape into C: they store it and return -1
-// (unrecoverable), and simulate() rethrows it once CVODES has returned. This matters because
+// The callbacks below never let an exception escape into C: guarded() stores it and returns
+// -1 (unrecoverable), and simulate() rethrows it once CVODES has returned. This matters because
 // controllers are user code (later Python callables) that may raise.
 
 int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void* user_data) {
   auto* cb = static_cast<Callback*>(user_data);
-  try {
-    const Vec4 x = view(y);
+  return guarded(cb->error, [&] {
+    const Vec4 x = view<kNx>(y);
     if (!x.allFinite()) return 1;  // recoverable: CVODES retries with a smaller step
     const std::optional<double> u = cb->control(t, x);
     if (!u) return -1;
     cb->last_t = t;
     cb->last_x = x;
     cb->last_u = *u;
-    view_mut(ydot) = dynamics(*cb->problem, x, *u);
+    view_mut<kNx>(ydot) = dynamics(*cb->problem, x, *u);
     return 0;
-  } catch (...) {
-    cb->error = std::current_exception();
-    return -1;
-  }
+  });
 }
 
 /// Closed-loop Jacobian A(x) + e4 grad_x sat(k(t, x)): A analytic, the controller's gradient
@@ -84,8 +70,8 @@ int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void* user_data) {
 int jac(sunrealtype t, N_Vector y, N_Vector /*fy*/, SUNMatrix J, void* user_data, N_Vector /*tmp1*/,
         N_Vector /*tmp2*/, N_Vector /*tmp3*/) {
   auto* cb = static_cast<Callback*>(user_data);
-  try {
-    const Vec4 x = view(y);
+  return guarded(cb->error, [&] {
+    const Vec4 x = view<kNx>(y);
     Mat4 A = dynamics_jacobian(*cb->problem, x);
     const std::optional<double> u0 = cb->control(t, x);
     if (!u0) return -1;
@@ -101,16 +87,13 @@ int jac(sunrealtype t, N_Vector y, N_Vector /*fy*/, SUNMatrix J, void* user_data
     // SUNDIALS dense matrices are column-major, as Eigen's default.
     Eigen::Map<Mat4>(SUNDenseMatrix_Data(J)) = A;
     return 0;
-  } catch (...) {
-    cb->error = std::current_exception();
-    return -1;
-  }
+  });
 }
 
 int cost_rhs(sunrealtype t, N_Vector y, N_Vector qdot, void* user_data) {
   auto* cb = static_cast<Callback*>(user_data);
-  try {
-    const Vec4 x = view(y);
+  return guarded(cb->error, [&] {
+    const Vec4 x = view<kNx>(y);
     if (!x.allFinite()) return 1;
     double u = cb->last_u;
     if (!(t == cb->last_t && x == cb->last_x)) {
@@ -122,30 +105,16 @@ int cost_rhs(sunrealtype t, N_Vector y, N_Vector qdot, void* user_data) {
     const Vec4 e = x - p.xf();
     N_VGetArrayPointer(qdot)[0] = p.Q().dot(e.cwiseAbs2()) + p.R() * u * u;
     return 0;
-  } catch (...) {
-    cb->error = std::current_exception();
-    return -1;
-  }
+  });
 }
 
 /// Root functions g_i = bound - |x_i - xf_i|: a sign change is the state leaving the box.
 int box(sunrealtype /*t*/, N_Vector y, sunrealtype* g, void* user_data) {
   auto* cb = static_cast<Callback*>(user_data);
-  const auto x = view(y);
+  const auto x = view<kNx>(y);
   for (int i = 0; i < kNx; ++i) g[i] = cb->bound - std::abs(x[i] - cb->problem->xf()[i]);
   return 0;
 }
-
-/// The SUNDIALS memory of one simulation, released in reverse order of creation.
-struct Workspace {
-  std::unique_ptr<_SUNContext, ContextDeleter> ctx;
-  std::unique_ptr<_generic_N_Vector, VectorDeleter> y;
-  std::unique_ptr<_generic_N_Vector, VectorDeleter> q;
-  std::unique_ptr<void, CvodeDeleter> mem;
-  std::unique_ptr<_generic_SUNMatrix, MatrixDeleter> A;
-  std::unique_ptr<_generic_SUNLinearSolver, SolverDeleter> LS;
-  std::string last_error;
-};
 
 void check_table(const std::vector<double>& t, std::size_t n_values, const char* values) {
   if (t.size() < 2) {
@@ -170,6 +139,176 @@ std::pair<std::size_t, double> locate(const std::vector<double>& t, double s) {
   std::size_t k = static_cast<std::size_t>(it - t.begin());
   k = std::min(k == 0 ? 0 : k - 1, t.size() - 2);
   return {k, s};
+}
+
+/// One run of simulate(): the state of its callbacks, the result it fills, and its stages.
+class Simulation {
+ public:
+  Simulation(const Problem& problem, const Controller& controller, const SimulationOptions& options)
+      : problem_(problem), controller_(controller), options_(options) {
+    cb_.problem = &problem;
+    cb_.controller = &controller;
+    cb_.umax = options.umax;
+    cb_.bound = options.divergence_bound;
+  }
+
+  SimulationResult run();
+
+ private:
+  /// CVode's last flag and the time it returned.
+  struct End {
+    int flag = CV_SUCCESS;
+    sunrealtype t = 0.0;
+  };
+
+  std::vector<double> output_grid() const;
+  End integrate(const Cvodes& cv);
+  void end_early(const Cvodes& cv, int flag);
+  void finish(double t_end, const Vec4& x_end, double cost);
+
+  const Problem& problem_;
+  const Controller& controller_;
+  const SimulationOptions& options_;
+  Callback cb_;
+  SimulationResult res_;
+};
+
+SimulationResult Simulation::run() {
+  const Vec4 x0 = problem_.x0();
+  if ((x0 - problem_.xf()).cwiseAbs().maxCoeff() > options_.divergence_bound) {
+    res_.status = SimulationStatus::Diverged;
+    res_.message = "x0 is already beyond divergence_bound from xf";
+    finish(0.0, x0, 0.0);
+    return res_;
+  }
+  // Adams with a Newton corrector: the closed loop is not stiff for reasonable gains, and the
+  // Newton iteration keeps high-gain or saturated controllers from stalling the corrector.
+  CvodesSetup setup;
+  setup.n = kNx;
+  setup.lmm = CV_ADAMS;
+  setup.rhs = rhs;
+  setup.user_data = &cb_;
+  setup.y0 = x0.data();
+  setup.rtol = options_.rtol;
+  setup.atol = options_.atol;
+  setup.max_steps = options_.max_steps;
+  setup.jac = jac;
+  setup.quadrature = cost_rhs;
+  setup.roots = box;
+  setup.n_roots = kNx;
+  const Cvodes cv(setup);
+  check(CVodeSetQuadErrCon(cv.mem(), SUNTRUE), "CVodeSetQuadErrCon");
+  // The controller's tables end at T: never step past it.
+  check(CVodeSetStopTime(cv.mem(), problem_.T()), "CVodeSetStopTime");
+
+  End end = integrate(cv);
+  // Only now, with CVODES returned, may the controller's exception continue.
+  rethrow_stored(cb_.error);
+
+  if (end.flag < 0) {
+    end_early(cv, end.flag);
+    return res_;
+  }
+  sunrealtype tq = end.t;
+  check(CVodeGetQuad(cv.mem(), &tq, cv.q()), "CVodeGetQuad");
+  const double cost = NV_Ith_S(cv.q(), 0);
+  if (end.flag == CV_ROOT_RETURN) {
+    res_.status = SimulationStatus::Diverged;
+    res_.message = "the state left |x - xf| <= " + std::to_string(options_.divergence_bound) +
+                   " at t = " + std::to_string(end.t);
+    finish(end.t, view<kNx>(cv.y()), cost);
+  } else {
+    res_.status = SimulationStatus::Completed;
+    res_.message = "reached T";
+    finish(problem_.T(), view<kNx>(cv.y()), cost);
+  }
+  return res_;
+}
+
+std::vector<double> Simulation::output_grid() const {
+  const double T = problem_.T();
+  const int n_out = options_.output_points > 0
+                        ? options_.output_points
+                        : std::max(201, static_cast<int>(std::ceil(50.0 * T)) + 1);
+  std::vector<double> grid(static_cast<std::size_t>(n_out));
+  for (int i = 0; i < n_out; ++i) grid[i] = T * i / (n_out - 1);
+  grid.back() = T;
+  return grid;
+}
+
+/// Integrate over the output grid, recording the state at its points, until T, a root (the
+/// state left the box) or a failure.
+Simulation::End Simulation::integrate(const Cvodes& cv) {
+  const std::vector<double> grid = output_grid();
+  res_.t.reserve(grid.size());
+  res_.x.reserve(grid.size());
+  res_.t.push_back(0.0);
+  res_.x.push_back(problem_.x0());
+  End end;
+  long steps = 0;
+  for (std::size_t k = 1; k < grid.size(); ++k) {
+    // CVODES's step limit is per call; give each call what is left of the run's budget.
+    check(CVodeSetMaxNumSteps(cv.mem(), std::max(1L, options_.max_steps - steps)),
+          "CVodeSetMaxNumSteps");
+    end.flag = CVode(cv.mem(), grid[k], cv.y(), &end.t, CV_NORMAL);
+    steps = cv.counter(CVodeGetNumSteps, "CVodeGetNumSteps");
+    if (end.flag < 0 || end.flag == CV_ROOT_RETURN) break;
+    res_.t.push_back(grid[k]);
+    res_.x.push_back(view<kNx>(cv.y()));
+  }
+  res_.steps = steps;
+  return end;
+}
+
+/// A run that CVODES stopped (flag < 0): the controller's non-finite value or the failure.
+void Simulation::end_early(const Cvodes& cv, int flag) {
+  // The last accepted state and the cost up to it, for the record; nothing was accepted
+  // when CVODES failed on its first step.
+  const double t_last = cv.current_time();
+  double cost = std::numeric_limits<double>::quiet_NaN();
+  Vec4 x_last = res_.x.back();
+  if (t_last > 0.0) {
+    check(CVodeGetQuadDky(cv.mem(), t_last, 0, cv.q()), "CVodeGetQuadDky");
+    cost = NV_Ith_S(cv.q(), 0);
+    check(CVodeGetDky(cv.mem(), t_last, 0, cv.y()), "CVodeGetDky");
+    x_last = view<kNx>(cv.y());
+  }
+  if (cb_.nonfinite_at) {
+    res_.status = SimulationStatus::NonFiniteControl;
+    res_.message =
+        "the controller returned a non-finite value at t = " + std::to_string(*cb_.nonfinite_at);
+  } else {
+    res_.status = SimulationStatus::IntegrationFailure;
+    res_.message = std::string("CVODES ") + flag_name(flag) + " at t = " + std::to_string(t_last) +
+                   ": the closed loop diverged or is too stiff";
+    if (!cv.last_error().empty()) res_.message += " (" + cv.last_error() + ")";
+  }
+  finish(std::max(t_last, res_.t.back()), x_last, cost);
+  if (cb_.nonfinite_at) res_.diverged_at = *cb_.nonfinite_at;
+}
+
+/// Append the end point, and fill in the cost, the terminal error, the controls and the peaks.
+void Simulation::finish(double t_end, const Vec4& x_end, double cost) {
+  if (res_.t.empty() || res_.t.back() < t_end) {
+    res_.t.push_back(t_end);
+    res_.x.push_back(x_end);
+  }
+  res_.cost = cost;
+  res_.terminal_error = (x_end - problem_.xf()).cwiseAbs().maxCoeff();
+  // The control on the recorded points, from the controller itself (outside CVODES, so an
+  // exception here propagates directly).
+  res_.u.reserve(res_.t.size());
+  for (std::size_t i = 0; i < res_.t.size(); ++i) {
+    double u = controller_(res_.t[i], res_.x[i]);
+    if (std::isfinite(u) && options_.umax) u = std::clamp(u, -*options_.umax, *options_.umax);
+    res_.u.push_back(u);
+    if (std::isfinite(u)) res_.peak_u = std::max(res_.peak_u, std::abs(u));
+    res_.peak_theta = std::max(res_.peak_theta, std::abs(res_.x[i][2]));
+    res_.peak_r = std::max(res_.peak_r, std::abs(res_.x[i][0]));
+  }
+  res_.ok = res_.status == SimulationStatus::Completed;
+  res_.diverged = !res_.ok;
+  if (res_.diverged) res_.diverged_at = t_end;
 }
 
 }  // namespace
@@ -215,146 +354,7 @@ SimulationResult simulate(const Problem& problem, const Controller& controller,
                           const SimulationOptions& options) {
   options.validate();
   if (!controller) throw InvalidArgument("controller must not be empty");
-
-  const double T = problem.T();
-  const int n_out = options.output_points > 0
-                        ? options.output_points
-                        : std::max(201, static_cast<int>(std::ceil(50.0 * T)) + 1);
-  std::vector<double> grid(static_cast<std::size_t>(n_out));
-  for (int i = 0; i < n_out; ++i) grid[i] = T * i / (n_out - 1);
-  grid.back() = T;
-
-  Callback cb;
-  cb.problem = &problem;
-  cb.controller = &controller;
-  cb.umax = options.umax;
-  cb.bound = options.divergence_bound;
-
-  SimulationResult res;
-  const Vec4 x0 = problem.x0();
-  const Vec4& xf = problem.xf();
-  auto finish = [&](double t_end, const Vec4& x_end, double cost) {
-    if (res.t.empty() || res.t.back() < t_end) {
-      res.t.push_back(t_end);
-      res.x.push_back(x_end);
-    }
-    res.cost = cost;
-    res.terminal_error = (x_end - xf).cwiseAbs().maxCoeff();
-    // The control on the recorded points, from the controller itself (outside CVODES, so an
-    // exception here propagates directly).
-    res.u.reserve(res.t.size());
-    for (std::size_t i = 0; i < res.t.size(); ++i) {
-      double u = controller(res.t[i], res.x[i]);
-      if (std::isfinite(u) && options.umax) u = std::clamp(u, -*options.umax, *options.umax);
-      res.u.push_back(u);
-      if (std::isfinite(u)) res.peak_u = std::max(res.peak_u, std::abs(u));
-      res.peak_theta = std::max(res.peak_theta, std::abs(res.x[i][2]));
-      res.peak_r = std::max(res.peak_r, std::abs(res.x[i][0]));
-    }
-    res.ok = res.status == SimulationStatus::Completed;
-    res.diverged = !res.ok;
-    if (res.diverged) res.diverged_at = t_end;
-  };
-
-  if ((x0 - xf).cwiseAbs().maxCoeff() > options.divergence_bound) {
-    res.status = SimulationStatus::Diverged;
-    res.message = "x0 is already beyond divergence_bound from xf";
-    finish(0.0, x0, 0.0);
-    return res;
-  }
-
-  Workspace w;
-  SUNContext ctx = nullptr;
-  check(SUNContext_Create(nullptr, &ctx), "SUNContext_Create");
-  w.ctx.reset(ctx);
-  w.y.reset(check_ptr(N_VNew_Serial(kNx, ctx), "N_VNew_Serial"));
-  w.q.reset(check_ptr(N_VNew_Serial(1, ctx), "N_VNew_Serial"));
-  view_mut(w.y.get()) = x0;
-  N_VConst(0.0, w.q.get());
-
-  // Adams with a Newton corrector: the closed loop is not stiff for reasonable gains, and the
-  // Newton iteration keeps high-gain or saturated controllers from stalling the corrector.
-  w.mem.reset(check_ptr(CVodeCreate(CV_ADAMS, ctx), "CVodeCreate"));
-  void* mem = w.mem.get();
-  check(CVodeSetErrHandlerFn(mem, capture_error, &w.last_error), "CVodeSetErrHandlerFn");
-  check(CVodeInit(mem, rhs, 0.0, w.y.get()), "CVodeInit");
-  check(CVodeSetUserData(mem, &cb), "CVodeSetUserData");
-  check(CVodeSStolerances(mem, options.rtol, options.atol), "CVodeSStolerances");
-  w.A.reset(check_ptr(SUNDenseMatrix(kNx, kNx, ctx), "SUNDenseMatrix"));
-  w.LS.reset(check_ptr(SUNLinSol_Dense(w.y.get(), w.A.get(), ctx), "SUNLinSol_Dense"));
-  check(CVodeSetLinearSolver(mem, w.LS.get(), w.A.get()), "CVodeSetLinearSolver");
-  check(CVodeSetJacFn(mem, jac), "CVodeSetJacFn");
-  check(CVodeQuadInit(mem, cost_rhs, w.q.get()), "CVodeQuadInit");
-  check(CVodeQuadSStolerances(mem, options.rtol, options.atol), "CVodeQuadSStolerances");
-  check(CVodeSetQuadErrCon(mem, SUNTRUE), "CVodeSetQuadErrCon");
-  check(CVodeRootInit(mem, kNx, box), "CVodeRootInit");
-  // The controller's tables end at T: never step past it.
-  check(CVodeSetStopTime(mem, T), "CVodeSetStopTime");
-
-  res.t.reserve(grid.size());
-  res.x.reserve(grid.size());
-  res.t.push_back(0.0);
-  res.x.push_back(x0);
-
-  int flag = CV_SUCCESS;
-  sunrealtype t = 0.0;
-  long steps = 0;
-  for (std::size_t k = 1; k < grid.size(); ++k) {
-    // CVODES's step limit is per call; give each call what is left of the run's budget.
-    check(CVodeSetMaxNumSteps(mem, std::max(1L, options.max_steps - steps)), "CVodeSetMaxNumSteps");
-    flag = CVode(mem, grid[k], w.y.get(), &t, CV_NORMAL);
-    check(CVodeGetNumSteps(mem, &steps), "CVodeGetNumSteps");
-    if (flag < 0 || flag == CV_ROOT_RETURN) break;
-    res.t.push_back(grid[k]);
-    res.x.push_back(view(w.y.get()));
-  }
-  res.steps = steps;
-
-  // Only now, with CVODES returned, may the controller's exception continue.
-  if (cb.error) std::rethrow_exception(cb.error);
-
-  double cost = std::numeric_limits<double>::quiet_NaN();
-  if (flag >= 0) {
-    sunrealtype tq = t;
-    check(CVodeGetQuad(mem, &tq, w.q.get()), "CVodeGetQuad");
-    cost = NV_Ith_S(w.q.get(), 0);
-  }
-
-  if (flag == CV_ROOT_RETURN) {
-    res.status = SimulationStatus::Diverged;
-    res.message = "the state left |x - xf| <= " + std::to_string(options.divergence_bound) +
-                  " at t = " + std::to_string(t);
-    finish(t, view(w.y.get()), cost);
-  } else if (flag < 0) {
-    // The last accepted state and the cost up to it, for the record.
-    sunrealtype t_last = 0.0;
-    CVodeGetCurrentTime(mem, &t_last);
-    N_Vector q = w.q.get();
-    if (t_last > 0.0 && CVodeGetQuadDky(mem, t_last, 0, q) == CV_SUCCESS) {
-      cost = NV_Ith_S(q, 0);
-    }
-    Vec4 x_last = res.x.back();
-    if (t_last > 0.0 && CVodeGetDky(mem, t_last, 0, w.y.get()) == CV_SUCCESS) {
-      x_last = view(w.y.get());
-    }
-    if (cb.nonfinite_at) {
-      res.status = SimulationStatus::NonFiniteControl;
-      res.message =
-          "the controller returned a non-finite value at t = " + std::to_string(*cb.nonfinite_at);
-    } else {
-      res.status = SimulationStatus::IntegrationFailure;
-      res.message = std::string("CVODES ") + flag_name(flag) + " at t = " + std::to_string(t_last) +
-                    ": the closed loop diverged or is too stiff";
-      if (!w.last_error.empty()) res.message += " (" + w.last_error + ")";
-    }
-    finish(std::max(t_last, res.t.back()), x_last, cost);
-    if (cb.nonfinite_at) res.diverged_at = *cb.nonfinite_at;
-  } else {
-    res.status = SimulationStatus::Completed;
-    res.message = "reached T";
-    finish(T, view(w.y.get()), cost);
-  }
-  return res;
+  return Simulation(problem, controller, options).run();
 }
 
 Controller linear_feedback(const Vec4& K, const Vec4& xf) {

@@ -3,7 +3,8 @@
  * @brief What every CVODES user in the core shares (private to cpp/src): the check helpers
  *        that turn a failed SUNDIALS call into an Error naming the call, the name of a return
  *        flag as an owned string, the RAII deleters of SUNDIALS objects, and the error handler
- *        that keeps CVODES quiet on stderr.
+ *        that keeps CVODES quiet on stderr. The one CVODES wrapper built on them, which owns
+ *        and sets up the SUNDIALS objects, is in cvodes.hpp.
  */
 #ifndef BALLBEAM_SRC_SUNDIALS_SUPPORT_HPP
 #define BALLBEAM_SRC_SUNDIALS_SUPPORT_HPP
@@ -51,11 +52,19 @@ inline void capture_error(int /*code*/, const char* /*module*/, const char* func
   *last = std::string(function) + ": " + msg;
 }
 
+// The deleters leave the int results of SUNContext_Free, SUNLinSolFree and SUNNonlinSolFree
+// unread: they run in destructors, which must not throw, and nothing is left to do about a
+// free that failed.
 struct ContextDeleter {
   void operator()(SUNContext ctx) const { SUNContext_Free(&ctx); }
 };
 struct VectorDeleter {
   void operator()(_generic_N_Vector* v) const { N_VDestroy(v); }
+};
+/// An array of `count` vectors from N_VCloneVectorArray.
+struct VectorArrayDeleter {
+  int count = 0;
+  void operator()(N_Vector* vs) const { N_VDestroyVectorArray(vs, count); }
 };
 struct CvodeDeleter {
   void operator()(void* mem) const { CVodeFree(&mem); }
