@@ -39,9 +39,7 @@ py::dict stats_dict(const IntegratorStats& s) {
   return d;
 }
 
-}  // namespace
-
-void bind_shooting(py::module_& m) {
+void bind_enums(py::module_& m) {
   py::enum_<Status> status(m, "Status", "Algorithmic outcome of a solve.");
   for (const StatusName& entry : kStatusNames) status.value(entry.name, entry.status);
 
@@ -52,7 +50,9 @@ void bind_shooting(py::module_& m) {
   py::enum_<Corrector>(m, "Corrector", "CVODES corrector iteration.")
       .value("newton", Corrector::Newton)
       .value("fixed_point", Corrector::FixedPoint);
+}
 
+void bind_options(py::module_& m) {
   py::class_<ShootingOptions>(m, "ShootingOptions", "Options of the multiple-shooting solver.")
       .def(py::init<>())
       .def_readwrite("tol", &ShootingOptions::tol, "Newton tolerance, in (0, 1e-2].")
@@ -86,7 +86,9 @@ void bind_shooting(py::module_& m) {
             }
           },
           "Initial guess z(t_k) at uniform nodes, shape (segments, 8); empty: LQ guess.");
+}
 
+void bind_result(py::module_& m) {
   py::class_<Solution>(m, "ShootingResult",
                        "Result of solve_shooting; picklable, with every field (so also the "
                        "dense output) restored exactly.")
@@ -132,6 +134,14 @@ void bind_shooting(py::module_& m) {
           py::arg("t"),
           "Dense output z(t), shape (len(t), 8), integrated from the nearest shooting node.")
       .def(py::pickle(&shooting_state, &shooting_from_state));
+}
+
+}  // namespace
+
+void bind_shooting(py::module_& m) {
+  bind_enums(m);
+  bind_options(m);
+  bind_result(m);
 
   m.def(
       "solve_shooting",
