@@ -4,6 +4,7 @@
 #include "ballbeam/error.hpp"
 #include "ballbeam/shooting.hpp"
 #include "ballbeam/solution.hpp"
+#include "ballbeam/status.hpp"
 #include "interrupt.hpp"
 #include "pickle_state.hpp"
 #include "pybind.hpp"
@@ -38,19 +39,9 @@ py::dict stats_dict(const IntegratorStats& s) {
   return d;
 }
 
-}  // namespace
-
-void bind_shooting(py::module_& m) {
-  py::enum_<Status>(m, "Status", "Algorithmic outcome of a solve.")
-      .value("converged", Status::Converged)
-      .value("max_iterations", Status::MaxIterations)
-      .value("integration_failure", Status::IntegrationFailure)
-      .value("singular_jacobian", Status::SingularJacobian)
-      .value("line_search_failure", Status::LineSearchFailure)
-      .value("continuation_failure", Status::ContinuationFailure)
-      .value("infeasible", Status::Infeasible)
-      .value("time_limit", Status::TimeLimit)
-      .value("interrupted", Status::Interrupted);
+void bind_enums(py::module_& m) {
+  py::enum_<Status> status(m, "Status", "Algorithmic outcome of a solve.");
+  for (const StatusName& entry : kStatusNames) status.value(entry.name, entry.status);
 
   py::enum_<Lmm>(m, "Lmm", "CVODES linear multistep family.")
       .value("adams", Lmm::Adams)
@@ -59,7 +50,9 @@ void bind_shooting(py::module_& m) {
   py::enum_<Corrector>(m, "Corrector", "CVODES corrector iteration.")
       .value("newton", Corrector::Newton)
       .value("fixed_point", Corrector::FixedPoint);
+}
 
+void bind_shooting_options(py::module_& m) {
   const auto doc = [](const char* name) { return option_doc(OptionScope::Shooting, name); };
   py::class_<ShootingOptions>(m, "ShootingOptions", "Options of the multiple-shooting solver.")
       .def(py::init<>())
@@ -91,7 +84,9 @@ void bind_shooting(py::module_& m) {
             }
           },
           "Initial guess z(t_k) at uniform nodes, shape (segments, 8); empty: LQ guess.");
+}
 
+void bind_result(py::module_& m) {
   py::class_<Solution>(m, "ShootingResult",
                        "Result of solve_shooting; picklable, with every field (so also the "
                        "dense output) restored exactly.")
@@ -137,6 +132,14 @@ void bind_shooting(py::module_& m) {
           py::arg("t"),
           "Dense output z(t), shape (len(t), 8), integrated from the nearest shooting node.")
       .def(py::pickle(&shooting_state, &shooting_from_state));
+}
+
+}  // namespace
+
+void bind_shooting(py::module_& m) {
+  bind_enums(m);
+  bind_shooting_options(m);
+  bind_result(m);
 
   m.def(
       "solve_shooting",

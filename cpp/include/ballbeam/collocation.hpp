@@ -81,7 +81,7 @@
 
 #include "ballbeam/options.hpp"
 #include "ballbeam/problem.hpp"
-#include "ballbeam/solution.hpp"
+#include "ballbeam/status.hpp"
 #include "ballbeam/stop.hpp"
 #include "ballbeam/types.hpp"
 
