@@ -112,7 +112,7 @@ void bind_collocation(py::module_& m) {
       .def_property_readonly(
           "z0", [](const CollocationResult& r) { return Eigen::VectorXd(r.z0); },
           "[x(0), lambda(0)], shape (8,).")
-      .def(py::pickle(&collocation_state, &collocation_from_state));
+      .def(py::pickle(&pickle_state<CollocationResult>, &from_pickle_state<CollocationResult>));
 
   m.def(
       "solve_collocation",
@@ -141,7 +141,7 @@ raises KeyboardInterrupt.
                     "The polished shooting solution (a ShootingResult; its status is final).")
       .def_readonly("collocation", &HybridResult::collocation,
                     "The coarse collocation solve that seeded it (a CollocationResult).")
-      .def(py::pickle(&hybrid_state, &hybrid_from_state));
+      .def(py::pickle(&pickle_state<HybridResult>, &from_pickle_state<HybridResult>));
 
   m.def(
       "solve_hybrid",

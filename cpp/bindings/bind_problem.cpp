@@ -44,7 +44,8 @@ Q : array_like, shape (4,)
 R : float
     Control weight (> 0).
 
-Picklable; the state is the tuple ``(alpha, beta, T, x0, xf, Q, R)``.
+Picklable; the state is the dict ``{"__version__": 1, "alpha": ..., ..., "R": ...}`` of its
+named fields (the tuple ``(alpha, beta, T, x0, xf, Q, R)`` of earlier builds still loads).
 )doc")
       .def(py::init([](double alpha, double beta, double T,
                        const Eigen::Ref<const Eigen::VectorXd>& x0,
@@ -63,7 +64,7 @@ Picklable; the state is the tuple ``(alpha, beta, T, x0, xf, Q, R)``.
       .def_property_readonly("xf", [](const Problem& p) { return Eigen::VectorXd(p.xf()); })
       .def_property_readonly("Q", [](const Problem& p) { return Eigen::VectorXd(p.Q()); })
       .def_property_readonly("R", &Problem::R)
-      .def(py::pickle(&problem_state, &problem_from_state));
+      .def(py::pickle(&pickle_state<Problem>, &from_pickle_state<Problem>));
 
   m.def(
       "hamiltonian_rhs",

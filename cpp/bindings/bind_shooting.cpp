@@ -138,7 +138,7 @@ void bind_shooting(py::module_& m) {
           },
           py::arg("t"),
           "Dense output z(t), shape (len(t), 8), integrated from the nearest shooting node.")
-      .def(py::pickle(&shooting_state, &shooting_from_state));
+      .def(py::pickle(&pickle_state<Solution>, &from_pickle_state<Solution>));
 
   m.def(
       "solve_shooting",

@@ -1,393 +1,405 @@
+/**
+ * @file pickle_state.cpp
+ * @brief Pickled states by named, versioned fields.
+ *
+ * Format version 1 (kVersion): a state is a dict of the type's fields by name, plus the
+ * format version under "__version__" (a name no C++ member can have):
+ *
+ *     Problem         {"__version__": 1, "alpha": 0.7143, "beta": 9.81, "T": 6.0,
+ *                      "x0": array([2., 0., 0., 0.]), "xf": ..., "Q": ..., "R": 1.0}
+ *     ShootingResult  {"__version__": 1, "status": 0, "message": "...", "problem": {"alpha":
+ *                      ...}, "z0": array([...]), ..., "stats": {"steps": 812, ...}, ...}
+ *     HybridResult    {"__version__": 1, "solution": {...}, "collocation": {...}}
+ *
+ * The fields are each type's table below, listed once, which drives both directions. Values:
+ * float, int, bool, str as in C++; an enum as its integer value; a list of numbers or a fixed
+ * vector as a 1-D float64 array, a list of N-vectors as an (n, N) one; a nested record as the
+ * dict of its fields (under the top-level version), a list of them as a tuple of such dicts.
+ * Doubles pass unchanged, so a round trip rebuilds the value bit for bit.
+ *
+ * Reading: a field absent from a dict takes its value in the type's default-constructed value
+ * (Problem(): the paper's problem), so a state written before a field was added still loads.
+ * A version above kVersion, a name the table does not know, a value of the wrong type or
+ * shape, an enum out of range, arrays whose lengths disagree or a Problem its constructor
+ * rejects raise InvalidArgument (ValueError in Python) naming the state and the field
+ * ("ShootingResult state 'stats': 'steps' must be an int, got str"). Adding a field: append
+ * it to its table and raise kVersion, so that older builds refuse the new states by version.
+ *
+ * Version 0, written up to commit 92e7f10: every state, nested ones too, the tuple of the
+ * fields of its table as it is at version 1, in table order. It is read by naming the
+ * entries, then as a dict (a field added later must be left out of those names).
+ */
 #include "pickle_state.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cstddef>
+#include <functional>
 #include <string>
+#include <tuple>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
+#include "ballbeam/collocation.hpp"
 #include "ballbeam/error.hpp"
+#include "ballbeam/hybrid.hpp"
 #include "ballbeam/integrator.hpp"
+#include "ballbeam/problem.hpp"
+#include "ballbeam/solution.hpp"
 
 namespace ballbeam::bindings {
 namespace {
 
-constexpr std::size_t kProblemFields = 7;
-constexpr std::size_t kStatsFields = 10;
-constexpr std::size_t kIntegratorFields = 8;
-constexpr std::size_t kShootingFields = 17;
-constexpr std::size_t kMeshIterationFields = 4;
-constexpr std::size_t kCollocationFields = 21;
-constexpr std::size_t kHybridFields = 2;
+constexpr int kVersion = 1;
+constexpr const char* kVersionKey = "__version__";
 
-// -- getstate helpers ---------------------------------------------------------------------
+// -- the field tables ---------------------------------------------------------------------
 
-py::array_t<double> array(const std::vector<double>& v) {
-  return py::array_t<double>(static_cast<py::ssize_t>(v.size()), v.data());
-}
+/// A named field: a data member, or for Problem (immutable, built by its validating
+/// constructor from its fields in table order) a getter; either is read by std::invoke.
+template <typename Accessor>
+struct Field {
+  constexpr Field(const char* n, Accessor a) : name(n), get(a) {}
+  const char* name;
+  Accessor get;
+};
 
-template <int N>
-py::array_t<double> array(const Eigen::Matrix<double, N, 1>& v) {
-  return py::array_t<double>(static_cast<py::ssize_t>(N), v.data());
-}
-
-/// Shape (len(rows), N), C order.
-template <int N>
-py::array_t<double> array(const std::vector<Eigen::Matrix<double, N, 1>>& rows) {
-  py::array_t<double> out({static_cast<py::ssize_t>(rows.size()), static_cast<py::ssize_t>(N)});
-  auto view = out.mutable_unchecked<2>();
-  for (std::size_t i = 0; i < rows.size(); ++i) {
-    for (int j = 0; j < N; ++j) view(static_cast<py::ssize_t>(i), j) = rows[i][j];
+/// `table(const Type*)`, the pointer only selecting the overload: Type's fields, each named
+/// as its member so that the two cannot disagree.
+#define TABLE(Type, ...)                 \
+  constexpr auto table(const Type*) {    \
+    using Self = Type;                   \
+    return std::make_tuple(__VA_ARGS__); \
   }
-  return out;
-}
+#define FIELD(member) Field(#member, &Self::member)
 
-py::tuple stats_state(const IntegratorStats& s) {
-  return py::make_tuple(s.steps, s.rhs_evals, s.sens_rhs_evals, s.jac_evals, s.linear_setups,
-                        s.sens_nonlinear_iters, s.sens_nonlinear_fails, s.nonlinear_iters,
-                        s.error_test_fails, s.integrations);
-}
+TABLE(Problem, FIELD(alpha), FIELD(beta), FIELD(T), FIELD(x0), FIELD(xf), FIELD(Q), FIELD(R))
+TABLE(IntegratorStats, FIELD(steps), FIELD(rhs_evals), FIELD(sens_rhs_evals), FIELD(jac_evals),
+      FIELD(linear_setups), FIELD(sens_nonlinear_iters), FIELD(sens_nonlinear_fails),
+      FIELD(nonlinear_iters), FIELD(error_test_fails), FIELD(integrations))
+TABLE(IntegratorSettings, FIELD(rtol), FIELD(atol), FIELD(max_steps), FIELD(lmm), FIELD(corrector),
+      FIELD(sensitivities), FIELD(quadrature), FIELD(blowup))
+TABLE(Solution, FIELD(status), FIELD(message), FIELD(problem), FIELD(z0), FIELD(cost),
+      FIELD(boundary_residual), FIELD(hamiltonian_spread), FIELD(iterations),
+      FIELD(continuation_steps), FIELD(solve_time_s), FIELD(stats), FIELD(node_times), FIELD(nodes),
+      FIELD(t), FIELD(z), FIELD(hamiltonian), FIELD(integrator))
+TABLE(MeshIteration, FIELD(intervals), FIELD(error_estimate), FIELD(cost), FIELD(ipopt_iterations))
+TABLE(CollocationResult, FIELD(status), FIELD(message), FIELD(ipopt_status),
+      FIELD(ipopt_status_name), FIELD(ipopt_iterations), FIELD(solve_time_s), FIELD(intervals),
+      FIELD(t), FIELD(x), FIELD(u), FIELD(t_mid), FIELD(x_mid), FIELD(u_mid), FIELD(lambda),
+      FIELD(cost), FIELD(max_defect), FIELD(mesh_iterations), FIELD(error_estimate),
+      FIELD(interval_error), FIELD(mesh_history), FIELD(z0))
+TABLE(HybridResult, FIELD(solution), FIELD(collocation))
 
-py::tuple integrator_state(const IntegratorSettings& s) {
-  return py::make_tuple(s.rtol, s.atol, s.max_steps, static_cast<int>(s.lmm),
-                        static_cast<int>(s.corrector), s.sensitivities, s.quadrature, s.blowup);
-}
+#undef FIELD
+#undef TABLE
 
-py::tuple mesh_history_state(const std::vector<MeshIteration>& history) {
-  py::tuple out(history.size());
-  for (std::size_t i = 0; i < history.size(); ++i) {
-    const MeshIteration& it = history[i];
-    out[i] = py::make_tuple(it.intervals, it.error_estimate, it.cost, it.ipopt_iterations);
-  }
-  return out;
-}
+template <typename T>
+constexpr const T* kTag = nullptr;
 
-}  // namespace
+/// The table's type: defined for the types that have one (SFINAE).
+template <typename T>
+using Table = decltype(table(kTag<T>));
 
-py::tuple problem_state(const Problem& p) {
-  return py::make_tuple(p.alpha(), p.beta(), p.T(), array(p.x0()), array(p.xf()), array(p.Q()),
-                        p.R());
-}
-
-py::tuple shooting_state(const Solution& s) {
-  return py::make_tuple(static_cast<int>(s.status), s.message, problem_state(s.problem),
-                        array(s.z0), s.cost, s.boundary_residual, s.hamiltonian_spread,
-                        s.iterations, s.continuation_steps, s.solve_time_s, stats_state(s.stats),
-                        array(s.node_times), array(s.nodes), array(s.t), array(s.z),
-                        array(s.hamiltonian), integrator_state(s.integrator));
-}
-
-py::tuple collocation_state(const CollocationResult& r) {
-  return py::make_tuple(static_cast<int>(r.status), r.message, r.ipopt_status, r.ipopt_status_name,
-                        r.ipopt_iterations, r.solve_time_s, r.intervals, array(r.t), array(r.x),
-                        array(r.u), array(r.t_mid), array(r.x_mid), array(r.u_mid), array(r.lambda),
-                        r.cost, r.max_defect, r.mesh_iterations, r.error_estimate,
-                        array(r.interval_error), mesh_history_state(r.mesh_history), array(r.z0));
-}
-
-py::tuple hybrid_state(const HybridResult& result) {
-  return py::make_tuple(shooting_state(result.solution), collocation_state(result.collocation));
-}
-
-namespace {
-
-// -- setstate helpers ---------------------------------------------------------------------
+// -- errors and cross-field checks --------------------------------------------------------
 
 std::string type_name(py::handle h) {
   return Py_TYPE(h.ptr())->tp_name;
 }
 
-/**
- * Reads the fields of one state tuple in order, checking each one's type and shape; every
- * error names the state ("ShootingResult state", "ShootingResult state 'stats'") and the
- * field.
- */
-class StateReader {
- public:
-  StateReader(py::handle state, std::string what, std::size_t size) : what_(std::move(what)) {
-    if (!py::isinstance<py::tuple>(state)) {
-      throw InvalidArgument(what_ + " must be a tuple of " + std::to_string(size) +
-                            " fields, got " + type_name(state));
-    }
-    tuple_ = py::reinterpret_borrow<py::tuple>(state);
-    if (tuple_.size() != size) {
-      throw InvalidArgument(what_ + " must be a tuple of " + std::to_string(size) +
-                            " fields, got " + std::to_string(tuple_.size()));
-    }
+/// Where a value is read: its state ("ShootingResult state 'stats'"), the state's format
+/// version and the field, which every error names.
+struct Where {
+  const std::string& what;
+  int version;
+  const char* field;
+
+  [[noreturn]] void fail(const std::string& rule) const {
+    throw InvalidArgument(what + ": '" + field + "' " + rule);
   }
-
-  [[noreturn]] void fail(const char* field, const std::string& rule) const {
-    throw InvalidArgument(what_ + ": '" + field + "' " + rule);
-  }
-
-  double real(const char* field) { return number<double>(field, "a float"); }
-  int integer(const char* field) { return number<int>(field, "an int"); }
-  long long_integer(const char* field) { return number<long>(field, "an int"); }
-
-  bool boolean(const char* field) {
-    const py::handle h = next();
-    if (!PyBool_Check(h.ptr())) fail(field, "must be a bool, got " + type_name(h));
-    return h.ptr() == Py_True;
-  }
-
-  std::string text(const char* field) {
-    const py::handle h = next();
-    if (!py::isinstance<py::str>(h)) fail(field, "must be a str, got " + type_name(h));
-    return h.cast<std::string>();
-  }
-
-  /// An enum stored as its integer value, in [0, last].
-  template <typename Enum>
-  Enum enumeration(const char* field, Enum last) {
-    const int value = integer(field);
-    if (value < 0 || value > static_cast<int>(last)) {
-      fail(field, "must be in [0, " + std::to_string(static_cast<int>(last)) + "], got " +
-                      std::to_string(value));
-    }
-    return static_cast<Enum>(value);
-  }
-
-  /// A 1-D float array of any length.
-  std::vector<double> reals(const char* field) {
-    const auto a = float_array(field, 1);
-    const double* data = a.data();
-    return std::vector<double>(data, data + a.shape(0));
-  }
-
-  /// A 1-D float array of length N.
-  template <int N>
-  Eigen::Matrix<double, N, 1> vector(const char* field) {
-    const auto a = float_array(field, 1);
-    if (a.shape(0) != N) {
-      fail(field, "must have " + std::to_string(N) + " entries, got " + std::to_string(a.shape(0)));
-    }
-    return Eigen::Map<const Eigen::Matrix<double, N, 1>>(a.data());
-  }
-
-  /// A 2-D float array of shape (n, N), as n vectors.
-  template <int N>
-  std::vector<Eigen::Matrix<double, N, 1>> rows(const char* field) {
-    const auto a = float_array(field, 2);
-    if (a.shape(1) != N) {
-      fail(field, "must have shape (n, " + std::to_string(N) + "), got (" +
-                      std::to_string(a.shape(0)) + ", " + std::to_string(a.shape(1)) + ")");
-    }
-    std::vector<Eigen::Matrix<double, N, 1>> out(static_cast<std::size_t>(a.shape(0)));
-    for (std::size_t i = 0; i < out.size(); ++i) {
-      out[i] = Eigen::Map<const Eigen::Matrix<double, N, 1>>(a.data() + i * N);
-    }
-    return out;
-  }
-
-  /// A nested state tuple of the given size.
-  StateReader nested(const char* field, std::size_t size) {
-    return StateReader(next(), what_ + " '" + field + "'", size);
-  }
-
-  /// A nested tuple of any length, for the caller to read entry by entry.
-  py::tuple sequence(const char* field) {
-    const py::handle h = next();
-    if (!py::isinstance<py::tuple>(h)) fail(field, "must be a tuple, got " + type_name(h));
-    return py::reinterpret_borrow<py::tuple>(h);
-  }
-
-  py::handle raw() { return next(); }
-
-  /// Every field read: a mismatch between a reader and its *_state function is a bug here.
-  void finish() const {
-    if (index_ != tuple_.size()) throw Error(what_ + ": reader and state disagree in length");
-  }
-
- private:
-  using FloatArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
-  py::handle next() { return tuple_[index_++]; }
-
-  template <typename T>
-  T number(const char* field, const char* kind) {
-    const py::handle h = next();
-    // bool is an int in Python but never a number in a state.
-    if (PyBool_Check(h.ptr())) fail(field, std::string("must be ") + kind + ", got bool");
-    try {
-      return h.cast<T>();
-    } catch (const py::cast_error&) {
-      fail(field, std::string("must be ") + kind + ", got " + type_name(h));
-    }
-  }
-
-  FloatArray float_array(const char* field, int ndim) {
-    const py::handle h = next();
-    const std::string rule = "must be a " + std::to_string(ndim) + "-D float array";
-    FloatArray a = FloatArray::ensure(h);  // NULL (error cleared) when not convertible
-    if (!a) fail(field, rule + ", got " + type_name(h));
-    if (a.ndim() != ndim) {
-      fail(field, rule + ", got " + std::to_string(a.ndim()) + " dimension(s)");
-    }
-    return a;
-  }
-
-  std::string what_;
-  py::tuple tuple_;
-  std::size_t index_ = 0;
+  std::string nested() const { return what + " '" + field + "'"; }  ///< a state in the field
 };
 
-/// Cross-field shape check: `field` has `size` entries where `expected` (`why`) are needed.
-void require_length(const StateReader& reader, const char* field, std::size_t size,
+/// `field` has `size` entries where `expected` (`why`) are needed.
+void require_length(const std::string& what, const char* field, std::size_t size,
                     std::size_t expected, const char* why) {
   if (size != expected) {
-    reader.fail(field, "must have " + std::to_string(expected) + " entries (" + why + "), got " +
-                           std::to_string(size));
+    Where{what, kVersion, field}.fail("must have " + std::to_string(expected) + " entries (" + why +
+                                      "), got " + std::to_string(size));
   }
 }
 
-Problem read_problem(py::handle state, const std::string& what) {
-  StateReader r(state, what, kProblemFields);
-  const double alpha = r.real("alpha");
-  const double beta = r.real("beta");
-  const double T = r.real("T");
-  const Vec4 x0 = r.vector<4>("x0");
-  const Vec4 xf = r.vector<4>("xf");
-  const Vec4 Q = r.vector<4>("Q");
-  const double R = r.real("R");
-  r.finish();
-  try {
-    return Problem(alpha, beta, T, x0, xf, Q, R);
-  } catch (const InvalidArgument& e) {
-    throw InvalidArgument(what + ": " + e.what());
-  }
-}
+template <typename T>
+void check(const T& /*value*/, const std::string& /*what*/) {}
 
-IntegratorStats read_stats(StateReader r) {
-  IntegratorStats s;
-  s.steps = r.long_integer("steps");
-  s.rhs_evals = r.long_integer("rhs_evals");
-  s.sens_rhs_evals = r.long_integer("sens_rhs_evals");
-  s.jac_evals = r.long_integer("jac_evals");
-  s.linear_setups = r.long_integer("linear_setups");
-  s.sens_nonlinear_iters = r.long_integer("sens_nonlinear_iters");
-  s.sens_nonlinear_fails = r.long_integer("sens_nonlinear_fails");
-  s.nonlinear_iters = r.long_integer("nonlinear_iters");
-  s.error_test_fails = r.long_integer("error_test_fails");
-  s.integrations = r.long_integer("integrations");
-  r.finish();
-  return s;
-}
-
-IntegratorSettings read_integrator(StateReader r) {
-  IntegratorSettings s;
-  s.rtol = r.real("rtol");
-  s.atol = r.real("atol");
-  s.max_steps = r.long_integer("max_steps");
-  s.lmm = r.enumeration("lmm", Lmm::Bdf);
-  s.corrector = r.enumeration("corrector", Corrector::FixedPoint);
-  s.sensitivities = r.boolean("sensitivities");
-  s.quadrature = r.boolean("quadrature");
-  s.blowup = r.real("blowup");
-  r.finish();
-  return s;
-}
-
-Solution read_solution(py::handle state, const std::string& what) {
-  StateReader r(state, what, kShootingFields);
-  Solution s;
-  s.status = r.enumeration("status", kLastStatus);
-  s.message = r.text("message");
-  s.problem = read_problem(r.raw(), what + " 'problem'");
-  s.z0 = r.vector<8>("z0");
-  s.cost = r.real("cost");
-  s.boundary_residual = r.real("boundary_residual");
-  s.hamiltonian_spread = r.real("hamiltonian_spread");
-  s.iterations = r.integer("iterations");
-  s.continuation_steps = r.integer("continuation_steps");
-  s.solve_time_s = r.real("solve_time_s");
-  s.stats = read_stats(r.nested("stats", kStatsFields));
-  s.node_times = r.reals("node_times");
-  s.nodes = r.rows<8>("nodes");
-  s.t = r.reals("t");
-  s.z = r.rows<8>("z");
-  s.hamiltonian = r.reals("hamiltonian");
-  s.integrator = read_integrator(r.nested("integrator", kIntegratorFields));
-  r.finish();
+void check(const Solution& s, const std::string& what) {
   // What solve_shooting produces and evaluate() relies on: N nodes at the first N of N + 1
   // node times (none after a failed solve), and z and H on the output grid t.
-  require_length(r, "node_times", s.node_times.size(), s.nodes.empty() ? 0 : s.nodes.size() + 1,
+  require_length(what, "node_times", s.node_times.size(), s.nodes.empty() ? 0 : s.nodes.size() + 1,
                  "one more than the rows of 'nodes', or none without nodes");
-  require_length(r, "z", s.z.size(), s.t.size(), "one row per entry of 't'");
-  require_length(r, "hamiltonian", s.hamiltonian.size(), s.t.size(), "one per entry of 't'");
-  return s;
+  require_length(what, "z", s.z.size(), s.t.size(), "one row per entry of 't'");
+  require_length(what, "hamiltonian", s.hamiltonian.size(), s.t.size(), "one per entry of 't'");
 }
 
-CollocationResult read_collocation(py::handle state, const std::string& what) {
-  StateReader r(state, what, kCollocationFields);
-  CollocationResult c;
-  c.status = r.enumeration("status", kLastStatus);
-  c.message = r.text("message");
-  c.ipopt_status = r.integer("ipopt_status");
-  c.ipopt_status_name = r.text("ipopt_status_name");
-  c.ipopt_iterations = r.integer("ipopt_iterations");
-  c.solve_time_s = r.real("solve_time_s");
-  c.intervals = r.integer("intervals");
-  c.t = r.reals("t");
-  c.x = r.rows<4>("x");
-  c.u = r.reals("u");
-  c.t_mid = r.reals("t_mid");
-  c.x_mid = r.rows<4>("x_mid");
-  c.u_mid = r.reals("u_mid");
-  c.lambda = r.rows<4>("lambda");
-  c.cost = r.real("cost");
-  c.max_defect = r.real("max_defect");
-  c.mesh_iterations = r.integer("mesh_iterations");
-  c.error_estimate = r.real("error_estimate");
-  c.interval_error = r.reals("interval_error");
-  const py::tuple history = r.sequence("mesh_history");
-  c.z0 = r.vector<8>("z0");
-  r.finish();
-  for (std::size_t i = 0; i < history.size(); ++i) {
-    StateReader m(history[i], what + " 'mesh_history'[" + std::to_string(i) + "]",
-                  kMeshIterationFields);
-    MeshIteration it;
-    it.intervals = m.integer("intervals");
-    it.error_estimate = m.real("error_estimate");
-    it.cost = m.real("cost");
-    it.ipopt_iterations = m.integer("ipopt_iterations");
-    m.finish();
-    c.mesh_history.push_back(it);
-  }
+void check(const CollocationResult& c, const std::string& what) {
   // The mesh has N + 1 points and N midpoints, or nothing (a failed solve, or the hybrid's
   // collocation, whose trajectory is not kept). interval_error is per interval of the final
   // mesh but outlives the trajectory in the hybrid's result, so it is not checked against t.
   const char* per_point = "one per mesh point, as in 't'";
   const char* per_midpoint = "one per midpoint, as in 't_mid'";
-  require_length(r, "x", c.x.size(), c.t.size(), per_point);
-  require_length(r, "u", c.u.size(), c.t.size(), per_point);
-  require_length(r, "lambda", c.lambda.size(), c.t.size(), per_point);
-  require_length(r, "t_mid", c.t_mid.size(), c.t.empty() ? 0 : c.t.size() - 1,
+  require_length(what, "x", c.x.size(), c.t.size(), per_point);
+  require_length(what, "u", c.u.size(), c.t.size(), per_point);
+  require_length(what, "lambda", c.lambda.size(), c.t.size(), per_point);
+  require_length(what, "t_mid", c.t_mid.size(), c.t.empty() ? 0 : c.t.size() - 1,
                  "one fewer than 't', or none without a mesh");
-  require_length(r, "x_mid", c.x_mid.size(), c.t_mid.size(), per_midpoint);
-  require_length(r, "u_mid", c.u_mid.size(), c.t_mid.size(), per_midpoint);
-  return c;
+  require_length(what, "x_mid", c.x_mid.size(), c.t_mid.size(), per_midpoint);
+  require_length(what, "u_mid", c.u_mid.size(), c.t_mid.size(), per_midpoint);
 }
+
+// -- the codec ----------------------------------------------------------------------------
+
+/// Each member type's conversion: to_py writes, from_py reads and checks type, shape and
+/// range. Members of one struct, which can call each other whatever their order.
+struct Codec {
+  using FloatArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+  /// A number, bool or str as itself, an enum as its integer value.
+  template <typename V,
+            std::enable_if_t<std::is_scalar_v<V> || std::is_same_v<V, std::string>, int> = 0>
+  static py::object to_py(const V& v) {
+    if constexpr (std::is_enum_v<V>) {
+      return py::int_(static_cast<int>(v));
+    } else {
+      return py::cast(v);
+    }
+  }
+
+  /// A std::vector<double> or a fixed-size Eigen vector, as a 1-D array.
+  template <typename V,
+            std::enable_if_t<std::is_same_v<decltype(std::declval<V&>().data()), double*>, int> = 0>
+  static py::object to_py(const V& v) {
+    return py::array_t<double>(static_cast<py::ssize_t>(v.size()), v.data());
+  }
+
+  /// Shape (len(rows), N), C order.
+  template <int N>
+  static py::object to_py(const std::vector<Eigen::Matrix<double, N, 1>>& rows) {
+    py::array_t<double> out({static_cast<py::ssize_t>(rows.size()), static_cast<py::ssize_t>(N)});
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      std::copy_n(rows[i].data(), N, out.mutable_data(static_cast<py::ssize_t>(i)));
+    }
+    return std::move(out);
+  }
+
+  template <typename T, typename = Table<T>>
+  static py::object to_py(const T& record) {
+    py::dict out;
+    std::apply([&](const auto&... f) { ((out[f.name] = to_py(std::invoke(f.get, record))), ...); },
+               table(kTag<T>));
+    return std::move(out);
+  }
+
+  template <typename T, typename = Table<T>>
+  static py::object to_py(const std::vector<T>& records) {
+    py::tuple out(records.size());
+    for (std::size_t i = 0; i < records.size(); ++i) out[i] = to_py(records[i]);
+    return std::move(out);
+  }
+
+  template <typename V, std::enable_if_t<std::is_arithmetic_v<V>, int> = 0>
+  static void from_py(py::handle h, V& out, const Where& w) {
+    if constexpr (std::is_same_v<V, bool>) {
+      if (!PyBool_Check(h.ptr())) w.fail("must be a bool, got " + type_name(h));
+      out = h.ptr() == Py_True;
+    } else {
+      const std::string rule = std::is_integral_v<V> ? "must be an int" : "must be a float";
+      // bool is an int in Python but never a number in a state.
+      if (PyBool_Check(h.ptr())) w.fail(rule + ", got bool");
+      try {
+        out = h.cast<V>();
+      } catch (const py::cast_error&) {
+        w.fail(rule + ", got " + type_name(h));
+      }
+    }
+  }
+
+  static void from_py(py::handle h, std::string& out, const Where& w) {
+    if (!py::isinstance<py::str>(h)) w.fail("must be a str, got " + type_name(h));
+    out = h.cast<std::string>();
+  }
+
+  static constexpr int last(Status) { return static_cast<int>(kLastStatus); }
+  static constexpr int last(Lmm) { return static_cast<int>(Lmm::Bdf); }
+  static constexpr int last(Corrector) { return static_cast<int>(Corrector::FixedPoint); }
+
+  /// An enum stored as its integer value, in [0, last].
+  template <typename E, std::enable_if_t<std::is_enum_v<E>, int> = 0>
+  static void from_py(py::handle h, E& out, const Where& w) {
+    int value = 0;
+    from_py(h, value, w);
+    if (value < 0 || value > last(E{})) {
+      w.fail("must be in [0, " + std::to_string(last(E{})) + "], got " + std::to_string(value));
+    }
+    out = static_cast<E>(value);
+  }
+
+  static FloatArray float_array(py::handle h, int ndim, const Where& w) {
+    const std::string rule = "must be a " + std::to_string(ndim) + "-D float array";
+    FloatArray a = FloatArray::ensure(h);  // NULL (error cleared) when not convertible
+    if (!a) w.fail(rule + ", got " + type_name(h));
+    if (a.ndim() != ndim) w.fail(rule + ", got " + std::to_string(a.ndim()) + " dimension(s)");
+    return a;
+  }
+
+  static void from_py(py::handle h, std::vector<double>& out, const Where& w) {
+    const FloatArray a = float_array(h, 1, w);
+    out.assign(a.data(), a.data() + a.shape(0));
+  }
+
+  template <int N>
+  static void from_py(py::handle h, Eigen::Matrix<double, N, 1>& out, const Where& w) {
+    const FloatArray a = float_array(h, 1, w);
+    if (a.shape(0) != N) {
+      w.fail("must have " + std::to_string(N) + " entries, got " + std::to_string(a.shape(0)));
+    }
+    out = Eigen::Map<const Eigen::Matrix<double, N, 1>>(a.data());
+  }
+
+  /// A 2-D float array of shape (n, N), as n vectors.
+  template <int N>
+  static void from_py(py::handle h, std::vector<Eigen::Matrix<double, N, 1>>& out, const Where& w) {
+    const FloatArray a = float_array(h, 2, w);
+    if (a.shape(1) != N) {
+      w.fail("must have shape (n, " + std::to_string(N) + "), got (" + std::to_string(a.shape(0)) +
+             ", " + std::to_string(a.shape(1)) + ")");
+    }
+    out.resize(static_cast<std::size_t>(a.shape(0)));
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      out[i] = Eigen::Map<const Eigen::Matrix<double, N, 1>>(a.data() + i * N);
+    }
+  }
+
+  template <typename T, typename = Table<T>>
+  static void from_py(py::handle h, T& out, const Where& w) {
+    out = read<T>(h, w.nested(), w.version);
+  }
+
+  template <typename T, typename = Table<T>>
+  static void from_py(py::handle h, std::vector<T>& out, const Where& w) {
+    if (!py::isinstance<py::tuple>(h)) w.fail("must be a tuple, got " + type_name(h));
+    const auto items = py::reinterpret_borrow<py::tuple>(h);
+    out.clear();
+    for (std::size_t i = 0; i < items.size(); ++i) {
+      out.push_back(read<T>(items[i], w.nested() + "[" + std::to_string(i) + "]", w.version));
+    }
+  }
+
+  /// A record from its state. `version`: the state's format version, or kTop for a state not
+  /// nested in another, whose version is read from it.
+  template <typename T>
+  static T read(py::handle state, const std::string& what, int version) {
+    const py::dict named = named_fields<T>(state, what, version);
+    const auto field = [&](const auto& f, auto value) {
+      if (named.contains(f.name)) from_py(named[f.name], value, Where{what, version, f.name});
+      return value;
+    };
+    T out = std::apply(
+        [&](const auto&... f) {
+          if constexpr (std::is_same_v<T, Problem>) {
+            const Problem paper;                                        // the defaults
+            std::tuple values{field(f, std::invoke(f.get, paper))...};  // braced: in table order
+            try {
+              return std::make_from_tuple<Problem>(std::move(values));
+            } catch (const InvalidArgument& e) {
+              throw InvalidArgument(what + ": " + e.what());
+            }
+          } else {
+            T record;  // the defaults, then each field in table order
+            ((record.*(f.get) = field(f, record.*(f.get))), ...);
+            return record;
+          }
+        },
+        table(kTag<T>));
+    check(out, what);
+    return out;
+  }
+
+  static constexpr int kTop = -1;
+
+  /// A state as a dict of fields: a version-0 tuple with its entries named, or a dict whose
+  /// every key names a field but, at the top, the version (kTop: set to the state's).
+  template <typename T>
+  static py::dict named_fields(py::handle state, const std::string& what, int& version) {
+    const bool top = version == kTop;
+    const auto names =
+        std::apply([](const auto&... f) { return std::array{f.name...}; }, table(kTag<T>));
+    if (version == 0 || (top && py::isinstance<py::tuple>(state))) {
+      version = 0;
+      const bool is_tuple = py::isinstance<py::tuple>(state);
+      if (!is_tuple || py::len(state) != names.size()) {
+        throw InvalidArgument(what + " must be a tuple of " + std::to_string(names.size()) +
+                              " fields, got " +
+                              (is_tuple ? std::to_string(py::len(state)) : type_name(state)));
+      }
+      py::dict named;
+      for (std::size_t i = 0; i < names.size(); ++i) named[names[i]] = state[py::int_(i)];
+      return named;
+    }
+    if (!py::isinstance<py::dict>(state)) {
+      throw InvalidArgument(what + " must be a dict of named fields, got " + type_name(state));
+    }
+    const auto named = py::reinterpret_borrow<py::dict>(state);
+    if (top) version = version_of(named, what);
+    for (const auto& item : named) {
+      const std::string key = py::str(item.first);
+      if (!py::isinstance<py::str>(item.first) ||
+          (!(top && key == kVersionKey) &&
+           std::find(names.begin(), names.end(), key) == names.end())) {
+        throw InvalidArgument(what + ": unknown field " + py::repr(item.first).cast<std::string>());
+      }
+    }
+    return named;
+  }
+
+  static int version_of(const py::dict& state, const std::string& what) {
+    if (!state.contains(kVersionKey)) throw InvalidArgument(what + " has no '__version__'");
+    const Where where{what, kVersion, kVersionKey};
+    int version = 0;
+    from_py(state[kVersionKey], version, where);
+    if (version > kVersion) {
+      where.fail("is " + std::to_string(version) + ", newer than the " + std::to_string(kVersion) +
+                 " this build reads: load it with a newer ballbeam-cpp");
+    }
+    if (version < 1) where.fail("must be >= 1 in a dict, got " + std::to_string(version));
+    return version;
+  }
+};
 
 }  // namespace
 
-Problem problem_from_state(const py::tuple& state) {
-  return read_problem(state, "Problem state");
+template <typename T>
+py::dict pickle_state(const T& value) {
+  py::dict state;
+  state[kVersionKey] = kVersion;
+  state.attr("update")(Codec::to_py(value));
+  return state;
 }
 
-Solution shooting_from_state(const py::tuple& state) {
-  return read_solution(state, "ShootingResult state");
+template <typename T>
+T from_pickle_state(const py::object& state) {
+  // The name the bindings gave the type: "ShootingResult state".
+  const auto what = py::str(py::type::of<T>().attr("__name__")).cast<std::string>() + " state";
+  return Codec::read<T>(state, what, Codec::kTop);
 }
 
-CollocationResult collocation_from_state(const py::tuple& state) {
-  return read_collocation(state, "CollocationResult state");
-}
-
-HybridResult hybrid_from_state(const py::tuple& state) {
-  StateReader r(state, "HybridResult state", kHybridFields);
-  HybridResult h;
-  h.solution = read_solution(r.raw(), "HybridResult state 'solution'");
-  h.collocation = read_collocation(r.raw(), "HybridResult state 'collocation'");
-  r.finish();
-  return h;
-}
+#define PICKLED(Type)                          \
+  template py::dict pickle_state(const Type&); \
+  template Type from_pickle_state(const py::object&);
+PICKLED(Problem)
+PICKLED(Solution)
+PICKLED(CollocationResult)
+PICKLED(HybridResult)
+#undef PICKLED
 
 }  // namespace ballbeam::bindings

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import pickle
 import struct
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -72,7 +73,7 @@ SCALARS = (
 
 def assert_same_solution(original: Solution, copy: Solution) -> None:
     assert type(copy) is Solution
-    # The core result, field by field: its state is a tuple of all of them.
+    # The core result, field by field: its state is a dict of all of them.
     assert_same_bits(original._result.__getstate__(), copy._result.__getstate__())
     for name in ARRAYS:
         assert_same_bits(getattr(original, name), getattr(copy, name))
@@ -148,7 +149,12 @@ def test_start_set_after_the_solve_is_kept() -> None:
         assert_same_solution(original, copy)
 
 
-# -- the core's state tuples ----------------------------------------------------------------
+# -- the core's states ----------------------------------------------------------------------
+
+# Written by the build of 92e7f10, whose states were positional tuples (format version 0):
+# pickles of each pickled core type and of a Solution per method, the fields that build's
+# properties read from them, and the core values' states (see data/write_pickles_v0.py).
+V0 = pickle.loads((Path(__file__).parent / "data" / "pickles_v0.pkl").read_bytes())
 
 
 def test_core_problem_round_trips() -> None:
@@ -164,19 +170,12 @@ def replaced(state: tuple[Any, ...], index: int, value: Any) -> tuple[Any, ...]:
 
 @pytest.fixture(scope="module")
 def states() -> dict[str, tuple[Any, ...]]:
-    core = Problem().to_core()
-    shooting = _core.solve_shooting(core, _core.ShootingOptions())
-    options = _core.CollocationOptions()
-    options.intervals = 20
-    collocation = _core.solve_collocation(core, options)
-    return {
-        "Problem": core.__getstate__(),
-        "ShootingResult": shooting.__getstate__(),
-        "CollocationResult": collocation.__getstate__(),
-    }
+    # The version-0 states of the paper's problem, its shooting solution and a collocation on
+    # 20 intervals: the corruptions below test the checks of the version-0 reader.
+    return {cls: V0["states"][cls] for cls in ("Problem", "ShootingResult", "CollocationResult")}
 
 
-# (class, how to corrupt its state, a phrase the error message must contain)
+# (class, how to corrupt its version-0 state, a phrase the error message must contain)
 CORRUPTIONS = [
     ("Problem", lambda s: s[:-1], "tuple of 7 fields, got 6"),
     ("Problem", lambda s: replaced(s, 0, -1.0), "alpha must be a finite number > 0"),
@@ -233,6 +232,6 @@ def test_the_reference_states_are_accepted(states: dict[str, tuple[Any, ...]]) -
     for cls, state in states.items():
         instance = getattr(_core, cls).__new__(getattr(_core, cls))
         instance.__setstate__(state)
-        assert_same_bits(instance.__getstate__(), state)
+        assert_same_bits(instance.__getstate__(), pickle.loads(V0["pickles"][cls]).__getstate__())
     hybrid = _core.HybridResult.__new__(_core.HybridResult)
     hybrid.__setstate__((states["ShootingResult"], states["CollocationResult"]))
