@@ -3,7 +3,9 @@
 A round trip must preserve everything bit for bit: every field of the C++ result, every
 property of :class:`Solution` and its dense output, which is deterministic (the same nodes
 and integrator settings integrate to the same numbers; the collocation interpolant is
-arithmetic on the same arrays). So every comparison here is exact, with no tolerance.
+arithmetic on the same arrays). So every comparison here is exact, with no tolerance, but
+those of the dense output and derived values of pickles written by an earlier build
+(data/pickles_v0.pkl) with what that build recorded (see DERIVED_RTOL).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from data.write_pickles_v0 import fields, solution_fields
 
 from ballbeam_cpp import Problem, Solution, _core, solve, solve_many
 
@@ -235,3 +238,177 @@ def test_the_reference_states_are_accepted(states: dict[str, tuple[Any, ...]]) -
         assert_same_bits(instance.__getstate__(), pickle.loads(V0["pickles"][cls]).__getstate__())
     hybrid = _core.HybridResult.__new__(_core.HybridResult)
     hybrid.__setstate__((states["ShootingResult"], states["CollocationResult"]))
+
+
+# -- named, versioned states (format version 1) ---------------------------------------------
+
+
+def named_state(cls: str) -> dict[str, Any]:
+    """A fresh format-1 state of one of the core values in V0 (the paper's problem, ...)."""
+    state: dict[str, Any] = pickle.loads(V0["pickles"][cls]).__getstate__()
+    return state
+
+
+def restore(cls: str, state: Any) -> Any:
+    instance = getattr(_core, cls).__new__(getattr(_core, cls))
+    instance.__setstate__(state)
+    return instance
+
+
+def test_a_state_is_a_dict_of_named_fields_with_a_version() -> None:
+    problem = Problem(alpha=0.5, T=3.25, x0=(1.0, -0.1, 0.2, 0.0), Q=(1.0, 2.0, 3.0, 4.0))
+    state = problem.to_core().__getstate__()
+    assert list(state) == ["__version__", "alpha", "beta", "T", "x0", "xf", "Q", "R"]
+    assert (state["__version__"], state["alpha"], state["T"], state["R"]) == (1, 0.5, 3.25, 1.0)
+    assert_same_bits(state["Q"], np.array([1.0, 2.0, 3.0, 4.0]))
+    # Nested records are dicts of their fields, under the top-level version only.
+    shooting = named_state("ShootingResult")
+    assert list(shooting["problem"]) == list(state)[1:]
+    assert list(shooting["stats"]) == list(pickle.loads(V0["pickles"]["ShootingResult"]).stats)
+    assert list(named_state("HybridResult")) == ["__version__", "solution", "collocation"]
+    history = named_state("CollocationResult refined")["mesh_history"]
+    assert type(history) is tuple and len(history) == 4
+    assert list(history[0]) == ["intervals", "error_estimate", "cost", "ipopt_iterations"]
+
+
+def test_a_missing_field_takes_its_default() -> None:
+    # As in a state written before the field was added: the default-constructed value's,
+    # the paper's problem for a Problem.
+    state = named_state("ShootingResult")
+    for missing in ("solve_time_s", "message"):
+        del state[missing]
+    del state["stats"]["steps"]
+    del state["problem"]["T"]
+    del state["integrator"]["blowup"]
+    restored = restore("ShootingResult", state)
+    assert (restored.solve_time_s, restored.message, restored.stats["steps"]) == (0.0, "", 0)
+    assert restored.problem.T == 6.0
+    restored_state = restored.__getstate__()
+    assert restored_state["integrator"]["blowup"] == 1e10
+    for name, value in named_state("ShootingResult").items():
+        if name not in ("solve_time_s", "message", "stats", "problem", "integrator"):
+            assert_same_bits(restored_state[name], value)
+    paper = restore("Problem", {"__version__": 1})
+    assert_same_bits(paper.__getstate__(), _core.Problem().__getstate__())
+
+
+def replaced_field(state: dict[str, Any], *path: str, value: Any) -> dict[str, Any]:
+    """A copy of a named state with the field at `path` (then nested fields) set to `value`."""
+    inner = value if len(path) == 1 else replaced_field(state[path[0]], *path[1:], value=value)
+    return {**state, path[0]: inner}
+
+
+# (class, how to corrupt its named state, a phrase the error message must contain)
+NAMED_CORRUPTIONS = [
+    ("Problem", lambda s: [s], "Problem state must be a dict of named fields, got list"),
+    ("Problem", lambda s: {**s, "gamma": 1.0}, "Problem state: unknown field 'gamma'"),
+    ("Problem", lambda s: {**s, 2: 1.0}, "Problem state: unknown field 2"),
+    ("Problem", lambda s: {k: v for k, v in s.items() if k != "__version__"}, "no '__version__'"),
+    ("Problem", lambda s: {**s, "__version__": 2}, "'__version__' is 2, newer than the 1"),
+    ("Problem", lambda s: {**s, "__version__": "1"}, "'__version__' must be an int, got str"),
+    ("Problem", lambda s: {**s, "__version__": 0}, "'__version__' must be >= 1 in a dict"),
+    ("Problem", lambda s: {**s, "alpha": -1.0}, "Problem state: alpha must be a finite number"),
+    ("Problem", lambda s: {**s, "x0": np.zeros(3)}, "Problem state: 'x0' must have 4 entries"),
+    ("ShootingResult", lambda s: {**s, "cost": "8.36"}, ": 'cost' must be a float, got str"),
+    ("ShootingResult", lambda s: {**s, "status": 9}, ": 'status' must be in [0, 8], got 9"),
+    ("ShootingResult", lambda s: {**s, "z": s["z"][1:]}, ": 'z' must have 13 entries"),
+    (
+        "ShootingResult",
+        lambda s: replaced_field(s, "stats", "steps", value="812"),
+        "ShootingResult state 'stats': 'steps' must be an int, got str",
+    ),
+    (
+        "ShootingResult",
+        lambda s: replaced_field(s, "problem", "R", value=0.0),
+        "ShootingResult state 'problem': R must be a finite number > 0",
+    ),
+    (
+        "ShootingResult",
+        lambda s: replaced_field(s, "problem", "__version__", value=1),
+        "ShootingResult state 'problem': unknown field '__version__'",
+    ),
+    (
+        "ShootingResult",
+        lambda s: {**s, "problem": V0["states"]["Problem"]},
+        "ShootingResult state 'problem' must be a dict of named fields, got tuple",
+    ),
+    (
+        "ShootingResult",
+        lambda s: replaced_field(s, "integrator", "lmm", value=2),
+        "ShootingResult state 'integrator': 'lmm' must be in [0, 1], got 2",
+    ),
+    (
+        "CollocationResult",
+        lambda s: {**s, "mesh_history": list(s["mesh_history"])},
+        "CollocationResult state: 'mesh_history' must be a tuple, got list",
+    ),
+    (
+        "CollocationResult",
+        lambda s: {**s, "mesh_history": ({"intervals": 1.5},)},
+        "CollocationResult state 'mesh_history'[0]: 'intervals' must be an int, got float",
+    ),
+    (
+        "HybridResult",
+        lambda s: replaced_field(s, "collocation", "x", value=np.zeros((2, 3))),
+        "HybridResult state 'collocation': 'x' must have shape (n, 4), got (2, 3)",
+    ),
+]
+
+
+@pytest.mark.parametrize(("cls", "corrupt", "phrase"), NAMED_CORRUPTIONS)
+def test_a_corrupt_named_state_raises_value_error(cls: str, corrupt: Any, phrase: str) -> None:
+    state = corrupt(named_state(cls))
+    with pytest.raises(ValueError) as error:
+        restore(cls, state)
+    assert phrase in str(error.value)
+    assert f"{cls} state" in str(error.value)
+
+
+# -- pickles written before the named format ------------------------------------------------
+
+# A loaded Solution's arrays and numbers are derived in Python and the dense output
+# integrates from the loaded nodes with the loaded settings: equal to what the old build
+# recorded while that code is unchanged; a field read into the wrong place would be off by
+# far more than this tolerance, which leaves room for a change in that code.
+DERIVED_RTOL = 1e-9
+DERIVED_ATOL = 1e-12
+
+
+def assert_as_recorded(value: Any, recorded: Any, exact: bool) -> None:
+    """Every field the old build recorded (those added since are not): the core's stored
+    fields bit for bit when `exact`, dense outputs and derived floats within the tolerance."""
+    if isinstance(recorded, dict):
+        for key, expected in recorded.items():
+            assert_as_recorded(value[key], expected, exact and key != "evaluate")
+    elif isinstance(recorded, list):
+        assert len(value) == len(recorded)
+        for got, expected in zip(value, recorded):
+            assert_as_recorded(got, expected, exact)
+    elif not exact and isinstance(recorded, (float, np.ndarray)):
+        np.testing.assert_allclose(value, recorded, rtol=DERIVED_RTOL, atol=DERIVED_ATOL)
+    else:
+        assert_same_bits(value, recorded)
+
+
+@pytest.mark.parametrize("name", sorted(V0["pickles"]))
+def test_a_version_0_pickle_loads_with_its_fields(name: str) -> None:
+    value = pickle.loads(V0["pickles"][name])
+    recorded = V0["fields"][name]
+    if isinstance(value, Solution):
+        # to_dict's "version" is the package's when it is called, not a field of the pickle.
+        as_dict = {k: v for k, v in recorded["to_dict"].items() if k != "version"}
+        assert_as_recorded(solution_fields(value), {**recorded, "to_dict": as_dict}, False)
+    else:
+        assert_as_recorded(fields(value), recorded, True)
+
+
+@pytest.mark.parametrize("name", sorted(V0["pickles"]))
+def test_a_version_0_pickle_pickles_again_in_the_named_format(name: str) -> None:
+    value = pickle.loads(V0["pickles"][name])
+    copy = round_trip(value)
+    if isinstance(value, Solution):
+        assert_same_solution(value, copy)
+        value, copy = value._result, copy._result
+    state = value.__getstate__()
+    assert state["__version__"] == 1
+    assert_same_bits(copy.__getstate__(), state)
