@@ -24,7 +24,7 @@ generated="$out/ballbeam_cpp/_core.pyi"
   cat "$generated"
 } >"$out/_core.pyi"
 "$python" -m ruff format --quiet "$out/_core.pyi"
-"$python" -m ruff check --quiet --fix --select I,UP --exit-zero "$out/_core.pyi" >/dev/null
+"$python" -m ruff check --quiet --fix --select I,UP,RUF022 --exit-zero "$out/_core.pyi" >/dev/null
 "$python" -m ruff format --quiet "$out/_core.pyi"
 
 if [[ "${1:-}" == "--check" ]]; then

@@ -36,10 +36,6 @@ void bind_collocation(py::module_& m) {
       .def_readwrite("print_level", &CollocationOptions::print_level, doc("print_level"))
       .def_readwrite("linear_solver", &CollocationOptions::linear_solver,
                      "Ipopt 'linear_solver' (e.g. 'mumps').")
-      .def_readwrite("umax", &CollocationOptions::umax, "Bound |u| <= umax (> 0); None: none.")
-      .def_readwrite("theta_max", &CollocationOptions::theta_max,
-                     "Bound |x3| <= theta_max (> 0); None: none.")
-      .def_readwrite("r_max", &CollocationOptions::r_max, "Bound |x1| <= r_max (> 0); None: none.")
       .def_readwrite("mesh_tol", &CollocationOptions::mesh_tol, doc("mesh_tol"))
       .def_readwrite("max_mesh_iterations", &CollocationOptions::max_mesh_iterations,
                      doc("max_mesh_iterations"))

@@ -2,17 +2,19 @@
  * @file pickle_state.cpp
  * @brief Pickled states by named, versioned fields.
  *
- * Format version 1 (kVersion): a state is a dict of the type's fields by name, plus the
+ * Format version 2 (kVersion): a state is a dict of the type's fields by name, plus the
  * format version under "__version__" (a name no C++ member can have):
  *
- *     Problem         {"__version__": 1, "alpha": 0.7143, "beta": 9.81, "T": 6.0,
- *                      "x0": array([2., 0., 0., 0.]), "xf": ..., "Q": ..., "R": 1.0}
- *     ShootingResult  {"__version__": 1, "status": 0, "message": "...", "problem": {"alpha":
+ *     Problem         {"__version__": 2, "alpha": 0.7143, "beta": 9.81, "T": 6.0,
+ *                      "x0": array([2., 0., 0., 0.]), "xf": ..., "Q": ..., "R": 1.0,
+ *                      "limits": {"umax": None, "theta_max": 0.1, "r_max": None}}
+ *     ShootingResult  {"__version__": 2, "status": 0, "message": "...", "problem": {"alpha":
  *                      ...}, "z0": array([...]), ..., "stats": {"steps": 812, ...}, ...}
- *     HybridResult    {"__version__": 1, "solution": {...}, "collocation": {...}}
+ *     HybridResult    {"__version__": 2, "solution": {...}, "collocation": {...}}
  *
  * The fields are each type's table below, listed once, which drives both directions. Values:
- * float, int, bool, str as in C++; an enum as its integer value; a list of numbers or a fixed
+ * float, int, bool, str as in C++; an unset optional (a limit) as None; an enum as its integer
+ * value; a list of numbers or a fixed
  * vector as a 1-D float64 array, a list of N-vectors as an (n, N) one; a nested record as the
  * dict of its fields (under the top-level version), a list of them as a tuple of such dicts.
  * Doubles pass unchanged, so a round trip rebuilds the value bit for bit.
@@ -25,9 +27,10 @@
  * ("ShootingResult state 'stats': 'steps' must be an int, got str"). Adding a field: append
  * it to its table and raise kVersion, so that older builds refuse the new states by version.
  *
- * Version 0, written up to commit 92e7f10: every state, nested ones too, the tuple of the
- * fields of its table as it is at version 1, in table order. It is read by naming the
- * entries, then as a dict (a field added later must be left out of those names).
+ * History: version 1 had no Problem limits (they were collocation options). Version 0,
+ * written up to commit 92e7f10: every state, nested ones too, the tuple of the fields of its
+ * table as it was at version 1, in table order (kVersion0Fields of them). It is read by naming
+ * the entries, then as a dict.
  */
 #include "pickle_state.hpp"
 
@@ -35,6 +38,7 @@
 #include <array>
 #include <cstddef>
 #include <functional>
+#include <optional>
 #include <string>
 #include <tuple>
 #include <type_traits>
@@ -51,7 +55,7 @@
 namespace ballbeam::bindings {
 namespace {
 
-constexpr int kVersion = 1;
+constexpr int kVersion = 2;
 constexpr const char* kVersionKey = "__version__";
 
 // -- the field tables ---------------------------------------------------------------------
@@ -74,7 +78,9 @@ struct Field {
   }
 #define FIELD(member) Field(#member, &Self::member)
 
-TABLE(Problem, FIELD(alpha), FIELD(beta), FIELD(T), FIELD(x0), FIELD(xf), FIELD(Q), FIELD(R))
+TABLE(Limits, FIELD(umax), FIELD(theta_max), FIELD(r_max))
+TABLE(Problem, FIELD(alpha), FIELD(beta), FIELD(T), FIELD(x0), FIELD(xf), FIELD(Q), FIELD(R),
+      FIELD(limits))
 TABLE(IntegratorStats, FIELD(steps), FIELD(rhs_evals), FIELD(sens_rhs_evals), FIELD(jac_evals),
       FIELD(linear_setups), FIELD(sens_nonlinear_iters), FIELD(sens_nonlinear_fails),
       FIELD(nonlinear_iters), FIELD(error_test_fails), FIELD(integrations))
@@ -101,6 +107,12 @@ constexpr const T* kTag = nullptr;
 /// The table's type: defined for the types that have one (SFINAE).
 template <typename T>
 using Table = decltype(table(kTag<T>));
+
+/// How many of a type's fields (the first ones of its table) its version-0 tuples held.
+template <typename T>
+constexpr std::size_t kVersion0Fields = std::tuple_size_v<Table<T>>;
+template <>
+constexpr std::size_t kVersion0Fields<Problem> = 7;  // limits came with version 2
 
 // -- errors and cross-field checks --------------------------------------------------------
 
@@ -175,6 +187,11 @@ struct Codec {
     }
   }
 
+  /// An optional number (a limit) as a float, or None when unset.
+  static py::object to_py(const std::optional<double>& v) {
+    return v ? py::object(py::float_(*v)) : py::object(py::none());
+  }
+
   /// A std::vector<double> or a fixed-size Eigen vector, as a 1-D array.
   template <typename V,
             std::enable_if_t<std::is_same_v<decltype(std::declval<V&>().data()), double*>, int> = 0>
@@ -222,6 +239,16 @@ struct Codec {
         w.fail(rule + ", got " + type_name(h));
       }
     }
+  }
+
+  static void from_py(py::handle h, std::optional<double>& out, const Where& w) {
+    if (h.is_none()) {
+      out.reset();
+      return;
+    }
+    double value = 0.0;
+    from_py(h, value, w);
+    out = value;
   }
 
   static void from_py(py::handle h, std::string& out, const Where& w) {
@@ -337,13 +364,14 @@ struct Codec {
     if (version == 0 || (top && py::isinstance<py::tuple>(state))) {
       version = 0;
       const bool is_tuple = py::isinstance<py::tuple>(state);
-      if (!is_tuple || py::len(state) != names.size()) {
-        throw InvalidArgument(what + " must be a tuple of " + std::to_string(names.size()) +
+      const std::size_t count = kVersion0Fields<T>;
+      if (!is_tuple || py::len(state) != count) {
+        throw InvalidArgument(what + " must be a tuple of " + std::to_string(count) +
                               " fields, got " +
                               (is_tuple ? std::to_string(py::len(state)) : type_name(state)));
       }
       py::dict named;
-      for (std::size_t i = 0; i < names.size(); ++i) named[names[i]] = state[py::int_(i)];
+      for (std::size_t i = 0; i < count; ++i) named[names[i]] = state[py::int_(i)];
       return named;
     }
     if (!py::isinstance<py::dict>(state)) {

@@ -156,19 +156,16 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
     return guard([&] {
       std::fill(x_l, x_l + n, -kInf);
       std::fill(x_u, x_u + n, kInf);
+      const Limits& limits = p_.limits();
       for (int q = 0; q < points(); ++q) {
         const int o = kVarsPerPoint * q;
-        if (opt_.r_max) {
-          x_l[o] = -*opt_.r_max;
-          x_u[o] = *opt_.r_max;
-        }
-        if (opt_.theta_max) {
-          x_l[o + 2] = -*opt_.theta_max;
-          x_u[o + 2] = *opt_.theta_max;
-        }
-        if (opt_.umax) {
-          x_l[o + 4] = -*opt_.umax;
-          x_u[o + 4] = *opt_.umax;
+        for (const auto& [offset, limit] :
+             {std::pair{0, limits.r_max}, std::pair{2, limits.theta_max},
+              std::pair{4, limits.umax}}) {
+          if (limit) {
+            x_l[o + offset] = -*limit;
+            x_u[o + offset] = *limit;
+          }
         }
       }
       std::fill(g_l, g_l + m, 0.0);
@@ -759,14 +756,6 @@ void CollocationOptions::validate() const {
   check("max_mesh_iterations", max_mesh_iterations);
   check("max_time", max_time);
   if (linear_solver.empty()) throw InvalidArgument("linear_solver must not be empty");
-  const auto positive = [](const char* name, const std::optional<double>& v) {
-    if (v && !(std::isfinite(*v) && *v > 0.0)) {
-      throw InvalidArgument(std::string(name) + " must be a finite number > 0, got " + format(*v));
-    }
-  };
-  positive("umax", umax);
-  positive("theta_max", theta_max);
-  positive("r_max", r_max);
 }
 
 int automatic_intervals(const Problem& problem) {

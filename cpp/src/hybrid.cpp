@@ -35,17 +35,9 @@ HybridResult solve_hybrid(const Problem& problem, const ShootingOptions& shootin
                           const CollocationOptions& collocation, StopCondition& stop) {
   shooting.validate();
   collocation.validate();
-  // The polish solves the unconstrained Hamiltonian system: a limit given to the coarse step
-  // would be dropped silently from the answer.
-  for (const auto& [name, limit] :
-       {std::pair{"umax", &collocation.umax}, std::pair{"theta_max", &collocation.theta_max},
-        std::pair{"r_max", &collocation.r_max}}) {
-    if (limit->has_value()) {
-      throw InvalidArgument(std::string(name) +
-                            " must be None (no limit) for the hybrid method, whose shooting "
-                            "polish does not model limits; use solve_collocation");
-    }
-  }
+  // The polish solves the unconstrained Hamiltonian system: a limit shaping the coarse step
+  // only would be dropped silently from the answer.
+  require_modelled_limits(problem, Method::Hybrid);
   const auto start = std::chrono::steady_clock::now();
   HybridResult out;
 

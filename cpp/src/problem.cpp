@@ -3,6 +3,7 @@
 #include <cmath>
 #include <sstream>
 #include <string>
+#include <utility>
 
 #include "ballbeam/error.hpp"
 
@@ -37,8 +38,8 @@ Problem::Problem()
     : Problem(0.7143, 9.81, 6.0, Vec4(2.0, 0.0, 0.0, 0.0), Vec4::Zero(), Vec4::Ones(), 1.0) {}
 
 Problem::Problem(double alpha, double beta, double T, const Vec4& x0, const Vec4& xf, const Vec4& Q,
-                 double R)
-    : alpha_(alpha), beta_(beta), T_(T), x0_(x0), xf_(xf), Q_(Q), R_(R) {
+                 double R, const Limits& limits)
+    : alpha_(alpha), beta_(beta), T_(T), x0_(x0), xf_(xf), Q_(Q), R_(R), limits_(limits) {
   require_positive("alpha", alpha);
   require_positive("beta", beta);
   if (!std::isfinite(T) || T <= 0.0 || T > kMaxHorizon) {
@@ -53,6 +54,41 @@ Problem::Problem(double alpha, double beta, double T, const Vec4& x0, const Vec4
     }
   }
   require_positive("R", R);
+  for (const auto& [name, limit] :
+       {std::pair{"umax", limits.umax}, std::pair{"theta_max", limits.theta_max},
+        std::pair{"r_max", limits.r_max}}) {
+    if (limit) require_positive(name, *limit);
+  }
+}
+
+const char* method_name(Method method) {
+  switch (method) {
+    case Method::Shooting:
+      return "shooting";
+    case Method::Collocation:
+      return "collocation";
+    case Method::Hybrid:
+      break;
+  }
+  return "hybrid";
+}
+
+bool models_limits(Method method) {
+  return method == Method::Collocation;
+}
+
+void require_modelled_limits(const Problem& problem, Method method) {
+  if (models_limits(method)) return;
+  const Limits& limits = problem.limits();
+  const std::string name = std::string("method '") + method_name(method) + "' ";
+  if (limits.theta_max || limits.r_max) {
+    throw InvalidArgument(name +
+                          "does not model state limits theta_max/r_max; use method='collocation'");
+  }
+  if (limits.umax) {
+    throw InvalidArgument(name +
+                          "does not saturate the control (umax is set); use method='collocation'");
+  }
 }
 
 }  // namespace ballbeam

@@ -971,6 +971,7 @@ Solution solve_shooting(const Problem& problem, const ShootingOptions& options) 
 Solution solve_shooting(const Problem& problem, const ShootingOptions& options,
                         StopCondition& stop) {
   options.validate();
+  require_modelled_limits(problem, Method::Shooting);
   const auto start = Clock::now();
   Solution sol;
   sol.problem = problem;

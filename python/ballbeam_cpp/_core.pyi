@@ -11,6 +11,7 @@ import numpy
 import numpy.typing
 
 __all__: list[str] = [
+    "MAX_HORIZON",
     "BallBeamError",
     "CancelToken",
     "CollocationOptions",
@@ -32,10 +33,12 @@ __all__: list[str] = [
     "hamiltonian_jacobian",
     "hamiltonian_rhs",
     "linear_feedback",
+    "models_limits",
     "open_loop",
     "open_loop_cubic",
     "option_allows",
     "option_table",
+    "require_modelled_limits",
     "running_cost",
     "simulate",
     "solve_collocation",
@@ -77,9 +80,13 @@ class Problem:
         Diagonal state weights (> 0).
     R : float
         Control weight (> 0).
+    umax, theta_max, r_max : float, optional
+        Limits |u| <= umax, |x3| <= theta_max, |x1| <= r_max (> 0); None: none. Only collocation
+        models them; shooting and the hybrid refuse a problem that has them.
 
-    Picklable; the state is the dict ``{"__version__": 1, "alpha": ..., ..., "R": ...}`` of its
-    named fields (the tuple ``(alpha, beta, T, x0, xf, Q, R)`` of earlier builds still loads).
+    Picklable; the state is the dict ``{"__version__": 2, "alpha": ..., ..., "R": ...,
+    "limits": {...}}`` of its named fields (the tuple ``(alpha, beta, T, x0, xf, Q, R)`` of
+    earlier builds still loads).
     """
     def __getstate__(self) -> dict: ...
     @typing.overload
@@ -92,6 +99,10 @@ class Problem:
         xf: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"],
         Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"],
         R: typing.SupportsFloat | typing.SupportsIndex,
+        *,
+        umax: typing.SupportsFloat | typing.SupportsIndex | None = None,
+        theta_max: typing.SupportsFloat | typing.SupportsIndex | None = None,
+        r_max: typing.SupportsFloat | typing.SupportsIndex | None = None,
     ) -> None: ...
     @typing.overload
     def __init__(self) -> None:
@@ -109,6 +120,12 @@ class Problem:
     def alpha(self) -> float: ...
     @property
     def beta(self) -> float: ...
+    @property
+    def r_max(self) -> float | None: ...
+    @property
+    def theta_max(self) -> float | None: ...
+    @property
+    def umax(self) -> float | None: ...
     @property
     def x0(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]: ...
     @property
@@ -453,33 +470,12 @@ class CollocationOptions:
     @print_level.setter
     def print_level(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
     @property
-    def r_max(self) -> float | None:
-        """
-        Bound |x1| <= r_max (> 0); None: none.
-        """
-    @r_max.setter
-    def r_max(self, arg0: typing.SupportsFloat | typing.SupportsIndex | None) -> None: ...
-    @property
-    def theta_max(self) -> float | None:
-        """
-        Bound |x3| <= theta_max (> 0); None: none.
-        """
-    @theta_max.setter
-    def theta_max(self, arg0: typing.SupportsFloat | typing.SupportsIndex | None) -> None: ...
-    @property
     def tol(self) -> float:
         """
         Ipopt's tol; must be a finite number in (0, 0.01].
         """
     @tol.setter
     def tol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None: ...
-    @property
-    def umax(self) -> float | None:
-        """
-        Bound |u| <= umax (> 0); None: none.
-        """
-    @umax.setter
-    def umax(self, arg0: typing.SupportsFloat | typing.SupportsIndex | None) -> None: ...
 
 class CollocationResult:
     """
@@ -775,6 +771,11 @@ def linear_feedback(
     Constant-gain feedback u = -K . (x - xf).
     """
 
+def models_limits(method: str) -> bool:
+    """
+    Whether a method ("shooting", ...) models the problem's limits.
+    """
+
 def open_loop(
     t: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"],
     u: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"],
@@ -812,6 +813,11 @@ def option_table() -> list:
         means when it is outside the range, e.g. "automatic"; None: 0 is not special), ``unit``,
         ``doc`` (one line), ``range_text`` ("an integer in [1, 20000]") and ``rule`` (the core's
         message: "must be 0 (automatic) or an integer in [1, 20000]").
+    """
+
+def require_modelled_limits(problem: Problem, method: str) -> None:
+    """
+    Raise ValueError (the message users see) if the method does not model the problem's limits.
     """
 
 def running_cost(
@@ -900,4 +906,5 @@ def time_varying_feedback(
         Target state.
     """
 
+MAX_HORIZON: float = 10000.0
 __version__: str = "0.1.0"

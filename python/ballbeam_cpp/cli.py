@@ -32,7 +32,15 @@ from .compare import ComparisonReport, compare
 from .io import OUTPUT_SUFFIXES, check_file_name, write_output
 from .problem import FIELD_RULES, LIMITS, Problem
 from .solution import Solution
-from .solve import DEFAULT_TOL, METHODS, OPTION_RULES, option_help, option_kind, solve
+from .solve import (
+    DEFAULT_TOL,
+    METHODS,
+    OPTION_RULES,
+    default_method,
+    option_help,
+    option_kind,
+    solve,
+)
 
 __all__ = ["main"]
 
@@ -583,7 +591,7 @@ def _compare_command(args: argparse.Namespace) -> int:
         _check_plot_path(args.plot)
         # The controllers' names, gains and modules are checked before the (slower) optimum.
         chosen = _controllers(args, problem)
-        optimum = solve(problem, method="collocation" if problem.limits else "shooting")
+        optimum = solve(problem, method=default_method(problem))
     except (ValueError, _UsageError) as error:
         print(f"{prefix}: error: {error}", file=sys.stderr)
         return _EXIT_USAGE
@@ -670,7 +678,7 @@ def _animate_command(args: argparse.Namespace) -> int:
         if args.controller is not None and len(args.controller) != 1:
             raise ValueError("animate takes at most one --controller")
         chosen = _controllers(args, problem) if args.controller else {}
-        optimum = solve(problem, method="collocation" if problem.limits else "shooting")
+        optimum = solve(problem, method=default_method(problem))
     except (ValueError, _UsageError) as error:
         print(f"{prefix}: error: {error}", file=sys.stderr)
         return _EXIT_USAGE

@@ -21,7 +21,7 @@ from . import _core
 from .controllers import Controller, simulation_options
 from .problem import LIMITS, Problem
 from .solution import Solution, json_list
-from .solve import solve
+from .solve import default_method, solve
 
 __all__ = ["CSV_COLUMNS", "ComparisonReport", "ControllerLike", "ControllerRun", "compare"]
 
@@ -247,7 +247,7 @@ def compare(
     if problem is None:
         problem = Problem()
     if optimum is None:
-        optimum = solve(problem, method="collocation" if problem.limits else "shooting")
+        optimum = solve(problem, method=default_method(problem))
     if not optimum.converged:
         raise RuntimeError(f"the optimum did not converge: {optimum.message}")
     options = simulation_options(problem)

@@ -28,7 +28,7 @@ __all__ = ["FIELD_RULES", "LIMITS", "MAX_HORIZON", "Problem", "RealLike"]
 
 #: Largest final time accepted (the C++ core's ``kMaxHorizon``): beyond it the growth of the
 #: Hamiltonian system over the horizon makes any answer meaningless in double precision.
-MAX_HORIZON: Final[float] = 1.0e4
+MAX_HORIZON: Final[float] = float(_core.MAX_HORIZON)
 
 #: What each field must be, as used in the error messages ("<field> <rule>, got <value>").
 FIELD_RULES: Final[Mapping[str, str]] = {
@@ -336,10 +336,21 @@ class Problem:
         Returns
         -------
         ballbeam_cpp._core.Problem
-            The same problem, for the functions of the private ``_core`` extension. The
-            limits are not part of it (they are collocation options in the core).
+            The same problem, limits included, for the functions of the private ``_core``
+            extension.
         """
-        return _core.Problem(self._alpha, self._beta, self._T, self._x0, self._xf, self._Q, self._R)
+        return _core.Problem(
+            self._alpha,
+            self._beta,
+            self._T,
+            self._x0,
+            self._xf,
+            self._Q,
+            self._R,
+            umax=self._umax,
+            theta_max=self._theta_max,
+            r_max=self._r_max,
+        )
 
     def as_dict(self) -> dict[str, float | list[float]]:
         """Return the fields as plain floats and lists, ready for JSON.

@@ -22,6 +22,7 @@ __all__ = [
     "OPTION_RULES",
     "CancelToken",
     "check_options",
+    "default_method",
     "option_help",
     "option_kind",
     "solve",
@@ -169,18 +170,12 @@ def _iterations(value: object, method: str) -> int:
     return int(_number("max_iter", value))
 
 
-def _refuse_limits(problem: Problem, method: str) -> None:
-    """Shooting solves the unconstrained Hamiltonian system: refuse what it cannot model."""
-    if problem.theta_max is not None or problem.r_max is not None:
-        raise ValueError(
-            f"method {method!r} does not model state limits theta_max/r_max; "
-            "use method='collocation'"
-        )
-    if problem.umax is not None:
-        raise ValueError(
-            f"method {method!r} does not saturate the control (umax is set); "
-            "use method='collocation'"
-        )
+def default_method(problem: Problem) -> str:
+    """The method for a problem when none is asked for: shooting, unless the problem has
+    limits that only collocation models (the core says which method models what)."""
+    if problem.limits and not _core.models_limits("shooting"):
+        return "collocation"
+    return "shooting"
 
 
 def _core_options(struct: Callable[[], Any], **fields: Any) -> Any:
@@ -304,8 +299,7 @@ def _checked(
         raise ValueError(f"mesh_tol applies to method 'collocation' only, got method {method!r}")
     seconds = float(_number("max_time", max_time))
     token = _cancel_token(cancel)
-    if method != "collocation":
-        _refuse_limits(problem, method)
+    _core.require_modelled_limits(problem.to_core(), method)
     return _Checked(
         tolerance,
         iterations,
@@ -481,9 +475,6 @@ def _run(problem: Problem, method: str, checked: _Checked) -> Solution:
             intervals=checked.intervals,
             mesh_tol=checked.mesh_tol,
             cancel=checked.cancel,
-            umax=problem.umax,
-            theta_max=problem.theta_max,
-            r_max=problem.r_max,
             print_level=ipopt_log,
         )
         result: CoreResult = _core.solve_collocation(core, options)

@@ -37,10 +37,15 @@ const bb::Solution& paper_shooting() {
   return sol;
 }
 
-bb::CollocationResult solve_with(int intervals, const bb::CollocationOptions& base = {}) {
-  bb::CollocationOptions o = base;
+// The problem with limits set (they are part of the problem, not of the options).
+bb::Problem limited(const bb::Problem& p, const bb::Limits& limits) {
+  return bb::Problem(p.alpha(), p.beta(), p.T(), p.x0(), p.xf(), p.Q(), p.R(), limits);
+}
+
+bb::CollocationResult solve_with(int intervals, const bb::Problem& problem = {}) {
+  bb::CollocationOptions o;
   o.intervals = intervals;
-  return bb::solve_collocation(bb::Problem{}, o);
+  return bb::solve_collocation(problem, o);
 }
 
 double max_abs(const std::vector<double>& v) {
@@ -70,9 +75,9 @@ TEST(Collocation, DerivativeCheckerFindsNoErrors) {
   };
   for (const Case& c : {Case{"paper", bb::Problem{}}, Case{"general", general_problem()}}) {
     const std::string log = temp_log(std::string("derivcheck_") + c.tag);
-    bb::CollocationOptions o;
-    o.umax = 5.0;  // bounds must not disturb the check
-    const int errors = bb::check_derivatives(c.problem, 10, log, 1e-6, o);
+    bb::Limits bounds;
+    bounds.umax = 5.0;  // bounds must not disturb the check
+    const int errors = bb::check_derivatives(limited(c.problem, bounds), 10, log, 1e-6);
     std::filesystem::remove(log);
     EXPECT_EQ(errors, 0) << c.tag;
   }
@@ -155,9 +160,9 @@ TEST(Collocation, ControlBoundIsActiveAndMet) {
   ASSERT_TRUE(free.converged()) << free.message;
   constexpr double kUmax = 1.5;
   ASSERT_GT(std::max(max_abs(free.u), max_abs(free.u_mid)), kUmax) << "bound would be inactive";
-  bb::CollocationOptions o;
-  o.umax = kUmax;
-  const bb::CollocationResult r = solve_with(kN, o);
+  bb::Limits bounds;
+  bounds.umax = kUmax;
+  const bb::CollocationResult r = solve_with(kN, limited(bb::Problem{}, bounds));
   ASSERT_TRUE(r.converged()) << r.message;
   // Ipopt projects its final point into the original bounds (honor_original_bounds), so
   // only rounding may exceed them.
@@ -176,9 +181,9 @@ TEST(Collocation, BeamAngleBoundIsActiveAndMet) {
   double theta = 0.0;
   for (const bb::Vec4& x : free.x) theta = std::max(theta, std::abs(x[2]));
   ASSERT_GT(theta, kThetaMax) << "bound would be inactive";
-  bb::CollocationOptions o;
-  o.theta_max = kThetaMax;
-  const bb::CollocationResult r = solve_with(kN, o);
+  bb::Limits bounds;
+  bounds.theta_max = kThetaMax;
+  const bb::CollocationResult r = solve_with(kN, limited(bb::Problem{}, bounds));
   ASSERT_TRUE(r.converged()) << r.message;
   for (const auto* xs : {&r.x, &r.x_mid}) {
     for (const bb::Vec4& x : *xs) EXPECT_LE(std::abs(x[2]), kThetaMax + 1e-8);
@@ -189,9 +194,9 @@ TEST(Collocation, BeamAngleBoundIsActiveAndMet) {
 }
 
 TEST(Collocation, BallPositionBoundBelowX0IsInfeasible) {
-  bb::CollocationOptions o;
-  o.r_max = 1.5;  // |x1(0)| = 2
-  const bb::CollocationResult r = solve_with(40, o);
+  bb::Limits bounds;
+  bounds.r_max = 1.5;  // |x1(0)| = 2
+  const bb::CollocationResult r = solve_with(40, limited(bb::Problem{}, bounds));
   EXPECT_EQ(r.status, bb::Status::Infeasible) << r.message;
   EXPECT_EQ(std::string(bb::status_name(r.status)), "infeasible");
   EXPECT_FALSE(r.message.empty());
@@ -236,18 +241,33 @@ TEST(Collocation, OptionsAreValidated) {
   o.print_level = 13;
   EXPECT_TRUE(rejects(o, "print_level"));
   o = {};
-  o.umax = -1.0;
-  EXPECT_TRUE(rejects(o, "umax"));
-  o = {};
-  o.theta_max = std::nan("");
-  EXPECT_TRUE(rejects(o, "theta_max"));
-  o = {};
-  o.r_max = 0.0;
-  EXPECT_TRUE(rejects(o, "r_max"));
-  o = {};
   o.linear_solver.clear();
   EXPECT_TRUE(rejects(o, "linear_solver"));
   EXPECT_THROW(bb::solve_collocation(bb::Problem{}, o), bb::InvalidArgument);
+}
+
+// The limits are validated with the problem, naming the limit.
+TEST(Collocation, LimitsAreValidatedWithTheProblem) {
+  const auto rejects = [](const bb::Limits& limits, const std::string& field) {
+    try {
+      limited(bb::Problem{}, limits);
+    } catch (const bb::InvalidArgument& e) {
+      return std::string(e.what()).rfind(field + " must be a finite number > 0", 0) == 0;
+    }
+    return false;
+  };
+  bb::Limits l;
+  l.umax = -1.0;
+  EXPECT_TRUE(rejects(l, "umax"));
+  l = {};
+  l.theta_max = std::nan("");
+  EXPECT_TRUE(rejects(l, "theta_max"));
+  l = {};
+  l.r_max = 0.0;
+  EXPECT_TRUE(rejects(l, "r_max"));
+  l = {};
+  l.r_max = 3.0;
+  EXPECT_EQ(limited(bb::Problem{}, l).limits().r_max, 3.0);
 }
 
 // Found by the Python fuzz tests: Ipopt ignores an option value it does not know and keeps its

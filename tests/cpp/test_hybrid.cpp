@@ -48,12 +48,26 @@ TEST(Hybrid, InvalidOptionsThrow) {
 }
 
 // Found by the Python fuzz tests: limits in the collocation options shaped the coarse step
-// only, and the polished shooting answer (unconstrained) broke them without a word.
+// only, and the polished shooting answer (unconstrained) broke them without a word. The
+// limits are now the problem's, and the hybrid and shooting refuse them alike.
 TEST(Hybrid, LimitsAreRefused) {
-  bb::CollocationOptions c;
-  c.umax = 1.0;
-  EXPECT_THROW(bb::solve_hybrid(bb::Problem{}, {}, c), bb::InvalidArgument);
-  c = {};
-  c.r_max = 5.0;
-  EXPECT_THROW(bb::solve_hybrid(bb::Problem{}, {}, c), bb::InvalidArgument);
+  const bb::Problem paper;
+  const auto with = [&](const bb::Limits& limits) {
+    return bb::Problem(paper.alpha(), paper.beta(), paper.T(), paper.x0(), paper.xf(), paper.Q(),
+                       paper.R(), limits);
+  };
+  bb::Limits l;
+  l.umax = 1.0;
+  EXPECT_THROW(bb::solve_hybrid(with(l)), bb::InvalidArgument);
+  EXPECT_THROW(bb::solve_shooting(with(l)), bb::InvalidArgument);
+  l = {};
+  l.r_max = 5.0;
+  try {
+    bb::solve_hybrid(with(l));
+    ADD_FAILURE() << "r_max accepted";
+  } catch (const bb::InvalidArgument& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "method 'hybrid' does not model state limits theta_max/r_max; use "
+              "method='collocation'");
+  }
 }

@@ -332,17 +332,13 @@ def test_core_hybrid_result() -> None:
 
 def test_core_collocation_options() -> None:
     options = _core.CollocationOptions()
-    assert (options.umax, options.theta_max, options.r_max) == (None, None, None)
     assert (options.intervals, options.print_level, options.mesh_tol) == (0, 0, 0.0)
-    options.umax = 2.0
-    assert options.umax == 2.0
-    options.umax = None
-    assert options.umax is None
-    options.theta_max = -1.0
+    # The limits are the problem's (they were collocation options up to issue 11).
+    core = Problem(umax=2.0).to_core()
+    assert (core.umax, core.theta_max, core.r_max) == (2.0, None, None)
+    assert Problem().to_core().umax is None
     with pytest.raises(ValueError, match="theta_max"):
-        options.validate()
-    with pytest.raises(ValueError, match="theta_max"):
-        _core.solve_collocation(Problem().to_core(), options)
+        _core.Problem(0.7143, 9.81, 6.0, [2, 0, 0, 0], [0] * 4, [1] * 4, 1.0, theta_max=-1.0)
 
 
 def test_core_collocation_result_arrays() -> None:

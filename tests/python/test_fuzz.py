@@ -886,9 +886,6 @@ COLLOCATION_FIELDS: dict[str, list[object]] = {
     "max_iter": [0, 1, 20, 3000, -1, 100_001],
     "print_level": [0, -1, 13],
     "linear_solver": ["mumps", "", "garbage", "ma27", "MUMPS"],
-    "umax": [None, 0.5, 50.0, 0.0, -1.0, math.nan, math.inf],
-    "theta_max": [None, 0.05, 1.0, 0.0, math.inf],
-    "r_max": [None, 1.0, 5.0, -3.0, math.nan],
     "mesh_tol": [0.0, 1e-3, 1e-5, -1.0, math.inf, math.nan],
     "max_mesh_iterations": [0, 2, 100, -1, 101],
 }
@@ -952,25 +949,46 @@ def test_core_solve_shooting_raises_or_returns_an_honest_result(options: Any) ->
     _check_core_result(result, _CORE_PROBLEM, options.tol)
 
 
+#: The core problem's limits (collocation options until issue 11 made them the problem's).
+LIMIT_FIELDS: dict[str, list[object]] = {
+    "umax": [None, 0.5, 50.0, 0.0, -1.0, math.nan, math.inf],
+    "theta_max": [None, 0.05, 1.0, 0.0, math.inf],
+    "r_max": [None, 1.0, 5.0, -3.0, math.nan],
+}
+
+
 @_settings(60, slow=True)
-@given(_options(_core.CollocationOptions, COLLOCATION_FIELDS), st.booleans())
+@given(
+    _options(_core.CollocationOptions, COLLOCATION_FIELDS),
+    st.booleans(),
+    st.one_of(
+        st.just({}),
+        st.fixed_dictionaries({name: st.sampled_from(v) for name, v in LIMIT_FIELDS.items()}),
+    ),
+)
 def test_core_solve_collocation_and_hybrid_raise_or_return_an_honest_result(
-    options: Any, hybrid: bool
+    options: Any, hybrid: bool, limits: dict[str, Any]
 ) -> None:
+    base = _CORE_PROBLEM
     try:
+        problem = _core.Problem(
+            base.alpha, base.beta, base.T, base.x0, base.xf, base.Q, base.R, **limits
+        )
         if hybrid:
             shooting = _bounded(_core.ShootingOptions())
             shooting.max_iter = 30
-            result = _core.solve_hybrid(_CORE_PROBLEM, shooting, options)
+            result = _core.solve_hybrid(problem, shooting, options)
         else:
-            result = _core.solve_collocation(_CORE_PROBLEM, _bounded(options))
+            result = _core.solve_collocation(problem, _bounded(options))
     except ValueError as error:
-        assert str(error).split(" ")[0] in COLLOCATION_FIELDS, str(error)
+        first = str(error).split(" ")[0]
+        refused = hybrid and str(error).startswith("method 'hybrid' does not")
+        assert first in COLLOCATION_FIELDS or first in LIMIT_FIELDS or refused, str(error)
         return
     if hybrid:
-        _check_core_result(result.solution, _CORE_PROBLEM, shooting.tol)
+        _check_core_result(result.solution, problem, shooting.tol)
     else:
-        _check_core_result(result, _CORE_PROBLEM, options.tol)
+        _check_core_result(result, problem, options.tol)
 
 
 CORE_ARGUMENTS: list[object] = [

@@ -258,8 +258,9 @@ def restore(cls: str, state: Any) -> Any:
 def test_a_state_is_a_dict_of_named_fields_with_a_version() -> None:
     problem = Problem(alpha=0.5, T=3.25, x0=(1.0, -0.1, 0.2, 0.0), Q=(1.0, 2.0, 3.0, 4.0))
     state = problem.to_core().__getstate__()
-    assert list(state) == ["__version__", "alpha", "beta", "T", "x0", "xf", "Q", "R"]
-    assert (state["__version__"], state["alpha"], state["T"], state["R"]) == (1, 0.5, 3.25, 1.0)
+    assert list(state) == ["__version__", "alpha", "beta", "T", "x0", "xf", "Q", "R", "limits"]
+    assert (state["__version__"], state["alpha"], state["T"], state["R"]) == (2, 0.5, 3.25, 1.0)
+    assert state["limits"] == {"umax": None, "theta_max": None, "r_max": None}
     assert_same_bits(state["Q"], np.array([1.0, 2.0, 3.0, 4.0]))
     # Nested records are dicts of their fields, under the top-level version only.
     shooting = named_state("ShootingResult")
@@ -292,6 +293,18 @@ def test_a_missing_field_takes_its_default() -> None:
     assert_same_bits(paper.__getstate__(), _core.Problem().__getstate__())
 
 
+def test_limits_round_trip_and_a_version_1_problem_has_none() -> None:
+    limited = Problem(umax=1.5, r_max=3.0).to_core()
+    copy = pickle.loads(pickle.dumps(limited))
+    assert (copy.umax, copy.theta_max, copy.r_max) == (1.5, None, 3.0)
+    # Version 1 (before the limits were the problem's) had no "limits": none are set.
+    state = {k: v for k, v in limited.__getstate__().items() if k != "limits"}
+    old = restore("Problem", {**state, "__version__": 1})
+    assert (old.umax, old.theta_max, old.r_max) == (None, None, None)
+    with pytest.raises(ValueError, match=r"'umax' must be a float, got str"):
+        restore("Problem", {**state, "limits": {"umax": "1"}})
+
+
 def replaced_field(state: dict[str, Any], *path: str, value: Any) -> dict[str, Any]:
     """A copy of a named state with the field at `path` (then nested fields) set to `value`."""
     inner = value if len(path) == 1 else replaced_field(state[path[0]], *path[1:], value=value)
@@ -304,7 +317,7 @@ NAMED_CORRUPTIONS = [
     ("Problem", lambda s: {**s, "gamma": 1.0}, "Problem state: unknown field 'gamma'"),
     ("Problem", lambda s: {**s, 2: 1.0}, "Problem state: unknown field 2"),
     ("Problem", lambda s: {k: v for k, v in s.items() if k != "__version__"}, "no '__version__'"),
-    ("Problem", lambda s: {**s, "__version__": 2}, "'__version__' is 2, newer than the 1"),
+    ("Problem", lambda s: {**s, "__version__": 3}, "'__version__' is 3, newer than the 2"),
     ("Problem", lambda s: {**s, "__version__": "1"}, "'__version__' must be an int, got str"),
     ("Problem", lambda s: {**s, "__version__": 0}, "'__version__' must be >= 1 in a dict"),
     ("Problem", lambda s: {**s, "alpha": -1.0}, "Problem state: alpha must be a finite number"),
@@ -410,5 +423,5 @@ def test_a_version_0_pickle_pickles_again_in_the_named_format(name: str) -> None
         assert_same_solution(value, copy)
         value, copy = value._result, copy._result
     state = value.__getstate__()
-    assert state["__version__"] == 1
+    assert state["__version__"] == 2
     assert_same_bits(copy.__getstate__(), state)

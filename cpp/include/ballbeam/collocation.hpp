@@ -18,8 +18,8 @@
  *
  *     J_h = sum_k h/6 (L_k + 4 L_{k+1/2} + L_{k+1}).
  *
- * Optional bounds |u| <= umax on every control unknown, |x3| <= theta_max and |x1| <= r_max
- * on every state unknown (mesh points and midpoints).
+ * The problem's limits (Problem::limits) are bounds: |u| <= umax on every control unknown,
+ * |x3| <= theta_max and |x1| <= r_max on every state unknown (mesh points and midpoints).
  *
  * Costate estimate. Ipopt's Lagrangian is J + sum_k (nu_k^T zeta_k + mu_k^T xi_k)
  * + pi_0^T (x_0 - x0) + pi_N^T (x_N - xf). Its stationarity in x_{k+1/2} gives
@@ -97,9 +97,6 @@ struct CollocationOptions {
   /// Ipopt "print_level"; 0 prints nothing at all.
   int print_level = static_cast<int>(option_default(OptionScope::Collocation, "print_level"));
   std::string linear_solver = "mumps";  ///< Ipopt "linear_solver"
-  std::optional<double> umax;           ///< |u| <= umax, > 0
-  std::optional<double> theta_max;      ///< |x3| <= theta_max, > 0
-  std::optional<double> r_max;          ///< |x1| <= r_max, > 0
   /// Mesh refinement: 0 solves on the given mesh only; > 0 refines the intervals whose error
   /// estimate exceeds mesh_tol and re-solves, until none does or max_mesh_iterations. See
   /// "Mesh refinement" above.
@@ -183,7 +180,8 @@ CollocationResult solve_collocation(const Problem& problem, const CollocationOpt
  * @param intervals    mesh intervals, >= 1
  * @param output_file  Ipopt's log is written there (file_print_level 5); nothing is printed
  * @param tol          Ipopt "derivative_test_tol": relative error above which an entry counts
- * @param options      bounds and linear solver are taken from here; intervals, tol, max_iter
+ * @param options      the linear solver is taken from here (the bounds are the problem's
+ *                     limits); intervals, tol, max_iter
  *                     and print_level are ignored
  * @return the number of errors the checker reported (0: "No errors detected"), or -1 when its
  *         summary line is missing from the log.

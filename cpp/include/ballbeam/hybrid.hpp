@@ -31,7 +31,8 @@ struct HybridResult {
  *                     its max_time, cancel and interrupted bound the whole call
  * @param collocation  options of the coarse step; intervals = 0 picks a coarse mesh
  *                     (about 20 T intervals, a multiple of the shooting segments)
- *                     and no limits (umax, theta_max, r_max: InvalidArgument)
+ * @throws InvalidArgument for invalid options, or a problem with limits (the shooting polish
+ *         does not model them; require_modelled_limits)
  * @return the shooting solution; when collocation fails, shooting still runs from its own
  *         default guess and the message says so.
  */

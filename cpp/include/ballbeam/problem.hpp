@@ -12,13 +12,29 @@
  *
  * The paper's case is the default: alpha = 0.7143, beta = 9.81, T = 6, x0 = [2,0,0,0], xf = 0,
  * Q = 1, R = 1.
+ *
+ * Optionally with the limits |u| <= umax, |x3| <= theta_max and |x1| <= r_max. Only
+ * collocation models them (as bounds on its unknowns); shooting and the hybrid's shooting
+ * polish solve the unconstrained Hamiltonian system and refuse a problem that has them
+ * (require_modelled_limits).
  */
 #ifndef BALLBEAM_PROBLEM_HPP
 #define BALLBEAM_PROBLEM_HPP
 
+#include <optional>
+
 #include "ballbeam/types.hpp"
 
 namespace ballbeam {
+
+/// The optional limits of a problem; each, when set, is a finite number > 0.
+struct Limits {
+  std::optional<double> umax;       ///< |u| <= umax
+  std::optional<double> theta_max;  ///< |x3| <= theta_max
+  std::optional<double> r_max;      ///< |x1| <= r_max
+
+  bool any() const { return umax || theta_max || r_max; }
+};
 
 /// Largest horizon accepted: beyond it the Hamiltonian system's growth over the horizon
 /// (about exp(2 T) for the paper's weights) makes any answer meaningless in double precision
@@ -44,9 +60,10 @@ class Problem {
    * @param xf     final (target) state; finite
    * @param Q      diagonal state weights; each > 0
    * @param R      control weight; > 0
+   * @param limits optional limits; each set one finite and > 0
    */
   Problem(double alpha, double beta, double T, const Vec4& x0, const Vec4& xf, const Vec4& Q,
-          double R);
+          double R, const Limits& limits = {});
 
   double alpha() const { return alpha_; }
   double beta() const { return beta_; }
@@ -55,6 +72,7 @@ class Problem {
   const Vec4& xf() const { return xf_; }
   const Vec4& Q() const { return Q_; }
   double R() const { return R_; }
+  const Limits& limits() const { return limits_; }
 
  private:
   double alpha_;
@@ -64,7 +82,25 @@ class Problem {
   Vec4 xf_;
   Vec4 Q_;
   double R_;
+  Limits limits_;
 };
+
+/// The solution methods, for the rules that depend on the method.
+enum class Method { Shooting, Collocation, Hybrid };
+
+/// "shooting", "collocation" or "hybrid".
+const char* method_name(Method method);
+
+/// Which limits a method models: collocation all of them, the others none.
+bool models_limits(Method method);
+
+/**
+ * @brief Refuse a problem whose limits the method does not model, with the message users see:
+ *        "method 'shooting' does not model state limits theta_max/r_max; use
+ *        method='collocation'" (or "does not saturate the control (umax is set)").
+ * @throws InvalidArgument
+ */
+void require_modelled_limits(const Problem& problem, Method method);
 
 }  // namespace ballbeam
 
