@@ -4,6 +4,7 @@ add_library(ballbeam_core STATIC
   src/hamiltonian.cpp
   src/integrator.cpp
   src/flow.cpp
+  src/grid.cpp
   src/solution.cpp
   src/shooting.cpp
   src/hybrid.cpp

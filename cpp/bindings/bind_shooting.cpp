@@ -67,7 +67,7 @@ void bind_shooting(py::module_& m) {
       .def_readwrite("segments", &ShootingOptions::segments, "Shooting segments; 0: automatic.")
       .def_readwrite("max_steps", &ShootingOptions::max_steps, "CVODES steps per segment.")
       .def_readwrite("output_points", &ShootingOptions::output_points,
-                     "Trajectory points; 0: automatic.")
+                     "Trajectory points; 0: automatic, automatic_output_points(T).")
       .def_readwrite("continuation", &ShootingOptions::continuation,
                      "Fall back to a homotopy in x0 when Newton fails from the LQ guess.")
       .def_readwrite("max_continuation_steps", &ShootingOptions::max_continuation_steps)

@@ -78,7 +78,7 @@ void bind_simulate(py::module_& m) {
       .def_readwrite("rtol", &SimulationOptions::rtol, "CVODES relative tolerance, in (0, 1).")
       .def_readwrite("atol", &SimulationOptions::atol, "CVODES absolute tolerance, > 0.")
       .def_readwrite("output_points", &SimulationOptions::output_points,
-                     "Points of the uniform output grid; 0: automatic, max(201, 50 T + 1).")
+                     "Points of the uniform output grid; 0: automatic, automatic_output_points(T).")
       .def_readwrite("max_steps", &SimulationOptions::max_steps,
                      "Limit on the CVODES steps of the whole run.")
       .def_readwrite("divergence_bound", &SimulationOptions::divergence_bound,

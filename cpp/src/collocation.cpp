@@ -19,6 +19,7 @@
 #include <utility>
 
 #include "ballbeam/error.hpp"
+#include "ballbeam/grid.hpp"
 #include "ballbeam/hamiltonian.hpp"
 #include "ballbeam/shooting.hpp"
 #include "ballbeam/stop.hpp"
@@ -549,14 +550,6 @@ void initialize(Ipopt::IpoptApplication& app) {
   }
 }
 
-/// t_k = k T / N, k = 0..N, with t_N = T exactly.
-std::vector<double> uniform_mesh(const Problem& problem, int N) {
-  std::vector<double> mesh(static_cast<std::size_t>(N) + 1);
-  for (int k = 0; k <= N; ++k) mesh[static_cast<std::size_t>(k)] = problem.T() * k / N;
-  mesh.back() = problem.T();
-  return mesh;
-}
-
 /// One Ipopt solve on a given mesh; fills everything of the result but the mesh-refinement
 /// fields and solve_time_s (the arrays stay empty if Ipopt returned no point).
 CollocationResult solve_on_mesh(const Problem& problem, const std::vector<double>& mesh,
@@ -651,15 +644,8 @@ struct IntervalInterpolant {
     fa = dynamics(p, xa, ua);
     fb = dynamics(p, xb, ub);
   }
-  Vec4 x(double s) const {
-    const double s2 = s * s, s3 = s2 * s;
-    return (2 * s3 - 3 * s2 + 1) * xa + (s3 - 2 * s2 + s) * h * fa + (3 * s2 - 2 * s3) * xb +
-           (s3 - s2) * h * fb;
-  }
-  Vec4 dxdt(double s) const {
-    const double s2 = s * s;
-    return ((6 * s2 - 6 * s) * (xa - xb)) / h + (3 * s2 - 4 * s + 1) * fa + (3 * s2 - 2 * s) * fb;
-  }
+  Vec4 x(double s) const { return hermite_cubic(s, h, xa, fa, xb, fb); }
+  Vec4 dxdt(double s) const { return hermite_cubic_slope(s, h, xa, fa, xb, fb); }
   double u(double s) const {
     return 2 * (s - 0.5) * (s - 1) * ua - 4 * s * (s - 1) * um + 2 * s * (s - 0.5) * ub;
   }
@@ -805,7 +791,7 @@ CollocationResult solve_collocation(const Problem& problem, const CollocationOpt
   options.validate();
   const auto start = Clock::now();
   const int N = options.intervals > 0 ? options.intervals : automatic_intervals(problem);
-  std::vector<double> mesh = uniform_mesh(problem, N);
+  std::vector<double> mesh = uniform_grid(problem.T(), N + 1);
 
   CollocationResult res;
   std::vector<double> warm;
@@ -880,7 +866,7 @@ int check_derivatives(const Problem& problem, int intervals, const std::string& 
   app->Options()->SetIntegerValue("file_print_level", 5);
   initialize(*app);
   Ipopt::SmartPtr<HermiteSimpsonNlp> nlp =
-      new HermiteSimpsonNlp(problem, uniform_mesh(problem, intervals), o);
+      new HermiteSimpsonNlp(problem, uniform_grid(problem.T(), intervals + 1), o);
   app->OptimizeTNLP(GetRawPtr(nlp));
   if (nlp->error) std::rethrow_exception(nlp->error);
   app = nullptr;  // closes the output file

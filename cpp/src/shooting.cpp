@@ -16,6 +16,7 @@
 
 #include "ballbeam/error.hpp"
 #include "ballbeam/flow.hpp"
+#include "ballbeam/grid.hpp"
 #include "ballbeam/hamiltonian.hpp"
 #include "ballbeam/stop.hpp"
 
@@ -558,22 +559,13 @@ NewtonSettings newton_settings(const ShootingOptions& options) {
   return settings;
 }
 
-std::vector<double> uniform_nodes(double T, int n_seg) {
-  std::vector<double> t(static_cast<std::size_t>(n_seg) + 1);
-  for (int k = 0; k <= n_seg; ++k) t[k] = T * static_cast<double>(k) / n_seg;
-  t.back() = T;
-  return t;
-}
-
 /// Final, sensitivity-free pass at the solve tolerance: trajectory, cost, diagnostics.
 void finish(Solution& sol, Flow& flow, const ShootingOptions& options) {
   const Problem& p = sol.problem;
   const int n_seg = sol.segments();
-  int n_out = options.output_points;
-  if (n_out <= 0) n_out = std::clamp(static_cast<int>(std::ceil(50.0 * p.T())) + 1, 201, 20001);
-  sol.t.resize(static_cast<std::size_t>(n_out));
-  for (int i = 0; i < n_out; ++i) sol.t[i] = p.T() * static_cast<double>(i) / (n_out - 1);
-  sol.t.back() = p.T();
+  const int n_out =
+      options.output_points > 0 ? options.output_points : automatic_output_points(p.T());
+  sol.t = uniform_grid(p.T(), n_out);
   sol.z.clear();
   sol.z.reserve(sol.t.size());
 
@@ -888,7 +880,7 @@ MeshOutcome mesh_ladder(const Problem& problem, const ShootingOptions& options, 
                                              : automatic_segments(problem);
   MeshOutcome out;
   for (int attempt = 0;; ++attempt) {
-    out.t = uniform_nodes(problem.T(), n_seg);
+    out.t = uniform_grid(problem.T(), n_seg + 1);
     if (stop.poll()) {
       out.result.status = stop.status();
       out.result.message = stop.describe() + " before the Newton iteration on " +

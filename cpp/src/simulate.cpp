@@ -14,6 +14,7 @@
 #include <utility>
 
 #include "ballbeam/error.hpp"
+#include "ballbeam/grid.hpp"
 #include "ballbeam/hamiltonian.hpp"
 #include "sundials_support.hpp"
 
@@ -163,15 +164,6 @@ void check_table(const std::vector<double>& t, std::size_t n_values, const char*
   }
 }
 
-/// Index k of the interval [t_k, t_{k+1}] containing s, and s clamped to the table's range.
-std::pair<std::size_t, double> locate(const std::vector<double>& t, double s) {
-  s = std::clamp(s, t.front(), t.back());
-  const auto it = std::upper_bound(t.begin(), t.end(), s);
-  std::size_t k = static_cast<std::size_t>(it - t.begin());
-  k = std::min(k == 0 ? 0 : k - 1, t.size() - 2);
-  return {k, s};
-}
-
 }  // namespace
 
 void SimulationOptions::validate() const {
@@ -217,12 +209,8 @@ SimulationResult simulate(const Problem& problem, const Controller& controller,
   if (!controller) throw InvalidArgument("controller must not be empty");
 
   const double T = problem.T();
-  const int n_out = options.output_points > 0
-                        ? options.output_points
-                        : std::max(201, static_cast<int>(std::ceil(50.0 * T)) + 1);
-  std::vector<double> grid(static_cast<std::size_t>(n_out));
-  for (int i = 0; i < n_out; ++i) grid[i] = T * i / (n_out - 1);
-  grid.back() = T;
+  const std::vector<double> grid = uniform_grid(
+      T, options.output_points > 0 ? options.output_points : automatic_output_points(T));
 
   Callback cb;
   cb.problem = &problem;
@@ -376,9 +364,8 @@ Controller time_varying_feedback(std::vector<double> t, std::vector<Vec4> K, con
   // Shared, immutable: copies of the std::function do not copy the table.
   auto table = std::make_shared<const Table>(Table{std::move(t), std::move(K)});
   return [table, xf](double s, const Vec4& x) {
-    const auto [k, sc] = locate(table->t, s);
-    const double th = (sc - table->t[k]) / (table->t[k + 1] - table->t[k]);
-    const Vec4 gain = (1.0 - th) * table->K[k] + th * table->K[k + 1];
+    const GridPosition at = locate(table->t, s);
+    const Vec4 gain = (1.0 - at.s) * table->K[at.k] + at.s * table->K[at.k + 1];
     return -gain.dot(x - xf);
   };
 }
@@ -393,9 +380,8 @@ Controller open_loop(std::vector<double> t, std::vector<double> u) {
   };
   auto table = std::make_shared<const Table>(Table{std::move(t), std::move(u)});
   return [table](double s, const Vec4& /*x*/) {
-    const auto [k, sc] = locate(table->t, s);
-    const double th = (sc - table->t[k]) / (table->t[k + 1] - table->t[k]);
-    return (1.0 - th) * table->u[k] + th * table->u[k + 1];
+    const GridPosition at = locate(table->t, s);
+    return (1.0 - at.s) * table->u[at.k] + at.s * table->u[at.k + 1];
   };
 }
 
@@ -412,15 +398,9 @@ Controller open_loop_cubic(std::vector<double> t, std::vector<double> u, std::ve
   };
   auto table = std::make_shared<const Table>(Table{std::move(t), std::move(u), std::move(dudt)});
   return [table](double s, const Vec4& /*x*/) {
-    const auto [k, sc] = locate(table->t, s);
-    const double h = table->t[k + 1] - table->t[k];
-    const double th = (sc - table->t[k]) / h;
-    // Cubic Hermite basis on [0, 1].
-    const double th2 = th * th, th3 = th2 * th;
-    const double h00 = 2 * th3 - 3 * th2 + 1, h10 = th3 - 2 * th2 + th;
-    const double h01 = -2 * th3 + 3 * th2, h11 = th3 - th2;
-    return h00 * table->u[k] + h10 * h * table->dudt[k] + h01 * table->u[k + 1] +
-           h11 * h * table->dudt[k + 1];
+    const GridPosition at = locate(table->t, s);
+    return hermite_cubic(at.s, at.h, table->u[at.k], table->dudt[at.k], table->u[at.k + 1],
+                         table->dudt[at.k + 1]);
   };
 }
 

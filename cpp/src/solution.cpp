@@ -7,6 +7,7 @@
 #include <string>
 
 #include "ballbeam/error.hpp"
+#include "ballbeam/grid.hpp"
 
 namespace ballbeam {
 
@@ -72,9 +73,7 @@ std::vector<Vec8> Solution::evaluate(const std::vector<double>& times) const {
   while (i < order.size()) {
     // Segment k holds [t_k, t_{k+1}); the last one also holds T.
     const double t = times[order[i]];
-    const auto it = std::upper_bound(node_times.begin(), node_times.end(), t);
-    int k = static_cast<int>(it - node_times.begin()) - 1;
-    k = std::clamp(k, 0, n_seg - 1);
+    const int k = static_cast<int>(locate(node_times, t).k);
     std::size_t j = i;
     seg_times.clear();
     while (j < order.size() && (k == n_seg - 1 || times[order[j]] < node_times[k + 1])) {

@@ -54,7 +54,7 @@ struct ShootingOptions {
   int max_iter = 100;        ///< Newton iterations per mesh and per continuation step
   int segments = 0;          ///< 0: automatic
   long max_steps = 100000;   ///< CVODES steps per segment
-  int output_points = 0;     ///< trajectory points; 0: automatic
+  int output_points = 0;     ///< trajectory points; 0: automatic_output_points(T), grid.hpp
   bool continuation = true;  ///< homotopy in x0 when Newton fails from the LQ guess
   int max_continuation_steps = 40;
   /// Method and corrector of the CVODES sensitivity passes. The fixed-point corrector needs no

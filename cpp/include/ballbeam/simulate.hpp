@@ -43,7 +43,8 @@ using Controller = std::function<double(double t, const Vec4& x)>;
 struct SimulationOptions {
   double rtol = 1e-10;  ///< CVODES relative tolerance, on the state and the cost; in (0, 1)
   double atol = 1e-10;  ///< CVODES absolute tolerance, on the state and the cost; > 0
-  /// Points of the uniform output grid on [0, T]; 0: automatic, max(201, 50 T + 1).
+  /// Points of the uniform output grid on [0, T]; 0: automatic, automatic_output_points(T)
+  /// (50 per second, in [201, 20001], grid.hpp).
   int output_points = 0;
   /// Limit on the CVODES steps of the whole run (not per output interval), so that no
   /// controller can make a run last forever.
