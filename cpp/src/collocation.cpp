@@ -390,8 +390,7 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
   }
 
   double running(const Number* v, int q) const {
-    const double u = v[kVarsPerPoint * q + 4];
-    return (p_.Q().array() * (state(v, q) - p_.xf()).array().square()).sum() + p_.R() * u * u;
+    return running_cost(p_, state(v, q), v[kVarsPerPoint * q + 4]);
   }
 
   /// The linear-quadratic solution about (xf, 0) (exact for the linearised problem, cheap);

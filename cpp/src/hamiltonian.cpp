@@ -68,15 +68,21 @@ Mat8 hamiltonian_jacobian(const Problem& p, const Vec8& z) {
   return J;
 }
 
+double running_cost(const Problem& p, const Vec4& x, double u) {
+  return (p.Q().array() * (x - p.xf()).array().square()).sum() + p.R() * u * u;
+}
+
 double running_cost(const Problem& p, const Vec8& z) {
-  const Vec4 dx = z.head<4>() - p.xf();
-  const double u = optimal_control(p, z);
-  return dx.dot(p.Q().cwiseProduct(dx)) + p.R() * u * u;
+  return running_cost(p, z.head<4>(), optimal_control(p, z));
+}
+
+double hamiltonian(const Problem& p, const Vec8& z, double u) {
+  const Vec4 x = z.head<4>();
+  return running_cost(p, x, u) + z.tail<4>().dot(dynamics(p, x, u));
 }
 
 double hamiltonian(const Problem& p, const Vec8& z) {
-  const double u = optimal_control(p, z);
-  return running_cost(p, z) + z.tail<4>().dot(dynamics(p, z.head<4>(), u));
+  return hamiltonian(p, z, optimal_control(p, z));
 }
 
 Linearisation linearise_at_target(const Problem& p) {
@@ -84,7 +90,8 @@ Linearisation linearise_at_target(const Problem& p) {
   zf.head<4>() = p.xf();
   // F is affine in lambda and, at lambda = 0, its x-derivative is the Hamiltonian matrix; so
   // the Jacobian of F at zf is exactly M, and c = F(zf) = [f(xf, 0), 0].
-  return Linearisation{hamiltonian_jacobian(p, zf), hamiltonian_rhs(p, zf)};
+  return Linearisation{hamiltonian_jacobian(p, zf), hamiltonian_rhs(p, zf),
+                       dynamics_jacobian(p, p.xf()), Vec4::UnitW()};
 }
 
 }  // namespace ballbeam

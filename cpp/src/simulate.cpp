@@ -119,9 +119,7 @@ int cost_rhs(sunrealtype t, N_Vector y, N_Vector qdot, void* user_data) {
       if (!uc) return -1;
       u = *uc;
     }
-    const Problem& p = *cb->problem;
-    const Vec4 e = x - p.xf();
-    N_VGetArrayPointer(qdot)[0] = p.Q().dot(e.cwiseAbs2()) + p.R() * u * u;
+    N_VGetArrayPointer(qdot)[0] = running_cost(*cb->problem, x, u);
     return 0;
   } catch (...) {
     cb->error = std::current_exception();

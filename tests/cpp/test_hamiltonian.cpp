@@ -92,6 +92,35 @@ TEST(Hamiltonian, LinearisationIsJacobianAtTarget) {
   EXPECT_EQ(lin.c, bb::Vec8::Zero());
 }
 
+TEST(Hamiltonian, OptimalControlMakesHStationaryInU) {
+  // H(z, u) = L(x, u) + lambda^T f(x, u) is a quadratic in u with dH/du = 2 R u + lambda4, so
+  // the central difference is exact up to rounding: of size eps |H| / h with h = 1e-3 and
+  // |H| < 1e2 here, about 1e-11.
+  const bb::Problem p = general_problem();
+  std::mt19937 gen(4);
+  for (int trial = 0; trial < 20; ++trial) {
+    const bb::Vec8 z = random_z(gen);
+    const double u = bb::optimal_control(p, z), h = 1e-3;
+    EXPECT_EQ(bb::hamiltonian(p, z, u), bb::hamiltonian(p, z));
+    EXPECT_EQ(bb::running_cost(p, bb::Vec4(z.head<4>()), u), bb::running_cost(p, z));
+    const double dHdu = (bb::hamiltonian(p, z, u + h) - bb::hamiltonian(p, z, u - h)) / (2 * h);
+    EXPECT_NEAR(dHdu, 0.0, 1e-9);
+  }
+}
+
+TEST(Hamiltonian, LinearisationHoldsTheModelsAAndB) {
+  const bb::Problem p = general_problem();
+  const bb::Linearisation lin = bb::linearise_at_target(p);
+  EXPECT_EQ(lin.A, bb::dynamics_jacobian(p, p.xf()));
+  EXPECT_EQ(lin.B, bb::Vec4(0, 0, 0, 1));
+  // M = [[A, -B B^T / (2R)], [-2 diag(Q), -A^T]].
+  const bb::Mat4 A = lin.M.topLeftCorner(4, 4), control = lin.M.topRightCorner(4, 4);
+  const bb::Mat4 minus_At = lin.M.bottomRightCorner(4, 4);
+  EXPECT_EQ(A, lin.A);
+  EXPECT_EQ(control, bb::Mat4(-lin.B * lin.B.transpose() / (2.0 * p.R())));
+  EXPECT_EQ(minus_At, bb::Mat4(-lin.A.transpose()));
+}
+
 TEST(Problem, DefaultsAreThePapers) {
   const bb::Problem p;
   EXPECT_EQ(p.alpha(), 0.7143);

@@ -43,8 +43,17 @@ Vec8 hamiltonian_rhs(const Problem& p, const Vec8& z);
 /// Analytic Jacobian dF/dz (8x8).
 Mat8 hamiltonian_jacobian(const Problem& p, const Vec8& z);
 
+/// Running cost L(x, u) = sum_i Q_i (x_i - xf_i)^2 + R u^2, the integrand of paper eqs. (3)-(4)
+/// with general weights; every cost in the core (shooting's and simulate's quadratures,
+/// collocation's Simpson sum) integrates this function.
+double running_cost(const Problem& p, const Vec4& x, double u);
+
 /// Running cost L(x, u) at the optimal control u = -lambda4 / (2R).
 double running_cost(const Problem& p, const Vec8& z);
+
+/// Hamiltonian H = L(x, u) + lambda^T f(x, u) at a given control u, e.g. collocation's, which
+/// may sit on a bound |u| <= umax where u = -lambda4 / (2R) does not hold.
+double hamiltonian(const Problem& p, const Vec8& z, double u);
 
 /// Hamiltonian H(x, lambda) = L + lambda^T f at the optimal control; constant along an
 /// optimal trajectory because the problem is autonomous.
@@ -55,11 +64,14 @@ double hamiltonian(const Problem& p, const Vec8& z);
  *        z' ~ M (z - zf) + c with zf = [xf, 0].
  *
  * M is the Hamiltonian matrix [[A, -B B^T / (2R)], [-2 diag(Q), -A^T]] with A = df/dx(xf) and
- * B = e4; c = [f(xf, 0), 0] vanishes when xf is an equilibrium (xf3 = k pi, xf4 = 0).
+ * B = df/du = e4; c = [f(xf, 0), 0] vanishes when xf is an equilibrium (xf2 = 0, xf4 = 0,
+ * sin xf3 = 0), and then x' ~ A (x - xf) + B u is the model linearised at xf (LQR's model).
  */
 struct Linearisation {
   Mat8 M;
   Vec8 c;
+  Mat4 A;  ///< df/dx at xf
+  Vec4 B;  ///< df/du = e4
 };
 Linearisation linearise_at_target(const Problem& p);
 
