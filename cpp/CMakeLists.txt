@@ -28,6 +28,7 @@ if(BALLBEAM_BUILD_PYTHON)
   pybind11_add_module(_core MODULE
     bindings/module.cpp
     bindings/bind_problem.cpp
+    bindings/bind_grid.cpp
     bindings/bind_shooting.cpp
     bindings/bind_collocation.cpp
     bindings/bind_simulate.cpp

@@ -1,5 +1,6 @@
 #include <vector>
 
+#include "arrays.hpp"
 #include "ballbeam/collocation.hpp"
 #include "ballbeam/hybrid.hpp"
 #include "ballbeam/shooting.hpp"
@@ -9,21 +10,6 @@
 #include "pybind.hpp"
 
 namespace ballbeam::bindings {
-namespace {
-
-using RowsOf4 = Eigen::Matrix<double, Eigen::Dynamic, 4, Eigen::RowMajor>;
-
-RowsOf4 stack(const std::vector<Vec4>& xs) {
-  RowsOf4 out(static_cast<Eigen::Index>(xs.size()), 4);
-  for (std::size_t i = 0; i < xs.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = xs[i];
-  return out;
-}
-
-Eigen::VectorXd to_array(const std::vector<double>& v) {
-  return Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
-}
-
-}  // namespace
 
 void bind_collocation(py::module_& m) {
   py::class_<CollocationOptions>(m, "CollocationOptions",
@@ -112,6 +98,26 @@ void bind_collocation(py::module_& m) {
       .def_property_readonly(
           "z0", [](const CollocationResult& r) { return Eigen::VectorXd(r.z0); },
           "[x(0), lambda(0)], shape (8,).")
+      .def(
+          "evaluate",
+          [](const CollocationResult& r, const Problem& problem,
+             const Eigen::Ref<const Eigen::VectorXd>& t) {
+            const std::vector<double> times = to_vector(t);
+            std::vector<Vec8> z;
+            {
+              py::gil_scoped_release release;
+              z = r.evaluate(problem, times);
+            }
+            return stack(z);
+          },
+          py::arg("problem"), py::arg("t"), R"doc(
+Dense output z(t) = [x(t), lambda(t)], shape (len(t), 8), for times in [t[0], t[-1]].
+
+The state is the cubic Hermite interpolant of the mesh states with slopes f(x_k, u_k) (the
+scheme's own cubic, fourth order), the costate the linear interpolant of the mesh estimates
+(second order). ``problem`` is the problem that was solved. Raises ValueError for a time
+outside the mesh or a result without a trajectory.
+)doc")
       .def(py::pickle(&collocation_state, &collocation_from_state));
 
   m.def(

@@ -1,6 +1,7 @@
 #include <string>
 #include <vector>
 
+#include "arrays.hpp"
 #include "ballbeam/error.hpp"
 #include "ballbeam/shooting.hpp"
 #include "ballbeam/solution.hpp"
@@ -10,18 +11,6 @@
 
 namespace ballbeam::bindings {
 namespace {
-
-using RowsOf8 = Eigen::Matrix<double, Eigen::Dynamic, 8, Eigen::RowMajor>;
-
-RowsOf8 stack(const std::vector<Vec8>& zs) {
-  RowsOf8 out(static_cast<Eigen::Index>(zs.size()), 8);
-  for (std::size_t i = 0; i < zs.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = zs[i];
-  return out;
-}
-
-Eigen::VectorXd to_array(const std::vector<double>& v) {
-  return Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
-}
 
 py::dict stats_dict(const IntegratorStats& s) {
   py::dict d;
@@ -128,7 +117,7 @@ void bind_shooting(py::module_& m) {
       .def(
           "evaluate",
           [](const Solution& s, const Eigen::Ref<const Eigen::VectorXd>& t) {
-            std::vector<double> times(t.data(), t.data() + t.size());
+            const std::vector<double> times = to_vector(t);
             std::vector<Vec8> z;
             {
               py::gil_scoped_release release;

@@ -2,6 +2,7 @@
 #include <utility>
 #include <vector>
 
+#include "arrays.hpp"
 #include "ballbeam/error.hpp"
 #include "ballbeam/problem.hpp"
 #include "ballbeam/simulate.hpp"
@@ -9,30 +10,6 @@
 
 namespace ballbeam::bindings {
 namespace {
-
-using RowsOf4 = Eigen::Matrix<double, Eigen::Dynamic, 4, Eigen::RowMajor>;
-
-Eigen::VectorXd to_array(const std::vector<double>& v) {
-  return Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
-}
-
-RowsOf4 stack(const std::vector<Vec4>& xs) {
-  RowsOf4 out(static_cast<Eigen::Index>(xs.size()), 4);
-  for (std::size_t i = 0; i < xs.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = xs[i];
-  return out;
-}
-
-Vec4 to_vec4(const Eigen::Ref<const Eigen::VectorXd>& v, const char* name) {
-  if (v.size() != 4) {
-    throw InvalidArgument(std::string(name) + " must have 4 finite entries, got " +
-                          std::to_string(v.size()));
-  }
-  return Vec4(v);
-}
-
-std::vector<double> to_vector(const Eigen::Ref<const Eigen::VectorXd>& v) {
-  return std::vector<double>(v.data(), v.data() + v.size());
-}
 
 std::vector<Vec4> to_gains(const Eigen::Ref<const Eigen::MatrixXd>& K) {
   if (K.size() > 0 && K.cols() != 4) {

@@ -9,6 +9,7 @@ PYBIND11_MODULE(_core, m) {
   py::register_exception<ballbeam::Error>(m, "BallBeamError", PyExc_RuntimeError);
   ballbeam::bindings::bind_stop(m);  // CancelToken, used by the options
   ballbeam::bindings::bind_problem(m);
+  ballbeam::bindings::bind_grid(m);
   ballbeam::bindings::bind_shooting(m);  // Status and ShootingResult, used by the next
   ballbeam::bindings::bind_collocation(m);
   ballbeam::bindings::bind_simulate(m);

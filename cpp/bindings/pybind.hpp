@@ -16,6 +16,7 @@ namespace py = pybind11;
 namespace ballbeam::bindings {
 
 void bind_problem(py::module_& m);
+void bind_grid(py::module_& m);
 void bind_shooting(py::module_& m);
 void bind_collocation(py::module_& m);
 void bind_simulate(py::module_& m);

@@ -779,6 +779,31 @@ void CollocationResult::discard_answer() {
   z0.setConstant(nan);
 }
 
+std::vector<Vec8> CollocationResult::evaluate(const Problem& problem,
+                                              const std::vector<double>& times) const {
+  const std::size_t n = t.size();
+  if (n < 2 || x.size() != n || u.size() != n || lambda.size() != n || u_mid.size() + 1 != n) {
+    throw InvalidArgument("this solution has no trajectory to evaluate: " + message);
+  }
+  for (double time : times) {
+    if (!std::isfinite(time) || time < t.front() || time > t.back()) {
+      throw InvalidArgument("t must be finite and in [" + format(t.front()) + ", " +
+                            format(t.back()) + "], got " + format(time));
+    }
+  }
+  std::vector<Vec8> out;
+  out.reserve(times.size());
+  for (double time : times) {
+    const GridPosition at = locate(t, time);
+    const auto k = static_cast<int>(at.k);
+    Vec8 z;
+    z.head<4>() = IntervalInterpolant(problem, *this, k).x(at.s);
+    z.tail<4>() = (1.0 - at.s) * lambda[at.k] + at.s * lambda[at.k + 1];
+    out.push_back(z);
+  }
+  return out;
+}
+
 CollocationResult solve_collocation(const Problem& problem, const CollocationOptions& options) {
   options.validate();
   StopCondition stop(options.max_time, options.cancel, options.interrupted);

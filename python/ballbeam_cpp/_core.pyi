@@ -18,6 +18,7 @@ __all__: list[str] = [
     "Controller",
     "Corrector",
     "HybridResult",
+    "Linearisation",
     "Lmm",
     "Problem",
     "ShootingOptions",
@@ -27,11 +28,14 @@ __all__: list[str] = [
     "SimulationStatus",
     "Status",
     "automatic_intervals",
+    "automatic_output_points",
     "automatic_segments",
+    "dynamics",
     "hamiltonian",
     "hamiltonian_jacobian",
     "hamiltonian_rhs",
     "linear_feedback",
+    "linearise_at_target",
     "open_loop",
     "open_loop_cubic",
     "running_cost",
@@ -40,6 +44,7 @@ __all__: list[str] = [
     "solve_hybrid",
     "solve_shooting",
     "time_varying_feedback",
+    "uniform_grid",
 ]
 
 class BallBeamError(RuntimeError):
@@ -110,6 +115,32 @@ class Problem:
     def x0(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]: ...
     @property
     def xf(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]: ...
+
+class Linearisation:
+    """
+    The state/costate system linearised about (xf, 0): ``z' ~ M (z - zf) + c``, and the model
+    linearised at xf: ``x' ~ A (x - xf) + B u + f(xf, 0)``. See linearise_at_target.
+    """
+    @property
+    def A(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        df/dx at xf, shape (4, 4).
+        """
+    @property
+    def B(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        df/du = e4, shape (4,).
+        """
+    @property
+    def M(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        Hamiltonian matrix [[A, -B B^T / (2R)], [-2 diag(Q), -A^T]], shape (8, 8).
+        """
+    @property
+    def c(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        [f(xf, 0), 0], shape (8,); zero when xf is an equilibrium.
+        """
 
 class Status:
     """
@@ -304,7 +335,7 @@ class ShootingOptions:
     @property
     def output_points(self) -> int:
         """
-        Trajectory points; 0: automatic.
+        Trajectory points; 0: automatic, automatic_output_points(T).
         """
     @output_points.setter
     def output_points(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
@@ -481,6 +512,17 @@ class CollocationResult:
     """
     def __getstate__(self) -> tuple: ...
     def __setstate__(self, arg0: tuple) -> None: ...
+    def evaluate(
+        self, problem: Problem, t: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
+    ) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"]:
+        """
+        Dense output z(t) = [x(t), lambda(t)], shape (len(t), 8), for times in [t[0], t[-1]].
+
+        The state is the cubic Hermite interpolant of the mesh states with slopes f(x_k, u_k) (the
+        scheme's own cubic, fourth order), the costate the linear interpolant of the mesh estimates
+        (second order). ``problem`` is the problem that was solved. Raises ValueError for a time
+        outside the mesh or a result without a trajectory.
+        """
     @property
     def converged(self) -> bool: ...
     @property
@@ -655,7 +697,7 @@ class SimulationOptions:
     @property
     def output_points(self) -> int:
         """
-        Points of the uniform output grid; 0: automatic, max(201, 50 T + 1).
+        Points of the uniform output grid; 0: automatic, automatic_output_points(T).
         """
     @output_points.setter
     def output_points(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...
@@ -735,16 +777,57 @@ def automatic_intervals(problem: Problem) -> int:
     Mesh intervals chosen when CollocationOptions.intervals is 0.
     """
 
+def automatic_output_points(T: typing.SupportsFloat | typing.SupportsIndex) -> int:
+    """
+    Points of an automatic output grid on [0, T]: ceil(50 T) + 1 in [201, 20001].
+    """
+
 def automatic_segments(problem: Problem) -> int:
     """
     Number of shooting segments chosen automatically for a problem.
     """
 
-def hamiltonian(
-    problem: Problem, z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
-) -> float:
+def dynamics(
+    problem: Problem, x: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], u: typing.Any
+) -> typing.Any:
     """
-    Hamiltonian H at the optimal control.
+    Dynamics f(x, u), paper eq. (1).
+
+    Parameters
+    ----------
+    problem : Problem
+    x : array_like, shape (4,) or (n, 4)
+        One state, or n states as rows.
+    u : float or array_like, shape (n,)
+        The control of each state.
+
+    Returns
+    -------
+    ndarray
+        f(x, u), shape (4,) or (n, 4) like ``x``.
+    """
+
+def hamiltonian(
+    problem: Problem,
+    z: typing.Annotated[numpy.typing.ArrayLike, numpy.float64],
+    u: typing.Any = None,
+) -> typing.Any:
+    """
+    Hamiltonian H = L(x, u) + lambda^T f(x, u).
+
+    Parameters
+    ----------
+    problem : Problem
+    z : array_like, shape (8,) or (n, 8)
+        One state/costate ``[x1..x4, lambda1..lambda4]``, or n of them as rows.
+    u : float or array_like, shape (n,), optional
+        The control of each state (e.g. collocation's, which may sit on a bound); default the
+        optimal control ``-lambda4 / (2R)``.
+
+    Returns
+    -------
+    float or ndarray
+        H, a float for one state, shape (n,) for n.
     """
 
 def hamiltonian_jacobian(
@@ -755,10 +838,13 @@ def hamiltonian_jacobian(
     """
 
 def hamiltonian_rhs(
-    problem: Problem, z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
-) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+    problem: Problem, z: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]
+) -> typing.Any:
     """
     Right-hand side F(z) of the state/costate system (paper eq. 11, general weights).
+
+    ``z`` is one state/costate ``[x1..x4, lambda1..lambda4]`` (shape (8,)) or n of them as the
+    rows of an (n, 8) array; F has the same shape.
     """
 
 def linear_feedback(
@@ -767,6 +853,11 @@ def linear_feedback(
 ) -> Controller:
     """
     Constant-gain feedback u = -K . (x - xf).
+    """
+
+def linearise_at_target(problem: Problem) -> Linearisation:
+    """
+    The linearisation of the model and of its state/costate system at the target xf.
     """
 
 def open_loop(
@@ -787,10 +878,15 @@ def open_loop_cubic(
     """
 
 def running_cost(
-    problem: Problem, z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
-) -> float:
+    problem: Problem,
+    z: typing.Annotated[numpy.typing.ArrayLike, numpy.float64],
+    u: typing.Any = None,
+) -> typing.Any:
     """
-    Running cost L at the optimal control.
+    Running cost L(x, u) = sum_i Q_i (x_i - xf_i)^2 + R u^2.
+
+    Takes ``z`` and ``u`` as :func:`hamiltonian` does (default: the optimal control
+    ``-lambda4 / (2R)``); a float for one state, shape (n,) for n.
     """
 
 def simulate(
@@ -870,6 +966,17 @@ def time_varying_feedback(
         Gains at those times, linearly interpolated, held constant outside [t[0], t[-1]].
     xf : array_like, shape (4,)
         Target state.
+    """
+
+def uniform_grid(
+    T: typing.SupportsFloat | typing.SupportsIndex,
+    points: typing.SupportsInt | typing.SupportsIndex,
+) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+    """
+    The uniform grid ``t_i = T i / (points - 1)`` with the last point ``T`` exactly.
+
+    The grid of shooting's nodes and output, collocation's starting mesh and the simulation's
+    output. Raises ValueError for fewer than 2 points.
     """
 
 __version__: str = "0.1.0"

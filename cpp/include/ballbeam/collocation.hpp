@@ -158,6 +158,19 @@ struct CollocationResult {
   /// What a stopped solve reports: no mesh, trajectory or costate; cost, max_defect,
   /// error_estimate and z0 NaN (mesh_history keeps the solves that finished).
   void discard_answer();
+
+  /**
+   * @brief Dense output z(t) = [x(t), lambda(t)] at arbitrary times in [t_0, t_N].
+   *
+   * On mesh interval k the state is the cubic Hermite interpolant x_H of "Mesh refinement"
+   * above (through x_k, x_{k+1} with slopes f(x_k, u_k), f(x_{k+1}, u_{k+1}): the scheme's own
+   * cubic, fourth order, through the midpoint state at a solution), and the costate is
+   * interpolated linearly between the mesh estimates (second order only).
+   * @param problem  the problem that was solved (f needs its model constants)
+   * @throws InvalidArgument if a time is not finite or outside [t_0, t_N], or the result has
+   *         no trajectory (a stopped solve).
+   */
+  std::vector<Vec8> evaluate(const Problem& problem, const std::vector<double>& times) const;
 };
 
 /**

@@ -1,0 +1,52 @@
+/**
+ * @file arrays.hpp
+ * @brief The conversions between the NumPy arrays of the bindings and the core's types: the
+ *        arguments taken as Eigen references, the std::vector results returned as Eigen
+ *        matrices (which pybind11's Eigen casters copy into new arrays).
+ */
+#ifndef BALLBEAM_BINDINGS_ARRAYS_HPP
+#define BALLBEAM_BINDINGS_ARRAYS_HPP
+
+#include <string>
+#include <vector>
+
+#include "ballbeam/error.hpp"
+#include "ballbeam/types.hpp"
+#include "pybind.hpp"
+
+namespace ballbeam::bindings {
+
+/// Rows of N numbers, an (n, N) array in Python.
+template <int N>
+using RowsOf = Eigen::Matrix<double, Eigen::Dynamic, N, Eigen::RowMajor>;
+
+/// Fixed-size vectors as the rows of an (n, N) array.
+template <int N>
+RowsOf<N> stack(const std::vector<Eigen::Matrix<double, N, 1>>& rows) {
+  RowsOf<N> out(static_cast<Eigen::Index>(rows.size()), N);
+  for (std::size_t i = 0; i < rows.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = rows[i];
+  return out;
+}
+
+/// Numbers as an (n,) array.
+inline Eigen::VectorXd to_array(const std::vector<double>& v) {
+  return Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
+}
+
+/// An array of numbers as a std::vector.
+inline std::vector<double> to_vector(const Eigen::Ref<const Eigen::VectorXd>& v) {
+  return std::vector<double>(v.data(), v.data() + v.size());
+}
+
+/// A state-sized argument; `name` goes into the message of the InvalidArgument otherwise.
+inline Vec4 to_vec4(const Eigen::Ref<const Eigen::VectorXd>& v, const char* name) {
+  if (v.size() != 4) {
+    throw InvalidArgument(std::string(name) + " must have 4 finite entries, got " +
+                          std::to_string(v.size()));
+  }
+  return Vec4(v);
+}
+
+}  // namespace ballbeam::bindings
+
+#endif  // BALLBEAM_BINDINGS_ARRAYS_HPP
