@@ -14,7 +14,8 @@ also accepts any Python callable ``u = f(t, x)``.
 The linearisation of paper eq. (1) at an equilibrium ``xf`` (``xf2 = xf4 = 0`` and
 ``sin xf3 = 0``; the ball at rest anywhere on a level beam) is ``x' = A (x - xf) + B u`` with
 ``A = [[0, 1, 0, 0], [0, 0, -alpha beta cos xf3, 0], [0, 0, 0, 1], [0, 0, 0, 0]]`` and
-``B = e4``; ``Q = diag(problem.Q)`` and ``R = problem.R`` are the problem's weights.
+``B = e4`` (the C++ core's ``linearise_at_target``); ``Q = diag(problem.Q)`` and
+``R = problem.R`` are the problem's weights.
 
 SciPy is needed by :func:`lqr` and :func:`tvlqr` (imported when they are called).
 """
@@ -157,13 +158,8 @@ def linearisation(problem: Problem) -> tuple[Array, Array]:
             "LQR needs xf to be an equilibrium (xf2 = xf4 = 0 and sin(xf3) = 0), "
             f"got xf = {xf.tolist()!r}"
         )
-    A = np.zeros((4, 4))
-    A[0, 1] = 1.0
-    A[1, 2] = -problem.alpha * problem.beta * math.cos(xf[2])
-    A[2, 3] = 1.0
-    B = np.zeros((4, 1))
-    B[3, 0] = 1.0
-    return A, B
+    model = _core.linearise_at_target(problem.to_core())
+    return np.array(model.A, dtype=np.float64), np.array(model.B, dtype=np.float64).reshape(4, 1)
 
 
 def lqr(problem: Problem) -> Feedback:
@@ -207,7 +203,8 @@ def tvlqr(
     Parameters
     ----------
     n : int, optional
-        Points of the uniform gain grid, >= 2; default ``max(201, 50 T + 1)``. The
+        Points of the uniform gain grid, >= 2; default that of an automatic output grid,
+        ``ceil(50 T) + 1`` in [201, 20001] (``_core.automatic_output_points``). The
         integrator's own step times are added to it, so the fast variation of ``P`` near
         ``T`` is resolved.
     terminal_weight : float
@@ -219,7 +216,7 @@ def tvlqr(
 
     if not (math.isfinite(terminal_weight) and terminal_weight > 0.0):
         raise ValueError(f"terminal_weight must be a finite number > 0, got {terminal_weight!r}")
-    points = max(201, int(50 * problem.T) + 1) if n is None else int(n)
+    points = _core.automatic_output_points(problem.T) if n is None else int(n)
     if points < 2:
         raise ValueError(f"n must be an integer >= 2, got {n!r}")
     A, B = linearisation(problem)
@@ -245,7 +242,7 @@ def tvlqr(
     )
     if not solution.success:
         raise RuntimeError(f"Riccati integration failed: {solution.message}")
-    tau = np.union1d(np.linspace(0.0, horizon, points), solution.t)
+    tau = np.union1d(_core.uniform_grid(horizon, points), solution.t)
     P = solution.sol(tau).T.reshape(-1, 4, 4)
     P = 0.5 * (P + np.transpose(P, (0, 2, 1)))
     t = horizon - tau[::-1]
@@ -270,9 +267,8 @@ def _replay_table(solution: Solution, start: float, stop: float) -> tuple[Array,
     count = max(3, math.ceil(_TABLE_DENSITY * (stop - start)) + 1)
     t = np.linspace(start, stop, count)
     z = solution(t)
-    core = problem.to_core()
     u = -z[7] / (2.0 * problem.R)
-    dudt = np.array([-_core.hamiltonian_rhs(core, z[:, k])[7] for k in range(count)])
+    dudt = -np.asarray(_core.hamiltonian_rhs(problem.to_core(), z.T), dtype=np.float64)[:, 7]
     return t - start, u, dudt / (2.0 * problem.R)
 
 

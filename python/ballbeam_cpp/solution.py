@@ -186,51 +186,6 @@ def _from_shooting(result: _core.ShootingResult, **extra: Any) -> _Outcome:
     return _Outcome(**fields)
 
 
-def _dynamics(
-    problem: Problem, x: npt.NDArray[np.float64], u: npt.NDArray[np.float64]
-) -> npt.NDArray[np.float64]:
-    """f(x, u) of paper eq. (1) for states x of shape (4, n) and controls u of shape (n,)."""
-    return np.array(
-        (
-            x[1],
-            problem.alpha * (x[0] * x[3] ** 2 - problem.beta * np.sin(x[2])),
-            x[3],
-            u,
-        )
-    )
-
-
-def _hermite_evaluator(
-    t: npt.NDArray[np.float64],
-    x: npt.NDArray[np.float64],
-    f: npt.NDArray[np.float64],
-    costate: npt.NDArray[np.float64],
-) -> _Evaluator:
-    """Dense output of a collocation solution: on each mesh interval [t_k, t_k+1] the state is
-    the cubic Hermite interpolant of x_k, x_k+1 with slopes f_k, f_k+1 (the very cubic the
-    Hermite-Simpson scheme collocates, so it passes through the scheme's midpoint state), and
-    the costate is interpolated linearly (second order only, unlike the state's fourth)."""
-
-    def evaluate(times: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-        if t.size < 2:
-            raise ValueError("this solution has no trajectory to evaluate")
-        k = np.clip(np.searchsorted(t, times, side="right") - 1, 0, t.size - 2)
-        h = t[k + 1] - t[k]
-        s = (times - t[k]) / h
-        s2, s3 = s * s, s * s * s
-        with np.errstate(over="ignore", invalid="ignore"):  # a failed solve's huge iterate
-            state = (
-                (2.0 * s3 - 3.0 * s2 + 1.0) * x[:, k]
-                + (s3 - 2.0 * s2 + s) * h * f[:, k]
-                + (-2.0 * s3 + 3.0 * s2) * x[:, k + 1]
-                + (s3 - s2) * h * f[:, k + 1]
-            )
-            lam = (1.0 - s) * costate[:, k] + s * costate[:, k + 1]
-        return np.asarray(np.vstack((state, lam)).T, dtype=np.float64)
-
-    return evaluate
-
-
 def _collocation_fields(result: _core.CollocationResult) -> dict[str, Any]:
     """The diagnostics a collocation solve adds to a :class:`Solution`."""
     return {
@@ -244,17 +199,17 @@ def _collocation_fields(result: _core.CollocationResult) -> dict[str, Any]:
 def _from_collocation(result: _core.CollocationResult, problem: Problem) -> _Outcome:
     t = _frozen(result.t)
     n = t.size
-    x = np.asarray(result.x, dtype=np.float64).reshape(n, 4).T
-    costate = np.asarray(result.lambda_, dtype=np.float64).reshape(n, 4).T
+    states = np.asarray(result.x, dtype=np.float64).reshape(n, 4)
+    costates = np.asarray(result.lambda_, dtype=np.float64).reshape(n, 4)
     u = np.asarray(result.u, dtype=np.float64).reshape(n)
+    core = problem.to_core()
+    # H = L + lambda^T f with the transcription's own control (which may sit on a bound).
+    z = np.hstack((states, costates))
+    hamiltonian = np.asarray(_core.hamiltonian(core, z, u), dtype=np.float64).reshape(n)
     # The iterate of a failed solve can be huge (e.g. Ipopt's Invalid_Number_Detected on an
     # extreme problem): its H may overflow to inf or NaN, which is the honest answer, and must
     # not raise numpy's RuntimeWarnings in the caller.
     with np.errstate(over="ignore", invalid="ignore"):
-        f = _dynamics(problem, x, u)
-        # H = L + lambda^T f with the transcription's own control (which may sit on a bound).
-        running = np.sum(problem.Q[:, None] * (x - problem.xf[:, None]) ** 2, axis=0)
-        hamiltonian = running + problem.R * u**2 + np.sum(costate * f, axis=0)
         spread = float(np.max(np.abs(hamiltonian - hamiltonian[0]))) if n else math.nan
     return _Outcome(
         status=Status(result.status.name),
@@ -263,8 +218,8 @@ def _from_collocation(result: _core.CollocationResult, problem: Problem) -> _Out
         z0=_frozen(result.z0, (8,)),
         cost=float(result.cost),
         t=t,
-        x=_frozen(x),
-        costate=_frozen(costate),
+        x=_frozen(states.T),
+        costate=_frozen(costates.T),
         u=_frozen(u),
         hamiltonian=_frozen(hamiltonian),
         boundary_residual=float(result.max_defect),
@@ -278,7 +233,7 @@ def _from_collocation(result: _core.CollocationResult, problem: Problem) -> _Out
             "error_estimate": float(result.error_estimate),
         },
         solve_time_s=float(result.solve_time_s),
-        evaluate=_hermite_evaluator(t, x, f, costate),
+        evaluate=lambda flat: np.asarray(result.evaluate(core, flat), dtype=np.float64),
         **_collocation_fields(result),
     )
 
