@@ -9,6 +9,7 @@ add_library(ballbeam_core STATIC
   src/shooting.cpp
   src/hybrid.cpp
   src/collocation.cpp
+  src/ipopt_journal.cpp
   src/simulate.cpp
   src/stop.cpp
 )

@@ -20,7 +20,8 @@ void bind_collocation(py::module_& m) {
       .def_readwrite("tol", &CollocationOptions::tol, "Ipopt 'tol', in (0, 1e-2].")
       .def_readwrite("max_iter", &CollocationOptions::max_iter, "Ipopt 'max_iter', in [0, 100000].")
       .def_readwrite("print_level", &CollocationOptions::print_level,
-                     "Ipopt 'print_level', in [0, 12]; 0 prints nothing at all.")
+                     "Ipopt 'print_level', in [0, 12]; 0 prints nothing at all, > 0 logs to "
+                     "stderr.")
       .def_readwrite("linear_solver", &CollocationOptions::linear_solver,
                      "Ipopt 'linear_solver' (e.g. 'mumps').")
       .def_readwrite("umax", &CollocationOptions::umax, "Bound |u| <= umax (> 0); None: none.")

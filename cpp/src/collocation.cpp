@@ -9,11 +9,10 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
-#include <fstream>
+#include <iostream>
 #include <limits>
 #include <mutex>
 #include <numeric>
-#include <regex>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -23,6 +22,7 @@
 #include "ballbeam/hamiltonian.hpp"
 #include "ballbeam/shooting.hpp"
 #include "ballbeam/stop.hpp"
+#include "ipopt_journal.hpp"
 
 namespace ballbeam {
 namespace {
@@ -492,22 +492,28 @@ void require_option(bool accepted, const std::string& name, const std::string& v
   }
 }
 
-/// A fresh application per solve (re-entrant). No console journal is created: Ipopt's
-/// console is stdout, which belongs to the caller (the CLI's --json document goes there).
-/// With print_level > 0 the log goes to stderr through a file journal instead, like the
-/// shooting solver's verbose log. Call with ipopt_mutex() held.
-Ipopt::SmartPtr<Ipopt::IpoptApplication> make_app(const CollocationOptions& o) {
+/// The journal of the verbose log: with print_level > 0, Ipopt's output on std::cerr at that
+/// level, like the shooting solver's verbose log; null (no journal) at print_level 0.
+Ipopt::SmartPtr<ipopt::TextJournal> log_journal(const CollocationOptions& o) {
+  if (o.print_level <= 0) return nullptr;
+  return new ipopt::OstreamJournal(std::cerr, static_cast<Ipopt::EJournalLevel>(o.print_level));
+}
+
+/// A fresh application per solve (re-entrant) whose one journal, if any, is `journal`. No
+/// console journal is created: Ipopt's console is stdout, which belongs to the caller (the
+/// CLI's --json document goes there). Call with ipopt_mutex() held.
+Ipopt::SmartPtr<Ipopt::IpoptApplication> make_app(
+    const CollocationOptions& o, const Ipopt::SmartPtr<ipopt::TextJournal>& journal) {
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app = new Ipopt::IpoptApplication(false);
+  if (IsValid(journal) && !app->Jnlst()->AddJournal(GetRawPtr(journal))) {
+    throw Error("Ipopt refused the journal '" + journal->Name() + "'");
+  }
   Ipopt::OptionsList& options = *app->Options();
   require_option(options.SetNumericValue("tol", o.tol), "tol", format(o.tol));
   require_option(options.SetIntegerValue("max_iter", o.max_iter), "max_iter",
                  std::to_string(o.max_iter));
   require_option(options.SetIntegerValue("print_level", o.print_level), "print_level",
                  std::to_string(o.print_level));
-  if (o.print_level > 0) {
-    options.SetStringValue("output_file", "/dev/stderr");
-    options.SetIntegerValue("file_print_level", o.print_level);
-  }
   options.SetStringValue("sb", "yes");
   require_option(options.SetStringValue("linear_solver", o.linear_solver),
                  "linear_solver (one of Ipopt's linear solvers, e.g. 'mumps')", o.linear_solver);
@@ -539,6 +545,22 @@ void require_valid_options(Ipopt::ApplicationReturnStatus s, const CollocationOp
   }
 }
 
+/// Whether OptimizeTNLP got past the derivative checker (which runs first, while Ipopt sets
+/// up the problem): every status but those of a failure to set up or an exception.
+bool checker_finished(Ipopt::ApplicationReturnStatus s) {
+  switch (s) {
+    case Ipopt::Invalid_Problem_Definition:
+    case Ipopt::Invalid_Option:
+    case Ipopt::Unrecoverable_Exception:
+    case Ipopt::NonIpopt_Exception_Thrown:
+    case Ipopt::Insufficient_Memory:
+    case Ipopt::Internal_Error:
+      return false;
+    default:
+      return true;
+  }
+}
+
 /// "" reads no options file: Ipopt's default would read an ipopt.opt in the caller's working
 /// directory, and a stray one would silently change every solve (all options come from
 /// CollocationOptions).
@@ -556,12 +578,13 @@ CollocationResult solve_on_mesh(const Problem& problem, const std::vector<double
                                 StopCondition& stop) {
   Ipopt::SmartPtr<HermiteSimpsonNlp> nlp =
       new HermiteSimpsonNlp(problem, mesh, options, std::move(start), &stop);
+  const Ipopt::SmartPtr<ipopt::TextJournal> log = log_journal(options);
   Ipopt::ApplicationReturnStatus s = Ipopt::Internal_Error;
   int iterations = 0;
   {
     // Declared before the application, so released only after it is destroyed.
     const std::lock_guard<std::mutex> lock(ipopt_mutex());
-    Ipopt::SmartPtr<Ipopt::IpoptApplication> app = make_app(options);
+    Ipopt::SmartPtr<Ipopt::IpoptApplication> app = make_app(options, log);
     initialize(*app);
     s = app->OptimizeTNLP(GetRawPtr(nlp));
     if (Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics(); IsValid(stats)) {
@@ -569,6 +592,7 @@ CollocationResult solve_on_mesh(const Problem& problem, const std::vector<double
     }
   }
   if (nlp->error) std::rethrow_exception(nlp->error);
+  if (IsValid(log)) log->rethrow_if_failed();
   require_valid_options(s, options);
 
   const int N = static_cast<int>(mesh.size()) - 1;
@@ -864,20 +888,20 @@ CollocationResult solve_collocation(const Problem& problem, const CollocationOpt
   return res;
 }
 
-int check_derivatives(const Problem& problem, int intervals, const std::string& output_file,
-                      double tol, const CollocationOptions& options) {
+int check_derivatives(const Problem& problem, int intervals, double tol,
+                      const CollocationOptions& options) {
   if (intervals < 1 || intervals > kMaxCollocationIntervals) {
     throw InvalidArgument("intervals must be in [1, " + std::to_string(kMaxCollocationIntervals) +
                           "], got " + std::to_string(intervals));
   }
   if (!(tol > 0.0)) throw InvalidArgument("tol must be > 0, got " + format(tol));
-  if (output_file.empty()) throw InvalidArgument("output_file must not be empty");
   CollocationOptions o = options;
   o.print_level = 0;
   o.max_iter = 0;
   o.validate();
+  const Ipopt::SmartPtr<ipopt::DerivativeCheckJournal> findings = new ipopt::DerivativeCheckJournal;
   const std::lock_guard<std::mutex> lock(ipopt_mutex());  // see ipopt_mutex()
-  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = make_app(o);
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = make_app(o, GetRawPtr(findings));
   app->Options()->SetStringValue("derivative_test", "second-order");
   app->Options()->SetNumericValue("derivative_test_tol", tol);
   // The check runs at the starting point perturbed by up to this much per entry (generic, not
@@ -886,25 +910,18 @@ int check_derivatives(const Problem& problem, int intervals, const std::string& 
   // 1e-6 test. States of order one keep the finite differences accurate to about 1e-7
   // (measured: largest relative deviation 1.5e-7 over all entries, N = 10).
   app->Options()->SetNumericValue("point_perturbation_radius", 1.0);
-  app->Options()->SetStringValue("output_file", output_file);
-  app->Options()->SetIntegerValue("file_print_level", 5);
   initialize(*app);
   Ipopt::SmartPtr<HermiteSimpsonNlp> nlp =
       new HermiteSimpsonNlp(problem, uniform_grid(problem.T(), intervals + 1), o);
-  app->OptimizeTNLP(GetRawPtr(nlp));
+  const Ipopt::ApplicationReturnStatus s = app->OptimizeTNLP(GetRawPtr(nlp));
   if (nlp->error) std::rethrow_exception(nlp->error);
-  app = nullptr;  // closes the output file
-
-  std::ifstream in(output_file);
-  if (!in) throw Error("cannot read Ipopt's output file " + output_file);
-  const std::regex errors(R"(Derivative checker detected (\d+) error)");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.find("No errors detected by derivative checker") != std::string::npos) return 0;
-    std::smatch m;
-    if (std::regex_search(line, m, errors)) return std::stoi(m[1].str());
+  findings->rethrow_if_failed();
+  require_valid_options(s, o);
+  if (!checker_finished(s)) {
+    throw Error(std::string("Ipopt stopped before its derivative checker finished (") +
+                return_status_name(s) + ")");
   }
-  return -1;
+  return findings->flagged();
 }
 
 }  // namespace ballbeam

@@ -473,7 +473,7 @@ class CollocationOptions:
     @property
     def print_level(self) -> int:
         """
-        Ipopt 'print_level', in [0, 12]; 0 prints nothing at all.
+        Ipopt 'print_level', in [0, 12]; 0 prints nothing at all, > 0 logs to stderr.
         """
     @print_level.setter
     def print_level(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None: ...

@@ -49,12 +49,6 @@ double max_abs(const std::vector<double>& v) {
   return m;
 }
 
-std::string temp_log(const std::string& tag) {
-  return (std::filesystem::temp_directory_path() /
-          ("ballbeam_" + tag + "_" + std::to_string(::getpid()) + ".log"))
-      .string();
-}
-
 }  // namespace
 
 // Ipopt's checker compares every gradient, Jacobian and Hessian entry with a forward difference
@@ -69,13 +63,45 @@ TEST(Collocation, DerivativeCheckerFindsNoErrors) {
     bb::Problem problem;
   };
   for (const Case& c : {Case{"paper", bb::Problem{}}, Case{"general", general_problem()}}) {
-    const std::string log = temp_log(std::string("derivcheck_") + c.tag);
     bb::CollocationOptions o;
     o.umax = 5.0;  // bounds must not disturb the check
-    const int errors = bb::check_derivatives(c.problem, 10, log, 1e-6, o);
-    std::filesystem::remove(log);
+    const int errors = bb::check_derivatives(c.problem, 10, 1e-6, o);
     EXPECT_EQ(errors, 0) << c.tag;
   }
+}
+
+// The count is the checker's own: at a tolerance below the finite differences' rounding
+// error (relative deviations up to 1.5e-7, see above) it flags entries, and it flags no more
+// of them at a looser one. N = 2 keeps the check small (25 unknowns, 24 constraints).
+TEST(Collocation, DerivativeCheckerCountsWhatItFlags) {
+  const int strict = bb::check_derivatives(general_problem(), 2, 1e-12);
+  const int loose = bb::check_derivatives(general_problem(), 2, 1e-9);
+  EXPECT_GT(strict, 0);
+  EXPECT_LE(loose, strict);
+  EXPECT_EQ(bb::check_derivatives(general_problem(), 2, 1e-6), 0);
+  // Options and arguments are validated as before.
+  bb::CollocationOptions bad;
+  bad.linear_solver = "";
+  EXPECT_THROW(bb::check_derivatives(general_problem(), 2, 1e-6, bad), bb::InvalidArgument);
+  EXPECT_THROW(bb::check_derivatives(general_problem(), 0, 1e-6), bb::InvalidArgument);
+}
+
+// print_level > 0 sends Ipopt's log through a journal to stderr (print_level 0: nothing).
+TEST(Collocation, VerboseLogGoesToStderr) {
+  bb::CollocationOptions o;
+  o.intervals = 10;
+  testing::internal::CaptureStderr();
+  const bb::CollocationResult quiet = bb::solve_collocation(bb::Problem{}, o);
+  const std::string nothing = testing::internal::GetCapturedStderr();
+  o.print_level = 5;
+  testing::internal::CaptureStderr();
+  const bb::CollocationResult verbose = bb::solve_collocation(bb::Problem{}, o);
+  const std::string log = testing::internal::GetCapturedStderr();
+  ASSERT_TRUE(quiet.converged()) << quiet.message;
+  ASSERT_TRUE(verbose.converged()) << verbose.message;
+  EXPECT_EQ(nothing, "");
+  EXPECT_NE(log.find("EXIT: Optimal Solution Found."), std::string::npos) << log;
+  EXPECT_EQ(verbose.z0, quiet.z0);  // the log changes nothing else
 }
 
 TEST(Collocation, ReproducesTheShootingCostAndThePapersCostate) {

@@ -93,7 +93,7 @@ struct CollocationOptions {
   int intervals = 0;    ///< mesh intervals N; 0: automatic (see automatic_intervals)
   double tol = 1e-10;   ///< Ipopt "tol", in (0, 1e-2]
   int max_iter = 3000;  ///< Ipopt "max_iter", in [0, 100000]
-  int print_level = 0;  ///< Ipopt "print_level", in [0, 12]; 0 prints nothing at all
+  int print_level = 0;  ///< Ipopt "print_level", in [0, 12]; 0 prints nothing, > 0 logs to stderr
   std::string linear_solver = "mumps";  ///< Ipopt "linear_solver"
   std::optional<double> umax;           ///< |u| <= umax, > 0
   std::optional<double> theta_max;      ///< |x3| <= theta_max, > 0
@@ -191,16 +191,18 @@ CollocationResult solve_collocation(const Problem& problem, const CollocationOpt
 /**
  * @brief Run Ipopt's second-order derivative checker on the transcription (at a perturbed
  *        starting point, no iterations) and report what it found.
- * @param intervals    mesh intervals, >= 1
- * @param output_file  Ipopt's log is written there (file_print_level 5); nothing is printed
- * @param tol          Ipopt "derivative_test_tol": relative error above which an entry counts
- * @param options      bounds and linear solver are taken from here; intervals, tol, max_iter
- *                     and print_level are ignored
- * @return the number of errors the checker reported (0: "No errors detected"), or -1 when its
- *         summary line is missing from the log.
+ *
+ * Nothing is printed or written: an Ipopt journal counts the entries the checker flags as it
+ * reports them (cpp/src/ipopt_journal.hpp).
+ * @param intervals  mesh intervals, >= 1
+ * @param tol        Ipopt "derivative_test_tol": relative error above which an entry counts
+ * @param options    bounds and linear solver are taken from here; intervals, tol, max_iter
+ *                   and print_level are ignored
+ * @return the number of gradient, Jacobian and Hessian entries the checker flagged (0: none).
+ * @throws Error if Ipopt stopped before the checker finished (its status is named).
  */
-int check_derivatives(const Problem& problem, int intervals, const std::string& output_file,
-                      double tol = 1e-6, const CollocationOptions& options = {});
+int check_derivatives(const Problem& problem, int intervals, double tol = 1e-6,
+                      const CollocationOptions& options = {});
 
 }  // namespace ballbeam
 
