@@ -10,8 +10,21 @@
 #include "pybind.hpp"
 
 namespace ballbeam::bindings {
+namespace {
 
-void bind_collocation(py::module_& m) {
+/// CollocationResult::evaluate without the GIL.
+RowsOf<8> dense_output(const CollocationResult& r, const Problem& problem,
+                       const Eigen::Ref<const Eigen::VectorXd>& t) {
+  const std::vector<double> times = to_vector(t);
+  std::vector<Vec8> z;
+  {
+    py::gil_scoped_release release;
+    z = r.evaluate(problem, times);
+  }
+  return stack(z);
+}
+
+void bind_collocation_options(py::module_& m) {
   py::class_<CollocationOptions>(m, "CollocationOptions",
                                  "Options of the Hermite-Simpson collocation solver (Ipopt).")
       .def(py::init<>())
@@ -38,7 +51,9 @@ void bind_collocation(py::module_& m) {
                      "A CancelToken that stops the solve when set; None: none.")
       .def("validate", &CollocationOptions::validate,
            "Raise ValueError naming the first field that is out of range.");
+}
 
+void bind_collocation_result(py::module_& m) {
   py::class_<CollocationResult>(m, "CollocationResult",
                                 "Result of solve_collocation; picklable, with every field "
                                 "restored exactly.")
@@ -99,19 +114,7 @@ void bind_collocation(py::module_& m) {
       .def_property_readonly(
           "z0", [](const CollocationResult& r) { return Eigen::VectorXd(r.z0); },
           "[x(0), lambda(0)], shape (8,).")
-      .def(
-          "evaluate",
-          [](const CollocationResult& r, const Problem& problem,
-             const Eigen::Ref<const Eigen::VectorXd>& t) {
-            const std::vector<double> times = to_vector(t);
-            std::vector<Vec8> z;
-            {
-              py::gil_scoped_release release;
-              z = r.evaluate(problem, times);
-            }
-            return stack(z);
-          },
-          py::arg("problem"), py::arg("t"), R"doc(
+      .def("evaluate", &dense_output, py::arg("problem"), py::arg("t"), R"doc(
 Dense output z(t) = [x(t), lambda(t)], shape (len(t), 8), for times in [t[0], t[-1]].
 
 The state is the cubic Hermite interpolant of the mesh states with slopes f(x_k, u_k) (the
@@ -120,6 +123,13 @@ scheme's own cubic, fourth order), the costate the linear interpolant of the mes
 outside the mesh or a result without a trajectory.
 )doc")
       .def(py::pickle(&collocation_state, &collocation_from_state));
+}
+
+}  // namespace
+
+void bind_collocation(py::module_& m) {
+  bind_collocation_options(m);
+  bind_collocation_result(m);
 
   m.def(
       "solve_collocation",

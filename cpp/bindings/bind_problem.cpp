@@ -104,46 +104,8 @@ py::object map_with_control(const Problem& p, const Array& z, const py::object& 
   return states.map_numbers([&](py::ssize_t i) { return f(states[i], controls[i]); });
 }
 
-}  // namespace
-
-void bind_problem(py::module_& m) {
-  py::class_<Problem>(m, "Problem", R"doc(
-Immutable ball-and-beam optimal control problem (validated on construction).
-
-Parameters
-----------
-alpha, beta : float
-    Model constants (> 0), paper eq. (1)-(2).
-T : float
-    Final time, in (0, 1e4].
-x0, xf : array_like, shape (4,)
-    Initial and final states.
-Q : array_like, shape (4,)
-    Diagonal state weights (> 0).
-R : float
-    Control weight (> 0).
-
-Picklable; the state is the tuple ``(alpha, beta, T, x0, xf, Q, R)``.
-)doc")
-      .def(py::init([](double alpha, double beta, double T,
-                       const Eigen::Ref<const Eigen::VectorXd>& x0,
-                       const Eigen::Ref<const Eigen::VectorXd>& xf,
-                       const Eigen::Ref<const Eigen::VectorXd>& Q, double R) {
-             return Problem(alpha, beta, T, to_vec4(x0, "x0"), to_vec4(xf, "xf"), to_vec4(Q, "Q"),
-                            R);
-           }),
-           py::arg("alpha"), py::arg("beta"), py::arg("T"), py::arg("x0"), py::arg("xf"),
-           py::arg("Q"), py::arg("R"))
-      .def(py::init<>(), "The paper's problem.")
-      .def_property_readonly("alpha", &Problem::alpha)
-      .def_property_readonly("beta", &Problem::beta)
-      .def_property_readonly("T", &Problem::T)
-      .def_property_readonly("x0", [](const Problem& p) { return Eigen::VectorXd(p.x0()); })
-      .def_property_readonly("xf", [](const Problem& p) { return Eigen::VectorXd(p.xf()); })
-      .def_property_readonly("Q", [](const Problem& p) { return Eigen::VectorXd(p.Q()); })
-      .def_property_readonly("R", &Problem::R)
-      .def(py::pickle(&problem_state, &problem_from_state));
-
+/// f and F, the right-hand sides of the model and of its state/costate system, and F's Jacobian.
+void bind_dynamics(py::module_& m) {
   m.def(
       "dynamics",
       [](const Problem& p, const Array& x, const py::object& u) {
@@ -186,6 +148,10 @@ rows of an (n, 8) array; F has the same shape.
         return Eigen::MatrixXd(hamiltonian_jacobian(p, to_vec8(z)));
       },
       py::arg("problem"), py::arg("z"), "Analytic Jacobian dF/dz, shape (8, 8).");
+}
+
+/// H and L, each at a given control or at the optimal one.
+void bind_costs(py::module_& m) {
   m.def(
       "hamiltonian",
       [](const Problem& p, const Array& z, const py::object& u) {
@@ -222,7 +188,9 @@ Running cost L(x, u) = sum_i Q_i (x_i - xf_i)^2 + R u^2.
 Takes ``z`` and ``u`` as :func:`hamiltonian` does (default: the optimal control
 ``-lambda4 / (2R)``); a float for one state, shape (n,) for n.
 )doc");
+}
 
+void bind_linearisation(py::module_& m) {
   py::class_<Linearisation>(m, "Linearisation", R"doc(
 The state/costate system linearised about (xf, 0): ``z' ~ M (z - zf) + c``, and the model
 linearised at xf: ``x' ~ A (x - xf) + B u + f(xf, 0)``. See linearise_at_target.
@@ -241,6 +209,50 @@ linearised at xf: ``x' ~ A (x - xf) + B u + f(xf, 0)``. See linearise_at_target.
           "df/du = e4, shape (4,).");
   m.def("linearise_at_target", &linearise_at_target, py::arg("problem"),
         "The linearisation of the model and of its state/costate system at the target xf.");
+}
+
+}  // namespace
+
+void bind_problem(py::module_& m) {
+  py::class_<Problem>(m, "Problem", R"doc(
+Immutable ball-and-beam optimal control problem (validated on construction).
+
+Parameters
+----------
+alpha, beta : float
+    Model constants (> 0), paper eq. (1)-(2).
+T : float
+    Final time, in (0, 1e4].
+x0, xf : array_like, shape (4,)
+    Initial and final states.
+Q : array_like, shape (4,)
+    Diagonal state weights (> 0).
+R : float
+    Control weight (> 0).
+
+Picklable; the state is the tuple ``(alpha, beta, T, x0, xf, Q, R)``.
+)doc")
+      .def(py::init([](double alpha, double beta, double T,
+                       const Eigen::Ref<const Eigen::VectorXd>& x0,
+                       const Eigen::Ref<const Eigen::VectorXd>& xf,
+                       const Eigen::Ref<const Eigen::VectorXd>& Q, double R) {
+             return Problem(alpha, beta, T, to_vec4(x0, "x0"), to_vec4(xf, "xf"), to_vec4(Q, "Q"),
+                            R);
+           }),
+           py::arg("alpha"), py::arg("beta"), py::arg("T"), py::arg("x0"), py::arg("xf"),
+           py::arg("Q"), py::arg("R"))
+      .def(py::init<>(), "The paper's problem.")
+      .def_property_readonly("alpha", &Problem::alpha)
+      .def_property_readonly("beta", &Problem::beta)
+      .def_property_readonly("T", &Problem::T)
+      .def_property_readonly("x0", [](const Problem& p) { return Eigen::VectorXd(p.x0()); })
+      .def_property_readonly("xf", [](const Problem& p) { return Eigen::VectorXd(p.xf()); })
+      .def_property_readonly("Q", [](const Problem& p) { return Eigen::VectorXd(p.Q()); })
+      .def_property_readonly("R", &Problem::R)
+      .def(py::pickle(&problem_state, &problem_from_state));
+  bind_dynamics(m);
+  bind_costs(m);
+  bind_linearisation(m);
 }
 
 }  // namespace ballbeam::bindings
