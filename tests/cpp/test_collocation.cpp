@@ -175,6 +175,35 @@ TEST(Collocation, CostErrorFallsAtFourthOrder) {
   }
 }
 
+// The dense output is the scheme's own interpolant: at a mesh point it is the mesh state and
+// costate exactly (the cubic's other basis functions vanish there), and at a midpoint the
+// cubic differs from the midpoint state by the Hermite defect xi_k, so by at most max_defect
+// (plus rounding: the midpoint's s is 1/2 to a few ulps, and the terms are of size ~50).
+TEST(Collocation, DenseOutputInterpolatesTheMesh) {
+  const bb::Problem p = general_problem();
+  bb::CollocationOptions o;
+  o.intervals = 30;
+  const bb::CollocationResult r = bb::solve_collocation(p, o);
+  ASSERT_TRUE(r.converged()) << r.message;
+  const std::vector<bb::Vec8> at_mesh = r.evaluate(p, r.t);
+  const std::vector<bb::Vec8> at_mid = r.evaluate(p, r.t_mid);
+  for (std::size_t k = 0; k < r.t.size(); ++k) {
+    EXPECT_EQ(bb::Vec4(at_mesh[k].head<4>()), r.x[k]) << k;
+    EXPECT_EQ(bb::Vec4(at_mesh[k].tail<4>()), r.lambda[k]) << k;
+  }
+  for (std::size_t k = 0; k < r.t_mid.size(); ++k) {
+    EXPECT_LT((at_mid[k].head<4>() - r.x_mid[k]).cwiseAbs().maxCoeff(), r.max_defect + 1e-12) << k;
+    // s = (t_mid - t_k) / h is 1/2 up to rounding: the costate is the mean to a few ulps.
+    const bb::Vec4 mean = 0.5 * (r.lambda[k] + r.lambda[k + 1]);
+    EXPECT_LT((at_mid[k].tail<4>() - mean).cwiseAbs().maxCoeff(), 1e-12) << k;
+  }
+  EXPECT_THROW(r.evaluate(p, {p.T() * (1.0 + 1e-12)}), bb::InvalidArgument);
+  EXPECT_THROW(r.evaluate(p, {std::nan("")}), bb::InvalidArgument);
+  bb::CollocationResult stopped = r;
+  stopped.discard_answer();
+  EXPECT_THROW(stopped.evaluate(p, {0.0}), bb::InvalidArgument);
+}
+
 TEST(Collocation, ControlBoundIsActiveAndMet) {
   constexpr int kN = 100;
   const bb::CollocationResult free = solve_with(kN);
