@@ -5,10 +5,12 @@ add_library(ballbeam_core STATIC
   src/cvodes.cpp
   src/integrator.cpp
   src/flow.cpp
+  src/grid.cpp
   src/solution.cpp
   src/shooting.cpp
   src/hybrid.cpp
   src/collocation.cpp
+  src/ipopt_journal.cpp
   src/simulate.cpp
   src/stop.cpp
   src/options.cpp
@@ -29,6 +31,7 @@ if(BALLBEAM_BUILD_PYTHON)
   pybind11_add_module(_core MODULE
     bindings/module.cpp
     bindings/bind_problem.cpp
+    bindings/bind_grid.cpp
     bindings/bind_shooting.cpp
     bindings/bind_collocation.cpp
     bindings/bind_simulate.cpp

@@ -24,6 +24,7 @@ const char* option_doc(OptionScope scope, const char* name);
 void bind_options(py::module_& m);
 
 void bind_problem(py::module_& m);
+void bind_grid(py::module_& m);
 void bind_shooting(py::module_& m);
 void bind_collocation(py::module_& m);
 void bind_simulate(py::module_& m);

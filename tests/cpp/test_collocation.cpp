@@ -54,12 +54,6 @@ double max_abs(const std::vector<double>& v) {
   return m;
 }
 
-std::string temp_log(const std::string& tag) {
-  return (std::filesystem::temp_directory_path() /
-          ("ballbeam_" + tag + "_" + std::to_string(::getpid()) + ".log"))
-      .string();
-}
-
 }  // namespace
 
 // Ipopt's checker compares every gradient, Jacobian and Hessian entry with a forward difference
@@ -74,13 +68,45 @@ TEST(Collocation, DerivativeCheckerFindsNoErrors) {
     bb::Problem problem;
   };
   for (const Case& c : {Case{"paper", bb::Problem{}}, Case{"general", general_problem()}}) {
-    const std::string log = temp_log(std::string("derivcheck_") + c.tag);
     bb::Limits bounds;
     bounds.umax = 5.0;  // bounds must not disturb the check
-    const int errors = bb::check_derivatives(limited(c.problem, bounds), 10, log, 1e-6);
-    std::filesystem::remove(log);
+    const int errors = bb::check_derivatives(limited(c.problem, bounds), 10, 1e-6);
     EXPECT_EQ(errors, 0) << c.tag;
   }
+}
+
+// The count is the checker's own: at a tolerance below the finite differences' rounding
+// error (relative deviations up to 1.5e-7, see above) it flags entries, and it flags no more
+// of them at a looser one. N = 2 keeps the check small (25 unknowns, 24 constraints).
+TEST(Collocation, DerivativeCheckerCountsWhatItFlags) {
+  const int strict = bb::check_derivatives(general_problem(), 2, 1e-12);
+  const int loose = bb::check_derivatives(general_problem(), 2, 1e-9);
+  EXPECT_GT(strict, 0);
+  EXPECT_LE(loose, strict);
+  EXPECT_EQ(bb::check_derivatives(general_problem(), 2, 1e-6), 0);
+  // Options and arguments are validated as before.
+  bb::CollocationOptions bad;
+  bad.linear_solver = "";
+  EXPECT_THROW(bb::check_derivatives(general_problem(), 2, 1e-6, bad), bb::InvalidArgument);
+  EXPECT_THROW(bb::check_derivatives(general_problem(), 0, 1e-6), bb::InvalidArgument);
+}
+
+// print_level > 0 sends Ipopt's log through a journal to stderr (print_level 0: nothing).
+TEST(Collocation, VerboseLogGoesToStderr) {
+  bb::CollocationOptions o;
+  o.intervals = 10;
+  testing::internal::CaptureStderr();
+  const bb::CollocationResult quiet = bb::solve_collocation(bb::Problem{}, o);
+  const std::string nothing = testing::internal::GetCapturedStderr();
+  o.print_level = 5;
+  testing::internal::CaptureStderr();
+  const bb::CollocationResult verbose = bb::solve_collocation(bb::Problem{}, o);
+  const std::string log = testing::internal::GetCapturedStderr();
+  ASSERT_TRUE(quiet.converged()) << quiet.message;
+  ASSERT_TRUE(verbose.converged()) << verbose.message;
+  EXPECT_EQ(nothing, "");
+  EXPECT_NE(log.find("EXIT: Optimal Solution Found."), std::string::npos) << log;
+  EXPECT_EQ(verbose.z0, quiet.z0);  // the log changes nothing else
 }
 
 TEST(Collocation, ReproducesTheShootingCostAndThePapersCostate) {
@@ -152,6 +178,35 @@ TEST(Collocation, CostErrorFallsAtFourthOrder) {
     EXPECT_GT(order, 3.5) << i;
     EXPECT_LT(order, 4.5) << i;
   }
+}
+
+// The dense output is the scheme's own interpolant: at a mesh point it is the mesh state and
+// costate exactly (the cubic's other basis functions vanish there), and at a midpoint the
+// cubic differs from the midpoint state by the Hermite defect xi_k, so by at most max_defect
+// (plus rounding: the midpoint's s is 1/2 to a few ulps, and the terms are of size ~50).
+TEST(Collocation, DenseOutputInterpolatesTheMesh) {
+  const bb::Problem p = general_problem();
+  bb::CollocationOptions o;
+  o.intervals = 30;
+  const bb::CollocationResult r = bb::solve_collocation(p, o);
+  ASSERT_TRUE(r.converged()) << r.message;
+  const std::vector<bb::Vec8> at_mesh = r.evaluate(p, r.t);
+  const std::vector<bb::Vec8> at_mid = r.evaluate(p, r.t_mid);
+  for (std::size_t k = 0; k < r.t.size(); ++k) {
+    EXPECT_EQ(bb::Vec4(at_mesh[k].head<4>()), r.x[k]) << k;
+    EXPECT_EQ(bb::Vec4(at_mesh[k].tail<4>()), r.lambda[k]) << k;
+  }
+  for (std::size_t k = 0; k < r.t_mid.size(); ++k) {
+    EXPECT_LT((at_mid[k].head<4>() - r.x_mid[k]).cwiseAbs().maxCoeff(), r.max_defect + 1e-12) << k;
+    // s = (t_mid - t_k) / h is 1/2 up to rounding: the costate is the mean to a few ulps.
+    const bb::Vec4 mean = 0.5 * (r.lambda[k] + r.lambda[k + 1]);
+    EXPECT_LT((at_mid[k].tail<4>() - mean).cwiseAbs().maxCoeff(), 1e-12) << k;
+  }
+  EXPECT_THROW(r.evaluate(p, {p.T() * (1.0 + 1e-12)}), bb::InvalidArgument);
+  EXPECT_THROW(r.evaluate(p, {std::nan("")}), bb::InvalidArgument);
+  bb::CollocationResult stopped = r;
+  stopped.discard_answer();
+  EXPECT_THROW(stopped.evaluate(p, {0.0}), bb::InvalidArgument);
 }
 
 TEST(Collocation, ControlBoundIsActiveAndMet) {

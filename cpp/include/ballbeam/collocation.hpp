@@ -94,7 +94,7 @@ struct CollocationOptions {
   int intervals = static_cast<int>(option_default(OptionScope::Collocation, "intervals"));
   double tol = option_default(OptionScope::Collocation, "tol");  ///< Ipopt "tol"
   int max_iter = static_cast<int>(option_default(OptionScope::Collocation, "max_iter"));
-  /// Ipopt "print_level"; 0 prints nothing at all.
+  /// Ipopt "print_level"; 0 prints nothing, > 0 logs to stderr.
   int print_level = static_cast<int>(option_default(OptionScope::Collocation, "print_level"));
   std::string linear_solver = "mumps";  ///< Ipopt "linear_solver"
   /// Mesh refinement: 0 solves on the given mesh only; > 0 refines the intervals whose error
@@ -157,6 +157,19 @@ struct CollocationResult {
   /// What a stopped solve reports: no mesh, trajectory or costate; cost, max_defect,
   /// error_estimate and z0 NaN (mesh_history keeps the solves that finished).
   void discard_answer();
+
+  /**
+   * @brief Dense output z(t) = [x(t), lambda(t)] at arbitrary times in [t_0, t_N].
+   *
+   * On mesh interval k the state is the cubic Hermite interpolant x_H of "Mesh refinement"
+   * above (through x_k, x_{k+1} with slopes f(x_k, u_k), f(x_{k+1}, u_{k+1}): the scheme's own
+   * cubic, fourth order, through the midpoint state at a solution), and the costate is
+   * interpolated linearly between the mesh estimates (second order only).
+   * @param problem  the problem that was solved (f needs its model constants)
+   * @throws InvalidArgument if a time is not finite or outside [t_0, t_N], or the result has
+   *         no trajectory (a stopped solve).
+   */
+  std::vector<Vec8> evaluate(const Problem& problem, const std::vector<double>& times) const;
 };
 
 /**
@@ -177,17 +190,18 @@ CollocationResult solve_collocation(const Problem& problem, const CollocationOpt
 /**
  * @brief Run Ipopt's second-order derivative checker on the transcription (at a perturbed
  *        starting point, no iterations) and report what it found.
- * @param intervals    mesh intervals, >= 1
- * @param output_file  Ipopt's log is written there (file_print_level 5); nothing is printed
- * @param tol          Ipopt "derivative_test_tol": relative error above which an entry counts
- * @param options      the linear solver is taken from here (the bounds are the problem's
- *                     limits); intervals, tol, max_iter
- *                     and print_level are ignored
- * @return the number of errors the checker reported (0: "No errors detected"), or -1 when its
- *         summary line is missing from the log.
+ *
+ * Nothing is printed or written: an Ipopt journal counts the entries the checker flags as it
+ * reports them (cpp/src/ipopt_journal.hpp).
+ * @param intervals  mesh intervals, >= 1
+ * @param tol        Ipopt "derivative_test_tol": relative error above which an entry counts
+ * @param options    the linear solver is taken from here (the bounds are the problem's
+ *                   limits); intervals, tol, max_iter and print_level are ignored
+ * @return the number of gradient, Jacobian and Hessian entries the checker flagged (0: none).
+ * @throws Error if Ipopt stopped before the checker finished (its status is named).
  */
-int check_derivatives(const Problem& problem, int intervals, const std::string& output_file,
-                      double tol = 1e-6, const CollocationOptions& options = {});
+int check_derivatives(const Problem& problem, int intervals, double tol = 1e-6,
+                      const CollocationOptions& options = {});
 
 }  // namespace ballbeam
 

@@ -48,7 +48,7 @@ def fields(value: Any) -> Any:
         return {k: fields(v) for k, v in value.items()}
     names = [n for n in dir(value) if not n.startswith("_")]
     record = {n: fields(getattr(value, n)) for n in names if not callable(getattr(value, n))}
-    if hasattr(value, "evaluate") and len(value.nodes) > 0:
+    if isinstance(value, core.ShootingResult) and len(value.nodes) > 0:
         record["evaluate"] = value.evaluate(TIMES)
     return record
 
