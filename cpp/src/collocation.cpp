@@ -754,16 +754,13 @@ std::pair<std::vector<double>, std::vector<double>> refine(const Problem& p,
 }  // namespace
 
 void CollocationOptions::validate() const {
-  const auto check = [](const char* name, double value) {
-    check_option(OptionScope::Collocation, name, value);
-  };
-  check("intervals", intervals);
-  check("tol", tol);
-  check("max_iter", max_iter);
-  check("print_level", print_level);
-  check("mesh_tol", mesh_tol);
-  check("max_mesh_iterations", max_mesh_iterations);
-  check("max_time", max_time);
+  check_options(OptionScope::Collocation, {{"intervals", intervals},
+                                           {"tol", tol},
+                                           {"max_iter", max_iter},
+                                           {"print_level", print_level},
+                                           {"mesh_tol", mesh_tol},
+                                           {"max_mesh_iterations", max_mesh_iterations},
+                                           {"max_time", max_time}});
   if (linear_solver.empty()) throw InvalidArgument("linear_solver must not be empty");
 }
 

@@ -61,4 +61,9 @@ void check_option(OptionScope scope, const std::string& name, double value) {
   throw InvalidArgument("unknown option " + name);
 }
 
+void check_options(OptionScope scope,
+                   std::initializer_list<std::pair<const char*, double>> named_values) {
+  for (const auto& [name, value] : named_values) check_option(scope, name, value);
+}
+
 }  // namespace ballbeam

@@ -610,17 +610,14 @@ void finish(Solution& sol, Flow& flow, const ShootingOptions& options) {
 }  // namespace
 
 void ShootingOptions::validate() const {
-  const auto check = [](const char* name, double value) {
-    check_option(OptionScope::Shooting, name, value);
-  };
-  check("tol", tol);
-  check("max_iter", max_iter);
-  check("segments", segments);
-  check("max_steps", static_cast<double>(max_steps));
-  check("output_points", output_points);
-  check("max_continuation_steps", max_continuation_steps);
-  check("jacobian_tol", jacobian_tol);
-  check("max_time", max_time);
+  check_options(OptionScope::Shooting, {{"tol", tol},
+                                        {"max_iter", max_iter},
+                                        {"segments", segments},
+                                        {"max_steps", static_cast<double>(max_steps)},
+                                        {"output_points", output_points},
+                                        {"max_continuation_steps", max_continuation_steps},
+                                        {"jacobian_tol", jacobian_tol},
+                                        {"max_time", max_time}});
   if (!initial_nodes.empty()) {
     if (static_cast<int>(initial_nodes.size()) > kMaxSegments) {
       throw InvalidArgument("initial_nodes must have at most " + std::to_string(kMaxSegments) +

@@ -14,9 +14,11 @@
 #ifndef BALLBEAM_OPTIONS_HPP
 #define BALLBEAM_OPTIONS_HPP
 
+#include <initializer_list>
 #include <limits>
 #include <string>
 #include <string_view>
+#include <utility>
 
 namespace ballbeam {
 
@@ -114,6 +116,10 @@ constexpr double option_default(OptionScope scope, std::string_view name) {
 
 /// @throws InvalidArgument "<name> <rule>, got <value>" when `value` is not allowed.
 void check_option(OptionScope scope, const std::string& name, double value);
+
+/// check_option for each (name, value), in order: the first value not allowed throws.
+void check_options(OptionScope scope,
+                   std::initializer_list<std::pair<const char*, double>> named_values);
 
 }  // namespace ballbeam
 
