@@ -803,8 +803,7 @@ std::vector<Vec8> CollocationResult::evaluate(const Problem& problem,
 }
 
 CollocationResult solve_collocation(const Problem& problem, const CollocationOptions& options) {
-  options.validate();
-  StopCondition stop(options.max_time, options.cancel, options.interrupted);
+  StopCondition stop = stop_condition_of(options);
   return solve_collocation(problem, options, stop);
 }
 

@@ -952,8 +952,7 @@ void explain_failure(Solution& sol) {
 }  // namespace
 
 Solution solve_shooting(const Problem& problem, const ShootingOptions& options) {
-  options.validate();
-  StopCondition stop(options.max_time, options.cancel, options.interrupted);
+  StopCondition stop = stop_condition_of(options);
   return solve_shooting(problem, options, stop);
 }
 

@@ -96,6 +96,14 @@ class StopCondition {
   long polls_ = 0;
 };
 
+/// The stop condition an options struct asks for (its max_time, cancel and interrupted),
+/// once the options are validated.
+template <class Options>
+StopCondition stop_condition_of(const Options& options) {
+  options.validate();
+  return StopCondition(options.max_time, options.cancel, options.interrupted);
+}
+
 }  // namespace ballbeam
 
 #endif  // BALLBEAM_STOP_HPP
