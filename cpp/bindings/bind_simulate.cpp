@@ -67,11 +67,8 @@ SimulationResult simulate_callable(const Problem& problem, const py::object& f,
 }  // namespace
 
 void bind_simulate(py::module_& m) {
-  py::enum_<SimulationStatus>(m, "SimulationStatus", "How a closed-loop simulation ended.")
-      .value("completed", SimulationStatus::Completed)
-      .value("diverged", SimulationStatus::Diverged)
-      .value("non_finite_control", SimulationStatus::NonFiniteControl)
-      .value("integration_failure", SimulationStatus::IntegrationFailure);
+  py::enum_<SimulationStatus> status(m, "SimulationStatus", "How a closed-loop simulation ended.");
+  for (const auto& entry : kSimulationStatusNames) status.value(entry.name, entry.status);
 
   py::class_<SimulationOptions>(m, "SimulationOptions", "Options of a closed-loop simulation.")
       .def(py::init<>())

@@ -336,20 +336,6 @@ void SimulationOptions::validate() const {
   }
 }
 
-const char* simulation_status_name(SimulationStatus status) {
-  switch (status) {
-    case SimulationStatus::Completed:
-      return "completed";
-    case SimulationStatus::Diverged:
-      return "diverged";
-    case SimulationStatus::NonFiniteControl:
-      return "non_finite_control";
-    case SimulationStatus::IntegrationFailure:
-      return "integration_failure";
-  }
-  return "unknown";
-}
-
 SimulationResult simulate(const Problem& problem, const Controller& controller,
                           const SimulationOptions& options) {
   options.validate();

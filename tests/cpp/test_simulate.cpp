@@ -233,3 +233,14 @@ TEST(Simulate, StepBudgetEndsTheRunAsAnIntegrationFailure) {
   EXPECT_GT(res.diverged_at, 0.0);
   EXPECT_LT(res.diverged_at, p.T());
 }
+
+TEST(Simulate, StatusNamesAreTheTablesInOrder) {
+  EXPECT_STREQ(bb::simulation_status_name(bb::SimulationStatus::Completed), "completed");
+  EXPECT_STREQ(bb::simulation_status_name(bb::SimulationStatus::Diverged), "diverged");
+  EXPECT_STREQ(bb::simulation_status_name(bb::SimulationStatus::NonFiniteControl),
+               "non_finite_control");
+  EXPECT_STREQ(bb::simulation_status_name(bb::SimulationStatus::IntegrationFailure),
+               "integration_failure");
+  EXPECT_STREQ(bb::simulation_status_name(static_cast<bb::SimulationStatus>(4)), "unknown");
+  EXPECT_EQ(bb::kSimulationStatusNames.size(), 4u);
+}

@@ -145,6 +145,15 @@ def test_saturation_applies_to_every_controller() -> None:
     assert result.peak_u <= 1.0
 
 
+def test_simulation_status_names() -> None:
+    assert list(_core.SimulationStatus.__members__) == [
+        "completed",
+        "diverged",
+        "non_finite_control",
+        "integration_failure",
+    ]
+
+
 def test_lqr_refuses_a_non_equilibrium_target() -> None:
     with pytest.raises(ValueError, match="equilibrium"):
         controllers.lqr(ballbeam_cpp.Problem(xf=(0.0, 1.0, 0.0, 0.0)))

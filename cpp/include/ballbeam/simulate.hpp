@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "ballbeam/problem.hpp"
+#include "ballbeam/status_table.hpp"
 #include "ballbeam/types.hpp"
 
 namespace ballbeam {
@@ -65,8 +66,27 @@ enum class SimulationStatus {
   IntegrationFailure,  ///< CVODES stopped (step limit, step size too small, ...)
 };
 
-/// Name of a status: "completed", "diverged", "non_finite_control", "integration_failure".
-const char* simulation_status_name(SimulationStatus status);
+/// The last SimulationStatus value.
+inline constexpr SimulationStatus kLastSimulationStatus = SimulationStatus::IntegrationFailure;
+
+/// Every simulation status with its name in the Python API and the JSON output, in the order
+/// of their values: the one place that spells them (simulation_status_name() and the binding
+/// read it).
+inline constexpr StatusTable<SimulationStatus, kLastSimulationStatus> kSimulationStatusNames{{
+    {SimulationStatus::Completed, "completed"},
+    {SimulationStatus::Diverged, "diverged"},
+    {SimulationStatus::NonFiniteControl, "non_finite_control"},
+    {SimulationStatus::IntegrationFailure, "integration_failure"},
+}};
+
+static_assert(detail::in_order(kSimulationStatusNames),
+              "kSimulationStatusNames must list every SimulationStatus once, in the order of "
+              "their values");
+
+/// Name of a status ("completed", ...); "unknown" for a value outside the enumeration.
+constexpr const char* simulation_status_name(SimulationStatus status) {
+  return detail::name_in(kSimulationStatusNames, status);
+}
 
 struct SimulationResult {
   SimulationStatus status = SimulationStatus::IntegrationFailure;

@@ -9,8 +9,7 @@
 #ifndef BALLBEAM_STATUS_HPP
 #define BALLBEAM_STATUS_HPP
 
-#include <array>
-#include <cstddef>
+#include "ballbeam/status_table.hpp"
 
 namespace ballbeam {
 
@@ -31,13 +30,10 @@ enum class Status {
 inline constexpr Status kLastStatus = Status::Interrupted;
 
 /// A status and its name in the Python API and the JSON output.
-struct StatusName {
-  Status status;
-  const char* name;
-};
+using StatusName = NamedStatus<Status>;
 
 /// Every status with its name, in the order of their values.
-inline constexpr std::array<StatusName, static_cast<std::size_t>(kLastStatus) + 1> kStatusNames{{
+inline constexpr StatusTable<Status, kLastStatus> kStatusNames{{
     {Status::Converged, "converged"},
     {Status::MaxIterations, "max_iterations"},
     {Status::IntegrationFailure, "integration_failure"},
@@ -49,26 +45,13 @@ inline constexpr std::array<StatusName, static_cast<std::size_t>(kLastStatus) + 
     {Status::Interrupted, "interrupted"},
 }};
 
-namespace detail {
-/// Whether entry i of kStatusNames is the status of value i and has a name.
-constexpr bool status_names_in_order() {
-  for (std::size_t i = 0; i < kStatusNames.size(); ++i) {
-    if (static_cast<std::size_t>(kStatusNames[i].status) != i || kStatusNames[i].name == nullptr) {
-      return false;
-    }
-  }
-  return true;
-}
-}  // namespace detail
-
-static_assert(detail::status_names_in_order(),
+static_assert(detail::in_order(kStatusNames),
               "kStatusNames must list every Status once, in the order of their values");
 
 /// Name of a status, as used in the Python API and the JSON output ("converged", ...);
 /// "unknown" for a value outside the enumeration.
 constexpr const char* status_name(Status status) {
-  const auto i = static_cast<std::size_t>(status);
-  return i < kStatusNames.size() ? kStatusNames[i].name : "unknown";
+  return detail::name_in(kStatusNames, status);
 }
 
 }  // namespace ballbeam
