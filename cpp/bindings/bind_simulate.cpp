@@ -85,8 +85,8 @@ void bind_simulate(py::module_& m) {
 
   py::class_<SimulationResult>(m, "SimulationResult", "Result of simulate.")
       .def_readonly("status", &SimulationResult::status)
-      .def_readonly("ok", &SimulationResult::ok)
-      .def_readonly("diverged", &SimulationResult::diverged)
+      .def_property_readonly("completed", &SimulationResult::completed,
+                             "Whether the run reached T: status == SimulationStatus.completed.")
       .def_readonly("diverged_at", &SimulationResult::diverged_at)
       .def_readonly("message", &SimulationResult::message)
       .def_readonly("cost", &SimulationResult::cost)

@@ -306,9 +306,7 @@ void Simulation::finish(double t_end, const Vec4& x_end, double cost) {
     res_.peak_theta = std::max(res_.peak_theta, std::abs(res_.x[i][2]));
     res_.peak_r = std::max(res_.peak_r, std::abs(res_.x[i][0]));
   }
-  res_.ok = res_.status == SimulationStatus::Completed;
-  res_.diverged = !res_.ok;
-  if (res_.diverged) res_.diverged_at = t_end;
+  if (!res_.completed()) res_.diverged_at = t_end;
 }
 
 }  // namespace

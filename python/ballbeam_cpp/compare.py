@@ -62,8 +62,10 @@ class ControllerRun:
     ``ratio`` is ``J_c / J*``, infinite when the run ended early (the controller did not
     complete the task). ``terminal_error`` is ``max_i |x_i(t_end) - xf_i|``; the peaks are
     over the recorded trajectory (the output grid); ``violations`` names the limits of the
-    problem (``umax``, ``theta_max``, ``r_max``) that the peaks exceed. ``x`` has shape
-    (4, n), as :attr:`Solution.x`.
+    problem (``umax``, ``theta_max``, ``r_max``) that the peaks exceed. ``diverged`` is true
+    when the run ended before ``T`` for any reason (``status`` says which), and
+    ``diverged_at`` is then the time it ended (``None`` when it reached ``T``). ``x`` has
+    shape (4, n), as :attr:`Solution.x`.
     """
 
     name: str
@@ -197,14 +199,14 @@ def _rate(name: str, problem: Problem, result: Any, optimal_cost: float) -> Cont
         status=result.status.name,
         message=str(result.message),
         cost=cost,
-        ratio=cost / optimal_cost if result.ok else math.inf,
+        ratio=cost / optimal_cost if result.completed else math.inf,
         terminal_error=float(result.terminal_error),
         peak_u=float(result.peak_u),
         peak_theta=float(result.peak_theta),
         peak_r=float(result.peak_r),
         violations=violations,
-        diverged=bool(result.diverged),
-        diverged_at=None if result.ok else float(result.diverged_at),
+        diverged=not result.completed,
+        diverged_at=None if result.completed else float(result.diverged_at),
         t=np.array(result.t),
         x=np.ascontiguousarray(np.asarray(result.x).T),
         u=np.array(result.u),

@@ -353,7 +353,7 @@ class RecedingHorizon(Controller):
                 piece_options = options
             part = _core.simulate(piece.to_core(), law, piece_options)
             result.append(start, part)
-            if not part.ok:
+            if not part.completed:
                 break
             x = np.array(part.x[-1])
         result.finish(problem)
@@ -365,8 +365,6 @@ class _SampledResult:
 
     def __init__(self) -> None:
         self.status = _core.SimulationStatus.completed
-        self.ok = True
-        self.diverged = False
         self.diverged_at = math.nan
         self.message = "reached T"
         self.cost = 0.0
@@ -384,10 +382,15 @@ class _SampledResult:
         self._u.append(np.asarray(part.u)[skip:])
         self.cost += part.cost
         self.steps += part.steps
-        if not part.ok:
-            self.status, self.ok, self.diverged = part.status, False, True
+        if not part.completed:
+            self.status = part.status
             self.diverged_at = start + part.diverged_at
             self.message = part.message
+
+    @property
+    def completed(self) -> bool:
+        """Whether every piece reached its end: status == SimulationStatus.completed."""
+        return self.status == _core.SimulationStatus.completed
 
     def finish(self, problem: Problem) -> None:
         self.t = np.concatenate(self._t)

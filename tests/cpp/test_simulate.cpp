@@ -59,9 +59,8 @@ TEST(Simulate, OpenLoopReplayOfTheOptimumReproducesTheOptimalCost) {
   }
 
   const bb::SimulationResult cubic = bb::simulate(p, bb::open_loop_cubic(times, u, dudt));
-  ASSERT_TRUE(cubic.ok) << cubic.message;
+  ASSERT_TRUE(cubic.completed()) << cubic.message;
   EXPECT_EQ(cubic.status, bb::SimulationStatus::Completed);
-  EXPECT_FALSE(cubic.diverged);
   EXPECT_TRUE(std::isnan(cubic.diverged_at));
   EXPECT_EQ(cubic.t.back(), p.T());
   EXPECT_EQ(cubic.t.size(), 301u);  // automatic grid: max(201, 50 T + 1)
@@ -84,7 +83,7 @@ TEST(Simulate, OpenLoopReplayOfTheOptimumReproducesTheOptimalCost) {
   // alpha beta T^4/24 * h^2/12 |u''| ~ 3e-5 |u''| in r(T). Measured: cost 2.5e-6 relative,
   // terminal error 2.2e-4; bounded at 1e-5 and 1e-3 (a margin of 4-5).
   const bb::SimulationResult linear = bb::simulate(p, bb::open_loop(times, u));
-  ASSERT_TRUE(linear.ok) << linear.message;
+  ASSERT_TRUE(linear.completed()) << linear.message;
   EXPECT_NEAR(linear.cost, sol.cost, 1e-5 * sol.cost);
   EXPECT_LT(linear.terminal_error, 1e-3);
   EXPECT_GT(linear.terminal_error, cubic.terminal_error);
@@ -114,7 +113,7 @@ TEST(Simulate, LinearFeedbackInTheLinearRegimeMatchesTheLyapunovCost) {
   // integration error relative to them at the rtol level.
   o.atol = 1e-16;
   const bb::SimulationResult res = bb::simulate(p, bb::linear_feedback(K, p.xf()), o);
-  ASSERT_TRUE(res.ok) << res.message;
+  ASSERT_TRUE(res.completed()) << res.message;
   // The nonlinearities (sin x3 - x3 and x1 x4^2) are cubic, so the nonlinear cost differs from
   // the quadratic one by O(|x0|^2) = 1e-6 relative, times factors of order one (|x3| stays
   // ~3e-4, so x3^2/6 ~ 2e-8). The horizon cuts the infinite-horizon cost by about exp(-2 T)
@@ -131,8 +130,7 @@ TEST(Simulate, DestabilisingGainIsReportedAsDiverged) {
   o.max_steps = 20000;  // "quickly": far fewer steps than the default budget
   const bb::SimulationResult res =
       bb::simulate(p, bb::linear_feedback(-bb::Vec4::Ones(), p.xf()), o);
-  EXPECT_FALSE(res.ok);
-  EXPECT_TRUE(res.diverged);
+  EXPECT_FALSE(res.completed());
   EXPECT_EQ(res.status, bb::SimulationStatus::Diverged) << res.message;
   EXPECT_GT(res.diverged_at, 0.0);
   EXPECT_LT(res.diverged_at, p.T());
@@ -152,8 +150,7 @@ TEST(Simulate, NonFiniteControlEndsTheRunCleanly) {
     return t < 1.0 ? lqrish(t, x) : std::nan("");
   };
   const bb::SimulationResult res = bb::simulate(p, nan_after_one);
-  EXPECT_FALSE(res.ok);
-  EXPECT_TRUE(res.diverged);
+  EXPECT_FALSE(res.completed());
   EXPECT_EQ(res.status, bb::SimulationStatus::NonFiniteControl) << res.message;
   // The first NaN comes from a trial evaluation at or past t = 1, within one step of it.
   EXPECT_GE(res.diverged_at, 1.0);
@@ -197,7 +194,7 @@ TEST(Simulate, TimeVaryingFeedbackWithConstantTableEqualsLinearFeedback) {
   const bb::Controller tv = bb::time_varying_feedback({0.0, 3.0, 6.0}, {K, K, K}, p.xf());
   const bb::SimulationResult a = bb::simulate(p, tv);
   const bb::SimulationResult b = bb::simulate(p, bb::linear_feedback(K, p.xf()));
-  ASSERT_TRUE(a.ok && b.ok);
+  ASSERT_TRUE(a.completed() && b.completed());
   // Interpolating equal gains gives the same K up to one rounding per entry: the runs agree
   // to the integration tolerance.
   EXPECT_NEAR(a.cost, b.cost, 1e-9 * b.cost);
@@ -227,7 +224,7 @@ TEST(Simulate, StepBudgetEndsTheRunAsAnIntegrationFailure) {
   o.max_steps = 10;
   const bb::SimulationResult res =
       bb::simulate(p, bb::linear_feedback(pole_placement_gain(p), p.xf()), o);
-  EXPECT_FALSE(res.ok);
+  EXPECT_FALSE(res.completed());
   EXPECT_EQ(res.status, bb::SimulationStatus::IntegrationFailure) << res.message;
   EXPECT_LE(res.steps, o.max_steps);
   EXPECT_GT(res.diverged_at, 0.0);

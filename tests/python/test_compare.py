@@ -135,7 +135,7 @@ def test_lqr_cost_matches_riccati() -> None:
     assert lqr.P is not None
     expected = float(problem.x0 @ lqr.P @ problem.x0)
     result = lqr.run(problem, controllers.simulation_options(problem, atol=1e-14))
-    assert result.ok
+    assert result.completed
     assert result.cost == pytest.approx(expected, rel=1e-6, abs=0)
 
 
@@ -152,6 +152,20 @@ def test_simulation_status_names() -> None:
         "non_finite_control",
         "integration_failure",
     ]
+
+
+def test_completed_is_the_status() -> None:
+    problem = ballbeam_cpp.Problem()
+    reached = controllers.lqr(problem).run(problem)
+    assert reached.completed and reached.status == _core.SimulationStatus.completed
+    # x0 = (2, 0, 0, 0) is already beyond a divergence bound of 1 from xf = 0: the first
+    # sampling interval ends at t = 0, and the stitched result says so through its status.
+    early = controllers.optimal_feedback(period=2.0).run(
+        problem, controllers.simulation_options(problem, divergence_bound=1.0)
+    )
+    assert not early.completed
+    assert early.status == _core.SimulationStatus.diverged
+    assert early.diverged_at == 0.0
 
 
 def test_lqr_refuses_a_non_equilibrium_target() -> None:

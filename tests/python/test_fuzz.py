@@ -1049,5 +1049,5 @@ def test_core_simulate_raises_or_reports_a_status(options: Any, controller_kind:
     assert controller_kind != "not_callable"
     assert result.status in list(_core.SimulationStatus.__members__.values())
     assert len(result.t) == len(result.u) and np.asarray(result.x).shape == (len(result.t), 4)
-    if result.ok:
+    if result.completed:
         assert np.all(np.isfinite(result.x)) and math.isfinite(result.cost)

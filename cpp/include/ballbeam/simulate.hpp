@@ -89,14 +89,14 @@ constexpr const char* simulation_status_name(SimulationStatus status) {
 }
 
 struct SimulationResult {
+  /// How the run ended: the one record of it (completed() is derived from it).
   SimulationStatus status = SimulationStatus::IntegrationFailure;
-  bool ok = false;        ///< status == Completed
-  bool diverged = false;  ///< !ok: the run ended before T (whatever the reason in status)
-  /// Time at which the run ended early (NaN when ok). For a non-finite control it is the time
-  /// of the offending evaluation, which may be a CVODES trial time slightly past the last step.
+  /// Time at which the run ended early (NaN when it completed), whatever the reason in status.
+  /// For a non-finite control it is the time of the offending evaluation, which may be a
+  /// CVODES trial time slightly past the last step.
   double diverged_at = std::numeric_limits<double>::quiet_NaN();
   std::string message;
-  /// J_c over [0, t_end] where t_end = t.back() (= T when ok).
+  /// J_c over [0, t_end] where t_end = t.back() (= T when completed).
   double cost = std::numeric_limits<double>::quiet_NaN();
   /// max_i |x_i(t_end) - xf_i|.
   double terminal_error = std::numeric_limits<double>::quiet_NaN();
@@ -111,6 +111,9 @@ struct SimulationResult {
   std::vector<Vec4> x;
   std::vector<double> u;
   long steps = 0;  ///< CVODES steps taken
+
+  /// Whether the run reached T (status == Completed); false for every early end.
+  bool completed() const { return status == SimulationStatus::Completed; }
 };
 
 /**
