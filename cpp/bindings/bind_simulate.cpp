@@ -64,12 +64,12 @@ SimulationResult simulate_callable(const Problem& problem, const py::object& f,
   return simulate(problem, controller, options);
 }
 
-}  // namespace
-
-void bind_simulate(py::module_& m) {
+void bind_simulation_status(py::module_& m) {
   py::enum_<SimulationStatus> status(m, "SimulationStatus", "How a closed-loop simulation ended.");
   for (const auto& entry : kSimulationStatusNames) status.value(entry.name, entry.status);
+}
 
+void bind_simulation_options(py::module_& m) {
   py::class_<SimulationOptions>(m, "SimulationOptions", "Options of a closed-loop simulation.")
       .def(py::init<>())
       .def_readwrite("rtol", &SimulationOptions::rtol, "CVODES relative tolerance, in (0, 1).")
@@ -82,7 +82,9 @@ void bind_simulate(py::module_& m) {
                      "|x_i - xf_i| beyond this means the closed loop diverged.")
       .def_readwrite("umax", &SimulationOptions::umax,
                      "Saturation |u| <= umax of every controller; None for none.");
+}
 
+void bind_simulation_result(py::module_& m) {
   py::class_<SimulationResult>(m, "SimulationResult", "Result of simulate.")
       .def_readonly("status", &SimulationResult::status)
       .def_property_readonly("completed", &SimulationResult::completed,
@@ -103,7 +105,9 @@ void bind_simulate(py::module_& m) {
       .def_property_readonly(
           "u", [](const SimulationResult& r) { return to_array(r.u); },
           "Saturated controls at those times, shape (n,).");
+}
 
+void bind_controllers(py::module_& m) {
   py::class_<Controller>(m, "Controller", R"doc(
 Opaque built-in control law u = k(t, x), made by linear_feedback, time_varying_feedback,
 open_loop or open_loop_cubic; evaluated in C++ without the GIL.
@@ -153,6 +157,15 @@ xf : array_like, shape (4,)
       },
       py::arg("t"), py::arg("u"), py::arg("dudt"),
       "Open-loop u(t) by cubic Hermite interpolation of u and du/dt in the table.");
+}
+
+}  // namespace
+
+void bind_simulate(py::module_& m) {
+  bind_simulation_status(m);
+  bind_simulation_options(m);
+  bind_simulation_result(m);
+  bind_controllers(m);
 
   m.def(
       "simulate",
