@@ -42,116 +42,179 @@ void Flow::set_max_steps(long max_steps) {
   max_steps_ = std::min(max_steps, settings_.max_steps);
 }
 
-SegmentResult Flow::integrate(const SegmentRequest& req) {
-  if (req.sensitivities) throw Error("Flow: sensitivities are CVODES's (Integrator)");
-  if (!(req.t1 >= req.t0)) throw Error("Flow: t1 must not precede t0");
-  return req.cost ? run<9>(req) : run<8>(req);
-}
+/// One integration of Flow::integrate, on states of N numbers (z, and the cost as a 9th when
+/// requested): its stages, and where the integration stands between them.
+template <int N>
+class Flow::Run {
+ public:
+  Run(Flow& flow, const SegmentRequest& req) : flow_(flow), req_(req) {}
+
+  SegmentResult integrate();
+
+ private:
+  using State = std::array<double, N>;
+
+  /// How march() ended: at t1, with a failure (in failure_), or by the stop condition.
+  enum class End { Reached, Failed, Stopped };
+
+  /// F (and the running cost when N == 9) for odeint, counting the evaluations.
+  struct Rhs {
+    Flow* flow;
+    void operator()(const State& y, State& dy, double /*t*/) const {
+      ++flow->rhs_calls_;
+      const Eigen::Map<const Vec8> z(y.data());
+      Eigen::Map<Vec8>(dy.data()) = hamiltonian_rhs(flow->problem_, z);
+      if constexpr (N == 9) dy[8] = running_cost(flow->problem_, z);
+    }
+  };
+
+  static Eigen::Map<const Vec8> z_of(const State& y) { return Eigen::Map<const Vec8>(y.data()); }
+
+  template <class Stepper>
+  End march(Stepper& stepper);
+  template <class Stepper>
+  bool attempt(Stepper& stepper, double target);
+  void count();
+  SegmentResult finish(End end);
+
+  Flow& flow_;
+  const SegmentRequest& req_;
+  SegmentResult res_;
+  State x_{}, trial_{};
+  double t_ = 0.0;
+  double dt_ = 0.0;  ///< size of the next step
+  long accepted_ = 0, attempts_ = 0;
+  int k_ = 0;  ///< index of the next output time
+  unsigned calls_before_ = 0;
+  std::string failure_;
+};
 
 template <int N>
-SegmentResult Flow::run(const SegmentRequest& req) {
-  using State = std::array<double, N>;
-  SegmentResult res;
-  res.t_reached = req.t0;
-  ++stats_.integrations;
-  if (stop_ != nullptr && stop_->stopped()) {
-    res.stopped = true;
-    res.message = stop_->describe();
-    return res;
+SegmentResult Flow::Run<N>::integrate() {
+  res_.t_reached = req_.t0;
+  ++flow_.stats_.integrations;
+  if (flow_.stop_ != nullptr && flow_.stop_->stopped()) {
+    res_.stopped = true;
+    res_.message = flow_.stop_->describe();
+    return res_;
   }
-  auto rhs = [this](const State& y, State& dy, double /*t*/) {
-    ++rhs_calls_;
-    const Eigen::Map<const Vec8> z(y.data());
-    Eigen::Map<Vec8>(dy.data()) = hamiltonian_rhs(problem_, z);
-    if constexpr (N == 9) dy[8] = running_cost(problem_, z);
-  };
   // odeint copies the stepper into its controller, std::array work space and all, before the
   // work space is first written; GCC takes the copy for a use of uninitialised values.
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #endif
-  auto stepper = odeint::make_controlled(settings_.atol, settings_.rtol,
+  auto stepper = odeint::make_controlled(flow_.settings_.atol, flow_.settings_.rtol,
                                          odeint::runge_kutta_fehlberg78<State>());
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
 #endif
-  State x{}, trial{};
-  Eigen::Map<Vec8>(x.data()) = req.z0;
-  const auto z_of = [](const State& y) { return Eigen::Map<const Vec8>(y.data()); };
-  const unsigned calls_before = rhs_calls_;
-  res.outputs.reserve(static_cast<std::size_t>(std::max(0, req.n_output)));
+  Eigen::Map<Vec8>(x_.data()) = req_.z0;
+  calls_before_ = flow_.rhs_calls_;
+  res_.outputs.reserve(static_cast<std::size_t>(std::max(0, req_.n_output)));
+  t_ = req_.t0;
+  dt_ = flow_.last_step_ > 0.0 ? flow_.last_step_ : 1e-2;
+  return finish(march(stepper));
+}
 
-  double t = req.t0;
-  double dt = last_step_ > 0.0 ? last_step_ : 1e-2;
-  long accepted = 0, attempts = 0;
-  int k = 0;
-  std::string failure;
-  auto finish_counts = [&]() {
-    stats_.steps += accepted;
-    stats_.rhs_evals += static_cast<long>(rhs_calls_ - calls_before);
-    stats_.error_test_fails += attempts - accepted;
-    res.steps = accepted;
-    res.t_reached = t;
-  };
+/// Step from t0 to t1, landing exactly on every output time inside the span on the way and
+/// recording z there, until t1, a failure or the stop condition.
+template <int N>
+template <class Stepper>
+typename Flow::Run<N>::End Flow::Run<N>::march(Stepper& stepper) {
   while (true) {
     // The next time to land on exactly: an output time inside the span, or t1.
-    const bool output = k < req.n_output;
-    const double target = output ? std::clamp(req.output_times[k], req.t0, req.t1) : req.t1;
-    if (target - t <= kSmallestRelativeStep * std::max(1.0, std::abs(target))) {
-      t = std::max(t, target);
-      if (!output) break;
-      res.outputs.push_back(z_of(x));
-      ++k;
+    const bool output = k_ < req_.n_output;
+    const double target = output ? std::clamp(req_.output_times[k_], req_.t0, req_.t1) : req_.t1;
+    if (target - t_ <= kSmallestRelativeStep * std::max(1.0, std::abs(target))) {
+      t_ = std::max(t_, target);
+      if (!output) return End::Reached;
+      res_.outputs.push_back(z_of(x_));
+      ++k_;
       continue;
     }
-    if (accepted >= max_steps_) {
-      failure = "too many steps (" + std::to_string(max_steps_) + ")";
-      break;
+    if (accepted_ >= flow_.max_steps_) {
+      failure_ = "too many steps (" + std::to_string(flow_.max_steps_) + ")";
+      return End::Failed;
     }
-    if (stop_ != nullptr && attempts % kStepsPerPoll == 0 && stop_->poll()) {
-      res.stopped = true;
-      finish_counts();
-      res.message = stop_->describe();
-      return res;
+    if (flow_.stop_ != nullptr && attempts_ % kStepsPerPoll == 0 && flow_.stop_->poll()) {
+      return End::Stopped;
     }
-    const double natural = dt;
-    const bool clipped = t + dt >= target;
-    double step = clipped ? target - t : dt;
-    const double t_before = t;
-    ++attempts;
-    if (stepper.try_step(rhs, x, t, trial, step) == odeint::fail) {
-      dt = step;
-    } else if (!z_of(trial).allFinite()) {
-      // A step into overflow: odeint's error estimate is NaN and passes its test. Reject it.
-      t = t_before;
-      dt = 0.5 * (clipped ? target - t : natural);
-    } else {
-      ++accepted;
-      x = trial;
-      if (clipped) t = target;
-      dt = clipped ? std::max(step, natural) : step;
-      if (z_of(x).cwiseAbs().maxCoeff() > settings_.blowup) {
-        failure = "the trajectory diverged (|z| > " + std::to_string(settings_.blowup) + ")";
-        break;
+    if (attempt(stepper, target)) {
+      if (z_of(x_).cwiseAbs().maxCoeff() > flow_.settings_.blowup) {
+        failure_ = "the trajectory diverged (|z| > " + std::to_string(flow_.settings_.blowup) + ")";
+        return End::Failed;
       }
-      last_step_ = dt;
+      flow_.last_step_ = dt_;
     }
-    if (dt < kSmallestRelativeStep * std::max(1.0, std::abs(t))) {
-      failure = "the step size underflowed at t = " + std::to_string(t);
-      break;
+    if (dt_ < kSmallestRelativeStep * std::max(1.0, std::abs(t_))) {
+      failure_ = "the step size underflowed at t = " + std::to_string(t_);
+      return End::Failed;
     }
   }
-  finish_counts();
-  if (!failure.empty()) {
-    res.message = "RKF78 " + failure + " on " + span_text(req.t0, req.t1);
-    return res;
+}
+
+/// One attempt at a step of dt_, cut short to land on `target` exactly when it would reach
+/// it; odeint's error test decides, and a step into overflow is rejected too.
+/// @return whether the step was accepted (x_ and t_ have then moved on); dt_ is the next size.
+template <int N>
+template <class Stepper>
+bool Flow::Run<N>::attempt(Stepper& stepper, double target) {
+  const double natural = dt_;
+  const bool clipped = t_ + dt_ >= target;
+  double step = clipped ? target - t_ : dt_;
+  const double t_before = t_;
+  ++attempts_;
+  if (stepper.try_step(Rhs{&flow_}, x_, t_, trial_, step) == odeint::fail) {
+    dt_ = step;
+    return false;
   }
-  res.z1 = z_of(x);
-  for (; k < req.n_output; ++k) res.outputs.push_back(res.z1);
-  if constexpr (N == 9) res.cost = x[8];
-  res.ok = true;
-  return res;
+  if (!z_of(trial_).allFinite()) {
+    // A step into overflow: odeint's error estimate is NaN and passes its test. Reject it.
+    t_ = t_before;
+    dt_ = 0.5 * (clipped ? target - t_ : natural);
+    return false;
+  }
+  ++accepted_;
+  x_ = trial_;
+  if (clipped) t_ = target;
+  dt_ = clipped ? std::max(step, natural) : step;
+  return true;
+}
+
+/// Add this integration's steps, evaluations and rejected steps to the counters.
+template <int N>
+void Flow::Run<N>::count() {
+  flow_.stats_.steps += accepted_;
+  flow_.stats_.rhs_evals += static_cast<long>(flow_.rhs_calls_ - calls_before_);
+  flow_.stats_.error_test_fails += attempts_ - accepted_;
+  res_.steps = accepted_;
+  res_.t_reached = t_;
+}
+
+template <int N>
+SegmentResult Flow::Run<N>::finish(End end) {
+  count();
+  if (end == End::Stopped) {
+    res_.stopped = true;
+    res_.message = flow_.stop_->describe();
+    return res_;
+  }
+  if (end == End::Failed) {
+    res_.message = "RKF78 " + failure_ + " on " + span_text(req_.t0, req_.t1);
+    return res_;
+  }
+  res_.z1 = z_of(x_);
+  for (; k_ < req_.n_output; ++k_) res_.outputs.push_back(res_.z1);
+  if constexpr (N == 9) res_.cost = x_[8];
+  res_.ok = true;
+  return res_;
+}
+
+SegmentResult Flow::integrate(const SegmentRequest& req) {
+  if (req.sensitivities) throw Error("Flow: sensitivities are CVODES's (Integrator)");
+  if (!(req.t1 >= req.t0)) throw Error("Flow: t1 must not precede t0");
+  return req.cost ? Run<9>(*this, req).integrate() : Run<8>(*this, req).integrate();
 }
 
 }  // namespace ballbeam

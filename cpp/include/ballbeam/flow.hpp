@@ -62,8 +62,9 @@ class Flow {
   const IntegratorStats& stats() const { return stats_; }
 
  private:
+  /// One integration on states of N numbers (flow.cpp).
   template <int N>
-  SegmentResult run(const SegmentRequest& request);
+  class Run;
 
   Problem problem_;
   FlowSettings settings_;
