@@ -21,6 +21,75 @@ constexpr int kFinerMeshes = 2;
 constexpr int kRefinement = 4;
 constexpr int kMaxHybridSegments = 2000;
 
+/// The polish solves the unconstrained Hamiltonian system: a limit given to the coarse step
+/// would be dropped silently from the answer.
+void reject_limits(const CollocationOptions& collocation) {
+  for (const auto& [name, limit] :
+       {std::pair{"umax", &collocation.umax}, std::pair{"theta_max", &collocation.theta_max},
+        std::pair{"r_max", &collocation.r_max}}) {
+    if (limit->has_value()) {
+      throw InvalidArgument(std::string(name) +
+                            " must be None (no limit) for the hybrid method, whose shooting "
+                            "polish does not model limits; use solve_collocation");
+    }
+  }
+}
+
+/// The shooting meshes to try, coarsest first: the given one, or the automatic one and
+/// kFinerMeshes refinements of it by kRefinement (the costates of this problem can be so
+/// large that even the collocation's guess, accurate to ~1e-3, diverges over a segment of the
+/// automatic mesh).
+std::vector<int> shooting_meshes(const Problem& problem, const ShootingOptions& shooting) {
+  const int segments = shooting.segments > 0 ? shooting.segments : automatic_segments(problem);
+  std::vector<int> meshes = {segments};
+  if (shooting.segments == 0) {
+    for (int i = 0, m = segments * kRefinement; i < kFinerMeshes && m <= kMaxHybridSegments;
+         ++i, m *= kRefinement) {
+      meshes.push_back(m);
+    }
+  }
+  return meshes;
+}
+
+/// The coarse collocation: a uniform mesh whose number of intervals is a multiple of
+/// `finest`, so that the shooting nodes of every mesh tried are collocation mesh points.
+CollocationOptions coarse_options(const Problem& problem, const CollocationOptions& collocation,
+                                  int finest) {
+  CollocationOptions coarse = collocation;
+  coarse.mesh_tol = 0.0;  // a uniform mesh keeps every shooting node on it
+  const int wanted = collocation.intervals > 0
+                         ? collocation.intervals
+                         : static_cast<int>(std::ceil(kCoarseIntervalsPerSecond * problem.T()));
+  coarse.intervals = std::max(1, (wanted + finest - 1) / finest) * finest;
+  return coarse;
+}
+
+/// Shooting on `segments` segments from the collocation's states and costates at every
+/// `stride`-th point of its mesh.
+ShootingOptions polish_options(const ShootingOptions& shooting, const CollocationResult& guess,
+                               int segments, int stride) {
+  ShootingOptions polish = shooting;
+  // From a good guess Newton converges or fails fast; the homotopy belongs to the fallback.
+  polish.continuation = false;
+  polish.initial_nodes.resize(static_cast<std::size_t>(segments));
+  for (int k = 0; k < segments; ++k) {
+    const std::size_t i = static_cast<std::size_t>(k * stride);
+    polish.initial_nodes[static_cast<std::size_t>(k)] << guess.x[i], guess.lambda[i];
+  }
+  return polish;
+}
+
+/// The hybrid result keeps the coarse collocation's summary, not its trajectory.
+void drop_trajectory(CollocationResult& collocation) {
+  collocation.t.clear();
+  collocation.x.clear();
+  collocation.u.clear();
+  collocation.t_mid.clear();
+  collocation.x_mid.clear();
+  collocation.u_mid.clear();
+  collocation.lambda.clear();
+}
+
 }  // namespace
 
 HybridResult solve_hybrid(const Problem& problem, const ShootingOptions& shooting,
@@ -35,39 +104,14 @@ HybridResult solve_hybrid(const Problem& problem, const ShootingOptions& shootin
                           const CollocationOptions& collocation, StopCondition& stop) {
   shooting.validate();
   collocation.validate();
-  // The polish solves the unconstrained Hamiltonian system: a limit given to the coarse step
-  // would be dropped silently from the answer.
-  for (const auto& [name, limit] :
-       {std::pair{"umax", &collocation.umax}, std::pair{"theta_max", &collocation.theta_max},
-        std::pair{"r_max", &collocation.r_max}}) {
-    if (limit->has_value()) {
-      throw InvalidArgument(std::string(name) +
-                            " must be None (no limit) for the hybrid method, whose shooting "
-                            "polish does not model limits; use solve_collocation");
-    }
-  }
+  reject_limits(collocation);
   const auto start = std::chrono::steady_clock::now();
   HybridResult out;
 
   // Shooting nodes are collocation mesh points, so the collocation mesh is a multiple of every
-  // shooting mesh tried: the automatic one and kFinerMeshes refinements by kRefinement (the
-  // costates of this problem can be so large that even the collocation's guess, accurate to
-  // ~1e-3, diverges over a segment of the automatic mesh).
-  const int segments = shooting.segments > 0 ? shooting.segments : automatic_segments(problem);
-  std::vector<int> meshes = {segments};
-  if (shooting.segments == 0) {
-    for (int i = 0, m = segments * kRefinement; i < kFinerMeshes && m <= kMaxHybridSegments;
-         ++i, m *= kRefinement) {
-      meshes.push_back(m);
-    }
-  }
-  const int finest = meshes.back();
-  CollocationOptions coarse = collocation;
-  coarse.mesh_tol = 0.0;  // a uniform mesh keeps every shooting node on it
-  const int wanted = collocation.intervals > 0
-                         ? collocation.intervals
-                         : static_cast<int>(std::ceil(kCoarseIntervalsPerSecond * problem.T()));
-  coarse.intervals = std::max(1, (wanted + finest - 1) / finest) * finest;
+  // shooting mesh tried.
+  const std::vector<int> meshes = shooting_meshes(problem, shooting);
+  const CollocationOptions coarse = coarse_options(problem, collocation, meshes.back());
   std::string how;
   if (coarse.intervals > kMaxCollocationIntervals) {
     how = "no coarse collocation (the mesh would exceed " +
@@ -86,17 +130,8 @@ HybridResult solve_hybrid(const Problem& problem, const ShootingOptions& shootin
     out.solution.discard_answer();
   } else if (out.collocation.converged()) {
     for (int m : meshes) {
-      const int stride = coarse.intervals / m;
-      ShootingOptions polish = shooting;
-      // From a good guess Newton converges or fails fast; the homotopy belongs to the fallback.
-      polish.continuation = false;
-      polish.initial_nodes.resize(static_cast<std::size_t>(m));
-      for (int k = 0; k < m; ++k) {
-        const std::size_t i = static_cast<std::size_t>(k * stride);
-        polish.initial_nodes[static_cast<std::size_t>(k)] << out.collocation.x[i],
-            out.collocation.lambda[i];
-      }
-      out.solution = solve_shooting(problem, polish, stop);
+      out.solution = solve_shooting(
+          problem, polish_options(shooting, out.collocation, m, coarse.intervals / m), stop);
       how = "shooting on " + std::to_string(m) + " segments from a " +
             std::to_string(coarse.intervals) + "-interval collocation";
       if (out.solution.converged() || stop.stopped()) break;
@@ -112,13 +147,7 @@ HybridResult solve_hybrid(const Problem& problem, const ShootingOptions& shootin
     how += "; then shooting from the LQ guess";
   }
   out.solution.message = out.solution.message + " (hybrid: " + how + ")";
-  out.collocation.t.clear();
-  out.collocation.x.clear();
-  out.collocation.u.clear();
-  out.collocation.t_mid.clear();
-  out.collocation.x_mid.clear();
-  out.collocation.u_mid.clear();
-  out.collocation.lambda.clear();
+  drop_trajectory(out.collocation);
   out.solution.solve_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
