@@ -291,9 +291,7 @@ void Simulation::finish(double t_end, const Vec4& x_end, double cost) {
     res_.peak_theta = std::max(res_.peak_theta, std::abs(res_.x[i][2]));
     res_.peak_r = std::max(res_.peak_r, std::abs(res_.x[i][0]));
   }
-  res_.ok = res_.status == SimulationStatus::Completed;
-  res_.diverged = !res_.ok;
-  if (res_.diverged) res_.diverged_at = t_end;
+  if (!res_.completed()) res_.diverged_at = t_end;
 }
 
 }  // namespace
@@ -319,20 +317,6 @@ void SimulationOptions::validate() const {
   if (umax && !(*umax > 0.0 && std::isfinite(*umax))) {
     throw InvalidArgument("umax must be positive and finite, got " + std::to_string(*umax));
   }
-}
-
-const char* simulation_status_name(SimulationStatus status) {
-  switch (status) {
-    case SimulationStatus::Completed:
-      return "completed";
-    case SimulationStatus::Diverged:
-      return "diverged";
-    case SimulationStatus::NonFiniteControl:
-      return "non_finite_control";
-    case SimulationStatus::IntegrationFailure:
-      return "integration_failure";
-  }
-  return "unknown";
 }
 
 SimulationResult simulate(const Problem& problem, const Controller& controller,

@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "ballbeam/problem.hpp"
+#include "ballbeam/status_table.hpp"
 #include "ballbeam/types.hpp"
 
 namespace ballbeam {
@@ -66,18 +67,37 @@ enum class SimulationStatus {
   IntegrationFailure,  ///< CVODES stopped (step limit, step size too small, ...)
 };
 
-/// Name of a status: "completed", "diverged", "non_finite_control", "integration_failure".
-const char* simulation_status_name(SimulationStatus status);
+/// The last SimulationStatus value.
+inline constexpr SimulationStatus kLastSimulationStatus = SimulationStatus::IntegrationFailure;
+
+/// Every simulation status with its name in the Python API and the JSON output, in the order
+/// of their values: the one place that spells them (simulation_status_name() and the binding
+/// read it).
+inline constexpr StatusTable<SimulationStatus, kLastSimulationStatus> kSimulationStatusNames{{
+    {SimulationStatus::Completed, "completed"},
+    {SimulationStatus::Diverged, "diverged"},
+    {SimulationStatus::NonFiniteControl, "non_finite_control"},
+    {SimulationStatus::IntegrationFailure, "integration_failure"},
+}};
+
+static_assert(detail::in_order(kSimulationStatusNames),
+              "kSimulationStatusNames must list every SimulationStatus once, in the order of "
+              "their values");
+
+/// Name of a status ("completed", ...); "unknown" for a value outside the enumeration.
+constexpr const char* simulation_status_name(SimulationStatus status) {
+  return detail::name_in(kSimulationStatusNames, status);
+}
 
 struct SimulationResult {
+  /// How the run ended: the one record of it (completed() is derived from it).
   SimulationStatus status = SimulationStatus::IntegrationFailure;
-  bool ok = false;        ///< status == Completed
-  bool diverged = false;  ///< !ok: the run ended before T (whatever the reason in status)
-  /// Time at which the run ended early (NaN when ok). For a non-finite control it is the time
-  /// of the offending evaluation, which may be a CVODES trial time slightly past the last step.
+  /// Time at which the run ended early (NaN when it completed), whatever the reason in status.
+  /// For a non-finite control it is the time of the offending evaluation, which may be a
+  /// CVODES trial time slightly past the last step.
   double diverged_at = std::numeric_limits<double>::quiet_NaN();
   std::string message;
-  /// J_c over [0, t_end] where t_end = t.back() (= T when ok).
+  /// J_c over [0, t_end] where t_end = t.back() (= T when completed).
   double cost = std::numeric_limits<double>::quiet_NaN();
   /// max_i |x_i(t_end) - xf_i|.
   double terminal_error = std::numeric_limits<double>::quiet_NaN();
@@ -92,6 +112,9 @@ struct SimulationResult {
   std::vector<Vec4> x;
   std::vector<double> u;
   long steps = 0;  ///< CVODES steps taken
+
+  /// Whether the run reached T (status == Completed); false for every early end.
+  bool completed() const { return status == SimulationStatus::Completed; }
 };
 
 /**
