@@ -11,8 +11,9 @@ import copy
 import enum
 import math
 import numbers
+import operator
 from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING, Any, Union
+from typing import TYPE_CHECKING, Any, Generic, NamedTuple, TypeVar, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -101,34 +102,8 @@ CoreResult = Union["_core.ShootingResult", "_core.CollocationResult", "_core.Hyb
 _Evaluator = Callable[[npt.NDArray[np.float64]], npt.NDArray[np.float64]]
 
 
-class _Outcome:
+class _Outcome(NamedTuple):
     """A solver's result in the method-independent shape :class:`Solution` presents."""
-
-    __slots__ = (
-        "boundary_residual",
-        "continuation_steps",
-        "converged",
-        "cost",
-        "costate",
-        "evaluate",
-        "hamiltonian",
-        "hamiltonian_spread",
-        "intervals",
-        "ipopt_iterations",
-        "ipopt_status",
-        "iterations",
-        "max_defect",
-        "message",
-        "node_times",
-        "segments",
-        "solve_time_s",
-        "stats",
-        "status",
-        "t",
-        "u",
-        "x",
-        "z0",
-    )
 
     boundary_residual: float
     continuation_steps: int
@@ -138,11 +113,7 @@ class _Outcome:
     evaluate: _Evaluator
     hamiltonian: npt.NDArray[np.float64]
     hamiltonian_spread: float
-    intervals: int | None
-    ipopt_iterations: int | None
-    ipopt_status: str | None
     iterations: int
-    max_defect: float | None
     message: str
     node_times: npt.NDArray[np.float64]
     segments: int
@@ -153,45 +124,46 @@ class _Outcome:
     u: npt.NDArray[np.float64]
     x: npt.NDArray[np.float64]
     z0: npt.NDArray[np.float64]
+    # The collocation diagnostics, which shooting has not.
+    intervals: int | None = None
+    max_defect: float | None = None
+    ipopt_iterations: int | None = None
+    ipopt_status: str | None = None
 
-    def __init__(self, **fields: Any) -> None:
-        for name in self.__slots__:
-            setattr(self, name, fields.pop(name))
-        if fields:
-            raise TypeError(f"unknown outcome field(s): {', '.join(sorted(fields))}")
+
+def _common_fields(result: _core.ShootingResult | _core.CollocationResult) -> dict[str, Any]:
+    """The fields every method's result has under the same name."""
+    return {
+        "status": Status(result.status.name),
+        "message": str(result.message),
+        "converged": bool(result.converged),
+        "z0": _frozen(result.z0, (8,)),
+        "cost": float(result.cost),
+        "solve_time_s": float(result.solve_time_s),
+    }
 
 
 def _from_shooting(result: _core.ShootingResult, **extra: Any) -> _Outcome:
     t = _frozen(result.t)
     n = t.size
     z = np.asarray(result.z, dtype=np.float64).reshape(n, 8)
-    fields: dict[str, Any] = {
-        "status": Status(result.status.name),
-        "message": str(result.message),
-        "converged": bool(result.converged),
-        "z0": _frozen(result.z0, (8,)),
-        "cost": float(result.cost),
-        "t": t,
-        "x": _frozen(z[:, :4].T),
-        "costate": _frozen(z[:, 4:].T),
-        "u": _frozen(result.u, (n,)),
-        "hamiltonian": _frozen(result.hamiltonian, (n,)),
-        "boundary_residual": float(result.boundary_residual),
-        "hamiltonian_spread": float(result.hamiltonian_spread),
-        "iterations": int(result.iterations),
-        "continuation_steps": int(result.continuation_steps),
-        "segments": int(result.segments),
-        "node_times": _frozen(result.node_times),
-        "stats": {str(key): _stat(value) for key, value in dict(result.stats).items()},
-        "solve_time_s": float(result.solve_time_s),
-        "evaluate": lambda flat: np.asarray(result.evaluate(flat), dtype=np.float64),
-        "intervals": None,
-        "max_defect": None,
-        "ipopt_iterations": None,
-        "ipopt_status": None,
-    }
-    fields.update(extra)
-    return _Outcome(**fields)
+    return _Outcome(
+        **_common_fields(result),
+        t=t,
+        x=_frozen(z[:, :4].T),
+        costate=_frozen(z[:, 4:].T),
+        u=_frozen(result.u, (n,)),
+        hamiltonian=_frozen(result.hamiltonian, (n,)),
+        boundary_residual=float(result.boundary_residual),
+        hamiltonian_spread=float(result.hamiltonian_spread),
+        iterations=int(result.iterations),
+        continuation_steps=int(result.continuation_steps),
+        segments=int(result.segments),
+        node_times=_frozen(result.node_times),
+        stats={str(key): _stat(value) for key, value in dict(result.stats).items()},
+        evaluate=lambda flat: np.asarray(result.evaluate(flat), dtype=np.float64),
+        **extra,
+    )
 
 
 def _collocation_fields(result: _core.CollocationResult) -> dict[str, Any]:
@@ -220,11 +192,7 @@ def _from_collocation(result: _core.CollocationResult, problem: Problem) -> _Out
     with np.errstate(over="ignore", invalid="ignore"):
         spread = float(np.max(np.abs(hamiltonian - hamiltonian[0]))) if n else math.nan
     return _Outcome(
-        status=Status(result.status.name),
-        message=str(result.message),
-        converged=bool(result.converged),
-        z0=_frozen(result.z0, (8,)),
-        cost=float(result.cost),
+        **_common_fields(result),
         t=t,
         x=_frozen(states.T),
         costate=_frozen(costates.T),
@@ -240,14 +208,9 @@ def _from_collocation(result: _core.CollocationResult, problem: Problem) -> _Out
             "mesh_iterations": int(result.mesh_iterations),
             "error_estimate": float(result.error_estimate),
         },
-        solve_time_s=float(result.solve_time_s),
         evaluate=lambda flat: np.asarray(result.evaluate(core, flat), dtype=np.float64),
         **_collocation_fields(result),
     )
-
-
-def _from_hybrid(result: _core.HybridResult) -> _Outcome:
-    return _from_shooting(result.solution, **_collocation_fields(result.collocation))
 
 
 def _outcome(result: CoreResult, problem: Problem) -> _Outcome:
@@ -256,7 +219,7 @@ def _outcome(result: CoreResult, problem: Problem) -> _Outcome:
     if isinstance(result, _core.CollocationResult):
         return _from_collocation(result, problem)
     if isinstance(result, _core.HybridResult):
-        return _from_hybrid(result)
+        return _from_shooting(result.solution, **_collocation_fields(result.collocation))
     raise TypeError(f"not a result of the C++ core: {type(result).__name__}")
 
 
@@ -270,6 +233,29 @@ def _restore(
 ) -> Solution:
     """Rebuild a pickled :class:`Solution` (its constructor's options are keyword-only)."""
     return Solution(result, problem, method=method, tol=tol, options=options, start=start)
+
+
+_T = TypeVar("_T")
+
+
+class _Field(Generic[_T]):
+    """A read-only property of :class:`Solution` returning its ``source`` attribute (a dotted
+    path; by default its outcome's field of the same name): set on the class, it puts a
+    ``property`` with docstring ``doc`` in its own place."""
+
+    def __init__(self, doc: str, source: str | None = None) -> None:
+        self.doc = doc
+        self.source = source
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        field = property(operator.attrgetter(self.source or f"_outcome.{name}"), doc=self.doc)
+        if hasattr(field, "__set_name__"):  # Python >= 3.10: names the property in errors
+            field.__set_name__(owner, name)
+        setattr(owner, name, field)
+
+    if TYPE_CHECKING:
+
+        def __get__(self, solution: object, owner: object = None) -> _T: ...
 
 
 class Solution:
@@ -349,28 +335,19 @@ class Solution:
         self._start = start
 
     # -- what was solved ------------------------------------------------------------------
-    @property
-    def problem(self) -> Problem:
-        """The problem that was solved."""
-        return self._problem
-
-    @property
-    def method(self) -> str:
-        """Name of the method used (``"shooting"``, ``"collocation"`` or ``"hybrid"``)."""
-        return self._method
-
-    @property
-    def tol(self) -> float:
-        """Tolerance the solve was asked for."""
-        return self._tol
-
-    @property
-    def start(self) -> str | None:
+    problem: _Field[Problem] = _Field("The problem that was solved.", "_problem")
+    method: _Field[str] = _Field(
+        """Name of the method used (``"shooting"``, ``"collocation"`` or ``"hybrid"``).""",
+        "_method",
+    )
+    tol: _Field[float] = _Field("Tolerance the solve was asked for.", "_tol")
+    start: _Field[str | None] = _Field(
         """How :func:`ballbeam_cpp.solve_many` obtained this solution: ``"warm"`` (shooting
         from the nodes of a neighbouring solution), ``"cold"`` (the ordinary
         :func:`ballbeam_cpp.solve`), ``"fallback"`` (the hybrid method after warm and cold
-        shooting failed); ``None`` for a solution of :func:`ballbeam_cpp.solve`."""
-        return self._start
+        shooting failed); ``None`` for a solution of :func:`ballbeam_cpp.solve`.""",
+        "_start",
+    )
 
     def with_start(self, start: str | None) -> Solution:
         """A copy labelled with how a batch obtained it.
@@ -391,130 +368,76 @@ class Solution:
         twin._start = start
         return twin
 
-    @property
-    def limits(self) -> dict[str, float]:
-        """The problem's active limits (``umax``, ``theta_max``, ``r_max``), by name."""
-        return self._problem.limits
+    limits: _Field[dict[str, float]] = _Field(
+        "The problem's active limits (``umax``, ``theta_max``, ``r_max``), by name.",
+        "_problem.limits",
+    )
 
     # -- outcome --------------------------------------------------------------------------
-    @property
-    def converged(self) -> bool:
-        """Whether the solver met its tolerance."""
-        return bool(self._outcome.converged)
-
-    @property
-    def status(self) -> Status:
-        """Outcome of the solve; a :class:`Status`, which is also a ``str``."""
-        return self._outcome.status
-
-    @property
-    def message(self) -> str:
-        """The solver's description of the outcome."""
-        return self._outcome.message
+    converged: _Field[bool] = _Field("Whether the solver met its tolerance.")
+    status: _Field[Status] = _Field(
+        "Outcome of the solve; a :class:`Status`, which is also a ``str``."
+    )
+    message: _Field[str] = _Field("The solver's description of the outcome.")
 
     # -- answer ---------------------------------------------------------------------------
-    @property
-    def z0(self) -> npt.NDArray[np.float64]:
-        """State and costate at ``t = 0``, ``[x(0), lambda(0)]``, shape (8,)."""
-        return self._outcome.z0
+    z0: _Field[npt.NDArray[np.float64]] = _Field(
+        "State and costate at ``t = 0``, ``[x(0), lambda(0)]``, shape (8,)."
+    )
 
     @property
     def costate0(self) -> npt.NDArray[np.float64]:
         """Costate at ``t = 0``, ``z0[4:]``, shape (4,); the gradient of ``J*`` in ``x0``."""
         return self._outcome.z0[4:]
 
-    @property
-    def cost(self) -> float:
-        """Optimal cost ``J*``."""
-        return self._outcome.cost
+    cost: _Field[float] = _Field("Optimal cost ``J*``.")
 
     # -- trajectory -----------------------------------------------------------------------
-    @property
-    def t(self) -> npt.NDArray[np.float64]:
-        """Output grid, shape (n,), from 0 to ``T`` (the mesh for collocation)."""
-        return self._outcome.t
-
-    @property
-    def x(self) -> npt.NDArray[np.float64]:
-        """State on the grid, shape (4, n)."""
-        return self._outcome.x
-
-    @property
-    def costate(self) -> npt.NDArray[np.float64]:
-        """Costate on the grid, shape (4, n)."""
-        return self._outcome.costate
-
-    @property
-    def u(self) -> npt.NDArray[np.float64]:
+    t: _Field[npt.NDArray[np.float64]] = _Field(
+        "Output grid, shape (n,), from 0 to ``T`` (the mesh for collocation)."
+    )
+    x: _Field[npt.NDArray[np.float64]] = _Field("State on the grid, shape (4, n).")
+    costate: _Field[npt.NDArray[np.float64]] = _Field("Costate on the grid, shape (4, n).")
+    u: _Field[npt.NDArray[np.float64]] = _Field(
         """Optimal control on the grid, shape (n,): ``-costate[3] / (2 R)`` for shooting,
-        the transcription's control for collocation."""
-        return self._outcome.u
-
-    @property
-    def hamiltonian(self) -> npt.NDArray[np.float64]:
-        """Hamiltonian on the grid, shape (n,); constant along an exact optimal trajectory."""
-        return self._outcome.hamiltonian
+        the transcription's control for collocation.""",
+    )
+    hamiltonian: _Field[npt.NDArray[np.float64]] = _Field(
+        "Hamiltonian on the grid, shape (n,); constant along an exact optimal trajectory.",
+    )
 
     # -- diagnostics ----------------------------------------------------------------------
-    @property
-    def boundary_residual(self) -> float:
-        """Largest boundary-condition or segment-matching (collocation: defect) residual."""
-        return self._outcome.boundary_residual
-
-    @property
-    def hamiltonian_spread(self) -> float:
-        """Largest ``|H(t) - H(0)|`` on the output grid."""
-        return self._outcome.hamiltonian_spread
-
-    @property
-    def iterations(self) -> int:
-        """Newton iterations taken (Ipopt iterations for collocation)."""
-        return self._outcome.iterations
-
-    @property
-    def continuation_steps(self) -> int:
-        """Homotopy steps in ``x0`` taken; 0 when Newton converged from the initial guess."""
-        return self._outcome.continuation_steps
-
-    @property
-    def segments(self) -> int:
-        """Number of shooting segments used (mesh intervals for collocation)."""
-        return self._outcome.segments
-
-    @property
-    def node_times(self) -> npt.NDArray[np.float64]:
-        """Times of the shooting nodes (the mesh for collocation), shape (segments + 1,)."""
-        return self._outcome.node_times
+    boundary_residual: _Field[float] = _Field(
+        "Largest boundary-condition or segment-matching (collocation: defect) residual.",
+    )
+    hamiltonian_spread: _Field[float] = _Field("Largest ``|H(t) - H(0)|`` on the output grid.")
+    iterations: _Field[int] = _Field("Newton iterations taken (Ipopt iterations for collocation).")
+    continuation_steps: _Field[int] = _Field(
+        "Homotopy steps in ``x0`` taken; 0 when Newton converged from the initial guess.",
+    )
+    segments: _Field[int] = _Field(
+        "Number of shooting segments used (mesh intervals for collocation)."
+    )
+    node_times: _Field[npt.NDArray[np.float64]] = _Field(
+        "Times of the shooting nodes (the mesh for collocation), shape (segments + 1,).",
+    )
 
     @property
     def stats(self) -> dict[str, int | float]:
         """Solver counters (integrator: ``steps``, ``rhs_evals``, ...); a copy."""
         return dict(self._outcome.stats)
 
-    @property
-    def solve_time_s(self) -> float:
-        """Wall-clock time of the solve in seconds."""
-        return self._outcome.solve_time_s
-
-    @property
-    def intervals(self) -> int | None:
-        """Collocation mesh intervals; ``None`` for shooting."""
-        return self._outcome.intervals
-
-    @property
-    def max_defect(self) -> float | None:
-        """Largest collocation defect or boundary residual; ``None`` for shooting."""
-        return self._outcome.max_defect
-
-    @property
-    def ipopt_iterations(self) -> int | None:
-        """Ipopt iterations of the collocation solve; ``None`` for shooting."""
-        return self._outcome.ipopt_iterations
-
-    @property
-    def ipopt_status(self) -> str | None:
-        """Ipopt's return status name (e.g. ``"Solve_Succeeded"``); ``None`` for shooting."""
-        return self._outcome.ipopt_status
+    solve_time_s: _Field[float] = _Field("Wall-clock time of the solve in seconds.")
+    intervals: _Field[int | None] = _Field("Collocation mesh intervals; ``None`` for shooting.")
+    max_defect: _Field[float | None] = _Field(
+        "Largest collocation defect or boundary residual; ``None`` for shooting."
+    )
+    ipopt_iterations: _Field[int | None] = _Field(
+        "Ipopt iterations of the collocation solve; ``None`` for shooting."
+    )
+    ipopt_status: _Field[str | None] = _Field(
+        """Ipopt's return status name (e.g. ``"Solve_Succeeded"``); ``None`` for shooting.""",
+    )
 
     # -- dense output ---------------------------------------------------------------------
     def __call__(self, t: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -539,9 +462,7 @@ class Solution:
         """
         horizon = self._problem.T
         rule = f"must be real, finite and in [0, T] = [0, {horizon!r}]"
-        if isinstance(t, (str, bytes)):
-            raise ValueError(f"t {rule}, got {t!r}")
-        if isinstance(t, (list, tuple)) and _has_bool(t):
+        if isinstance(t, (str, bytes)) or (isinstance(t, (list, tuple)) and _has_bool(t)):
             raise ValueError(f"t {rule}, got {t!r}")
         try:
             times = np.asarray(t)
@@ -553,10 +474,7 @@ class Solution:
         bad = ~(np.isfinite(flat) & (flat >= 0.0) & (flat <= horizon))
         if bad.any():
             raise ValueError(f"t {rule}, got {float(flat[np.argmax(bad)])!r}")
-        if flat.size == 0:
-            values = np.empty((0, 8))
-        else:
-            values = self._outcome.evaluate(flat)
+        values = self._outcome.evaluate(flat) if flat.size else np.empty((0, 8))
         return np.ascontiguousarray(values.reshape(flat.size, 8).T).reshape((8, *times.shape))
 
     # -- export ---------------------------------------------------------------------------
