@@ -25,7 +25,7 @@ import itertools
 import math
 import os
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
@@ -40,21 +40,13 @@ from .solve import DEFAULT_TOL
 
 __all__ = ["PARAMETERS", "SweepResult", "parse_vary", "read_sweep", "run_sweep"]
 
-#: Parameters a sweep can vary: the scalars, each entry of x0, xf and Q (``x0_1`` is r(0)),
-#: ``Q`` (all four weights at once) and the limits.
-PARAMETERS: Final[tuple[str, ...]] = (
-    "T",
-    "alpha",
-    "beta",
-    "R",
-    *(f"x0_{i}" for i in range(1, 5)),
-    *(f"xf_{i}" for i in range(1, 5)),
-    "Q",
-    *(f"Q_{i}" for i in range(1, 5)),
-    "umax",
-    "theta_max",
-    "r_max",
-)
+#: Entries of the vectors x0, xf and Q (``x0_1`` is r(0)) and the limits, as named here.
+_ENTRIES: Final = tuple(f"{stem}_{i}" for stem in ("x0", "xf", "Q") for i in range(1, 5))
+_LIMITS: Final = ("umax", "theta_max", "r_max")
+
+#: Parameters a sweep can vary: the scalars, each entry of x0, xf and Q, ``Q`` (all four
+#: weights at once) and the limits.
+PARAMETERS: Final = ("T", "alpha", "beta", "R", *_ENTRIES[:8], "Q", *_ENTRIES[8:], *_LIMITS)
 
 #: Output formats by file suffix.
 SUFFIXES: Final[tuple[str, ...]] = (".csv", ".npz", ".parquet")
@@ -66,18 +58,7 @@ MAX_POINTS: Final[int] = 10_000_000
 #: never taken sooner than 10 times the last one took, so rewriting stays a small share.
 _SNAPSHOT_INTERVAL_S: Final[float] = 2.0
 
-_PROBLEM_COLUMNS: Final[tuple[str, ...]] = (
-    "T",
-    "alpha",
-    "beta",
-    *(f"x0_{i}" for i in range(1, 5)),
-    *(f"xf_{i}" for i in range(1, 5)),
-    *(f"Q_{i}" for i in range(1, 5)),
-    "R",
-    "umax",
-    "theta_max",
-    "r_max",
-)
+_PROBLEM_COLUMNS: Final = ("T", "alpha", "beta", *_ENTRIES, "R", *_LIMITS)
 
 #: The table's columns and their types, in order.
 COLUMNS: Final[tuple[tuple[str, str], ...]] = (
@@ -178,19 +159,13 @@ def _axes(vary: Mapping[str, Sequence[float]]) -> list[tuple[str, tuple[float, .
 def _point(base: Problem, values: dict[str, float]) -> Problem:
     """``base`` with the varied values in; a value the problem refuses names the parameter."""
     fields: dict[str, Any] = {}
-    vectors = {"x0": base.x0.copy(), "xf": base.xf.copy(), "Q": base.Q.copy()}
-    changed: set[str] = set()
     for name, value in values.items():
         stem, _, entry = name.partition("_")
-        if stem in vectors and entry.isdigit():
-            vectors[stem][int(entry) - 1] = value
-            changed.add(stem)
-        elif name == "Q":
-            vectors["Q"][:] = value
-            changed.add("Q")
+        if name == "Q" or (stem in ("x0", "xf", "Q") and entry.isdigit()):
+            vector = fields.setdefault(stem, getattr(base, stem).copy())
+            vector[int(entry) - 1 if entry else slice(None)] = value
         else:
             fields[name] = value
-    fields.update({stem: vectors[stem] for stem in changed})
     try:
         return base.replace(**fields)
     except ValueError as error:
@@ -203,33 +178,41 @@ def _point(base: Problem, values: dict[str, float]) -> Problem:
 
 def _problem_values(problem: Problem) -> dict[str, float]:
     values = {"T": problem.T, "alpha": problem.alpha, "beta": problem.beta, "R": problem.R}
-    for stem in ("x0", "xf", "Q"):
-        for i, value in enumerate(getattr(problem, stem), start=1):
-            values[f"{stem}_{i}"] = float(value)
-    for name in ("umax", "theta_max", "r_max"):
+    vectors = np.concatenate((problem.x0, problem.xf, problem.Q))
+    values.update(zip(_ENTRIES, map(float, vectors)))
+    for name in _LIMITS:
         limit = getattr(problem, name)
         values[name] = math.nan if limit is None else float(limit)
     return values
 
 
+def _by_index(rows: Iterable[Row]) -> dict[int, Row]:
+    return {int(row["index"]): row for row in rows}
+
+
+def _ordered(rows: Iterable[Row]) -> list[Row]:
+    """``rows`` in grid order."""
+    return sorted(rows, key=lambda row: int(row["index"]))
+
+
+def _csv_records(rows: Iterable[Row]) -> Iterator[list[str]]:
+    # A float's repr is the shortest text that reads back as the same double.
+    for row in rows:
+        yield [repr(v) if isinstance(v, float) else str(v) for v in map(row.__getitem__, _NAMES)]
+
+
+#: Columns holding the solution's attribute of the same name.
+_SOLUTION_COLUMNS: Final = (
+    *("method", "tol", "converged", "cost", "iterations", "segments", "boundary_residual"),
+    *("hamiltonian_spread", "solve_time_s", "message"),
+)
+
+
 def _row(index: int, solution: Solution) -> Row:
     row: Row = {"index": index, **_problem_values(solution.problem)}
-    row.update(
-        method=solution.method,
-        tol=solution.tol,
-        status=str(solution.status),
-        converged=solution.converged,
-        start=solution.start or "",
-        cost=solution.cost,
-        iterations=solution.iterations,
-        segments=solution.segments,
-        boundary_residual=solution.boundary_residual,
-        hamiltonian_spread=solution.hamiltonian_spread,
-        solve_time_s=solution.solve_time_s,
-        message=solution.message,
-    )
-    for i, value in enumerate(solution.z0, start=1):
-        row[f"z0_{i}"] = float(value)
+    row.update((name, getattr(solution, name)) for name in _SOLUTION_COLUMNS)
+    row.update(status=str(solution.status), start=solution.start or "")
+    row.update((f"z0_{i}", float(value)) for i, value in enumerate(solution.z0, start=1))
     return row
 
 
@@ -239,48 +222,19 @@ def _same_value(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
-def _csv_text(value: Any) -> str:
-    if isinstance(value, float):
-        return repr(value)  # the shortest text that reads back as the same double
-    return str(value)
+_PARSERS: Final[dict[str, Callable[[str], Any]]] = {
+    "float": float,
+    "int": int,
+    "bool": "True".__eq__,
+    "str": str,
+}
 
 
 def _from_text(name: str, text: str) -> Any:
     kind = _KINDS[name]
-    if kind == "float":
-        return float(text)
-    if kind == "int":
-        return int(text)
-    if kind == "bool":
-        if text not in ("True", "False"):
-            raise ValueError(f"column {name}: {text!r} is not True or False")
-        return text == "True"
-    return text
-
-
-class _CsvRows:
-    """Rows appended to a CSV file, flushed after every batch of rows."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        fresh = not path.exists() or path.stat().st_size == 0
-        self.file = path.open("a", newline="", encoding="utf-8")
-        self.writer = csv.writer(self.file, lineterminator="\n")
-        if fresh:
-            self.writer.writerow(_NAMES)
-            self.file.flush()
-
-    def append(self, rows: Sequence[Row]) -> None:
-        # One write call per batch, so a crash can cut at most the last line short (which
-        # reading drops).
-        buffer = io.StringIO()
-        writer = csv.writer(buffer, lineterminator="\n")
-        writer.writerows([_csv_text(row[name]) for name in _NAMES] for row in rows)
-        self.file.write(buffer.getvalue())
-        self.file.flush()
-
-    def close(self) -> None:
-        self.file.close()
+    if kind == "bool" and text not in ("True", "False"):
+        raise ValueError(f"column {name}: {text!r} is not True or False")
+    return _PARSERS[kind](text)
 
 
 def _read_csv(path: Path, repair: bool) -> list[Row]:
@@ -306,17 +260,6 @@ def _read_csv(path: Path, repair: bool) -> list[Row]:
     return rows
 
 
-def _write_csv(path: Path, rows: Sequence[Row]) -> None:
-    """Write a whole CSV table in index order, atomically."""
-    temporary = path.with_name(f".{path.name}.tmp")
-    with temporary.open("w", newline="", encoding="utf-8") as file:
-        writer = csv.writer(file, lineterminator="\n")
-        writer.writerow(_NAMES)
-        ordered = sorted(rows, key=lambda row: int(row["index"]))
-        writer.writerows([_csv_text(row[name]) for name in _NAMES] for row in ordered)
-    os.replace(temporary, path)
-
-
 def _columns(rows: Sequence[Row]) -> dict[str, npt.NDArray[Any]]:
     dtypes = {"int": np.int64, "float": np.float64, "bool": np.bool_, "str": np.str_}
     return {
@@ -333,11 +276,19 @@ def _rows_of(columns: Mapping[str, npt.NDArray[Any]]) -> list[Row]:
     return [{name: lists[name][i] for name in _NAMES} for i in range(size)]
 
 
-def _write_snapshot(path: Path, rows: Sequence[Row], varied: Sequence[str]) -> None:
-    """Write the whole table to ``path`` atomically (a temporary file renamed over it)."""
-    ordered = sorted(rows, key=lambda row: int(row["index"]))
-    columns = _columns(ordered)
+def _write_snapshot(path: Path, rows: Iterable[Row], varied: Sequence[str]) -> None:
+    """Write the whole table to ``path`` in grid order, atomically (a temporary file renamed
+    over it)."""
+    ordered = _ordered(rows)
     temporary = path.with_name(f".{path.name}.tmp")
+    if path.suffix.lower() == ".csv":
+        with temporary.open("w", newline="", encoding="utf-8") as file:
+            writer = csv.writer(file, lineterminator="\n")
+            writer.writerow(_NAMES)
+            writer.writerows(_csv_records(ordered))
+        os.replace(temporary, path)
+        return
+    columns = _columns(ordered)
     if path.suffix.lower() == ".npz":
         with temporary.open("wb") as file:
             arrays: dict[str, Any] = {"varied": np.array(list(varied), dtype=np.str_), **columns}
@@ -351,10 +302,10 @@ def _write_snapshot(path: Path, rows: Sequence[Row], varied: Sequence[str]) -> N
     os.replace(temporary, path)
 
 
-def _read_table(path: Path) -> tuple[list[Row], tuple[str, ...]]:
+def _read_table(path: Path, repair: bool) -> tuple[list[Row], tuple[str, ...]]:
     suffix = path.suffix.lower()
     if suffix == ".csv":
-        return _read_csv(path, repair=False), ()
+        return _read_csv(path, repair), ()
     if suffix == ".npz":
         with np.load(path, allow_pickle=False) as data:
             columns = {name: data[name] for name in data.files}
@@ -385,20 +336,31 @@ def _check_suffix(path: Path) -> None:
 
 
 class _Table:
-    """The sweep's output: rows recorded so far, on disk as they come."""
+    """The sweep's output: rows recorded so far, on disk as they come (appended to the CSV
+    table, or to the journal of an NPZ or Parquet table, and flushed batch by batch)."""
 
     def __init__(self, path: Path, varied: Sequence[str], rows: Sequence[Row]) -> None:
         self.path = path
         self.varied = tuple(varied)
-        self.rows: dict[int, Row] = {int(row["index"]): row for row in rows}
+        self.rows = _by_index(rows)
         self.snapshot = path.suffix.lower() != ".csv"
-        self.journal = _CsvRows(_journal(path) if self.snapshot else path)
+        appended = _journal(path) if self.snapshot else path
+        fresh = not appended.exists() or appended.stat().st_size == 0
+        self.journal = appended.open("a", newline="", encoding="utf-8")
+        if fresh:
+            csv.writer(self.journal, lineterminator="\n").writerow(_NAMES)
+            self.journal.flush()
         self.dirty = False
         self.last_snapshot = time.monotonic()
         self.snapshot_cost = 0.0
 
     def add(self, rows: Sequence[Row]) -> None:
-        self.journal.append(rows)
+        # One write call per batch of rows, so a crash can cut at most the last line short
+        # (which reading drops).
+        buffer = io.StringIO()
+        csv.writer(buffer, lineterminator="\n").writerows(_csv_records(rows))
+        self.journal.write(buffer.getvalue())
+        self.journal.flush()
         for row in rows:
             self.rows[int(row["index"])] = row
         self.dirty = True
@@ -409,7 +371,7 @@ class _Table:
 
     def write_snapshot(self) -> None:
         started = time.monotonic()
-        _write_snapshot(self.path, list(self.rows.values()), self.varied)
+        _write_snapshot(self.path, self.rows.values(), self.varied)
         self.last_snapshot = time.monotonic()
         self.snapshot_cost = self.last_snapshot - started
         self.dirty = False
@@ -424,7 +386,7 @@ class _Table:
         elif complete:
             # The rows were appended as chunks finished; a complete table is put in grid
             # order (atomically, so that it is never half rewritten).
-            _write_csv(self.path, list(self.rows.values()))
+            _write_snapshot(self.path, self.rows.values(), ())
 
 
 # -- results ------------------------------------------------------------------------------
@@ -498,16 +460,10 @@ def read_sweep(path: str | os.PathLike[str]) -> SweepResult:
     """
     target = Path(path)
     _check_suffix(target)
-    rows, varied = _read_table(target) if target.exists() else ([], ())
-    journal = _journal(target)
-    if target.suffix.lower() != ".csv" and journal.exists():
-        known = {int(row["index"]): row for row in rows}
-        known.update({int(row["index"]): row for row in _read_csv(journal, repair=False)})
-        rows = list(known.values())
+    rows, varied = _recorded(target, repair=False)
     if not target.exists() and not rows:
         raise FileNotFoundError(f"no sweep table at {target}")
-    ordered = sorted(rows, key=lambda row: int(row["index"]))
-    columns = _columns(ordered)
+    columns = _columns(_ordered(rows))
     return SweepResult(columns, _axes_of(columns, varied))
 
 
@@ -525,18 +481,17 @@ def _check_resumable(rows: Sequence[Row], planned: Sequence[Row], path: Path) ->
                 )
 
 
-def _recorded(path: Path) -> list[Row]:
-    rows: dict[int, Row] = {}
-    if path.exists():
-        if path.suffix.lower() == ".csv":
-            found = _read_csv(path, repair=True)
-        else:
-            found = _read_table(path)[0]
-        rows.update({int(row["index"]): row for row in found})
+def _recorded(path: Path, repair: bool) -> tuple[list[Row], tuple[str, ...]]:
+    """The rows of the table at ``path`` and, for NPZ and Parquet, of its journal (which has
+    the last word on a point), and the varied parameters stored with the table; a CSV's last
+    line cut short by a crash is dropped (and removed from the file when ``repair``)."""
+    rows, varied = _read_table(path, repair) if path.exists() else ([], ())
     journal = _journal(path)
     if path.suffix.lower() != ".csv" and journal.exists():
-        rows.update({int(row["index"]): row for row in _read_csv(journal, repair=True)})
-    return list(rows.values())
+        known = _by_index(rows)
+        known.update(_by_index(_read_csv(journal, repair)))
+        rows = list(known.values())
+    return rows, varied
 
 
 def run_sweep(
@@ -593,18 +548,7 @@ def run_sweep(
     if not isinstance(base, Problem):
         raise TypeError(f"base must be a Problem, got {type(base).__name__}")
     axes = _axes(vary)
-    size = math.prod(len(values) for _, values in axes)
-    if size > MAX_POINTS:
-        raise ValueError(f"vary: the grid has {size} points, more than {MAX_POINTS}")
-    target = Path(output)
-    _check_suffix(target)
-    if not target.parent.is_dir():
-        raise ValueError(f"output folder {str(target.parent)!r} does not exist")
-    journal = _journal(target)
-    if not resume and (target.exists() or (target.suffix.lower() != ".csv" and journal.exists())):
-        raise ValueError(
-            f"output {str(target)!r} exists: resume it (resume=True, --resume) or remove it"
-        )
+    target = _new_output(output, math.prod(len(values) for _, values in axes), resume)
     threads = worker_count(workers)
     dask_client = checked_client(client)
     names = [name for name, _ in axes]
@@ -617,33 +561,52 @@ def run_sweep(
         {"index": i, **_problem_values(p), "method": method, "tol": batch.tol}
         for i, p in enumerate(problems)
     ]
-    recorded = _recorded(target) if resume else []
+    recorded = list(_by_index(_recorded(target, repair=True)[0]).values()) if resume else []
     _check_resumable(recorded, planned, target)
-    done = {int(row["index"]) for row in recorded}
-    todo = [chunk for chunk in batch.chunks if not all(i in done for i in chunk)]
-
     table = _Table(target, names, recorded)
     complete = False
-    failed = sum(1 for row in recorded if not row["converged"])
     try:
-        with progress_bar(size, len(done), progress, "sweep") as bar:
-            if failed:
-                bar.set_postfix(failed=failed)
-            for chunk, solutions in _stream(batch, todo, threads, dask_client):
-                # A chunk re-solved on resume reproduces its recorded rows: keep those.
-                rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in done]
-                table.add(rows)
-                done.update(chunk)
-                new_failures = sum(1 for row in rows if not row["converged"])
-                if new_failures:
-                    failed += new_failures
-                    bar.set_postfix(failed=failed)
-                bar.update(len(rows))
+        _solve_into(table, batch, threads, dask_client, progress)
         complete = True
     finally:
         table.close(complete)
-    ordered = sorted(table.rows.values(), key=lambda row: int(row["index"]))
-    return SweepResult(_columns(ordered), dict(axes))
+    return SweepResult(_columns(_ordered(table.rows.values())), dict(axes))
+
+
+def _new_output(output: str | os.PathLike[str], size: int, resume: bool) -> Path:
+    """The checked path of the table of a sweep of ``size`` points."""
+    if size > MAX_POINTS:
+        raise ValueError(f"vary: the grid has {size} points, more than {MAX_POINTS}")
+    target = Path(output)
+    _check_suffix(target)
+    if not target.parent.is_dir():
+        raise ValueError(f"output folder {str(target.parent)!r} does not exist")
+    journal = _journal(target)
+    if not resume and (target.exists() or (target.suffix.lower() != ".csv" and journal.exists())):
+        raise ValueError(
+            f"output {str(target)!r} exists: resume it (resume=True, --resume) or remove it"
+        )
+    return target
+
+
+def _solve_into(table: _Table, batch: Batch, workers: int, client: Any, progress: bool) -> None:
+    """Solve the chunks of ``batch`` with points missing from ``table`` and add their rows."""
+    done = set(table.rows)
+    todo = [chunk for chunk in batch.chunks if not all(i in done for i in chunk)]
+    failed = sum(1 for row in table.rows.values() if not row["converged"])
+    with progress_bar(len(batch.problems), len(done), progress, "sweep") as bar:
+        if failed:
+            bar.set_postfix(failed=failed)
+        for chunk, solutions in _stream(batch, todo, workers, client):
+            # A chunk re-solved on resume reproduces its recorded rows: keep those.
+            rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in done]
+            table.add(rows)
+            done.update(chunk)
+            new_failures = sum(1 for row in rows if not row["converged"])
+            if new_failures:
+                failed += new_failures
+                bar.set_postfix(failed=failed)
+            bar.update(len(rows))
 
 
 def _stream(
