@@ -30,6 +30,7 @@ returning, so no interrupted solution is ever returned or written to a sweep's t
 
 from __future__ import annotations
 
+import itertools
 import numbers
 import os
 import sys
@@ -91,15 +92,8 @@ class _Cancelled(Exception):
 
 def _key(problem: Problem) -> tuple[float, ...]:
     """The parameter vector ``(T, x0, xf, alpha, beta, Q, R)`` the points are sorted by."""
-    return (
-        problem.T,
-        *map(float, problem.x0),
-        *map(float, problem.xf),
-        problem.alpha,
-        problem.beta,
-        *map(float, problem.Q),
-        problem.R,
-    )
+    states = np.concatenate((problem.x0, problem.xf)).tolist()
+    return (problem.T, *states, problem.alpha, problem.beta, *problem.Q.tolist(), problem.R)
 
 
 def _extrapolation(before: Solution | None, previous: Solution, problem: Problem) -> float:
@@ -148,16 +142,10 @@ def _solve_order(problems: Sequence[Problem]) -> list[int]:
     keys = [_key(problem) for problem in problems]
     ordered = sorted(range(len(problems)), key=lambda i: keys[i])  # stable: ties keep input
     order: list[int] = []
-    start = 0
-    while start < len(ordered):
-        stop = start
-        horizon = keys[ordered[start]][0]
-        while stop < len(ordered) and keys[ordered[stop]][0] == horizon:
-            stop += 1
-        group = ordered[start:stop]
+    for _, same_horizon in itertools.groupby(ordered, key=lambda i: keys[i][0]):
+        group = list(same_horizon)
         points = np.array([keys[i][1:] for i in group], dtype=np.float64)
         order.extend(group[k] for k in _nearest_neighbour_path(points))
-        start = stop
     return order
 
 
@@ -258,14 +246,11 @@ class _Solver:
         direct = self._warm(problem, previous, before)
         if direct is not None or depth == 0 or previous.problem.T != problem.T:
             return direct
-        a, b = previous.problem, problem
         middle = problem.replace(
-            x0=(a.x0 + b.x0) / 2.0,
-            xf=(a.xf + b.xf) / 2.0,
-            Q=(a.Q + b.Q) / 2.0,
-            R=(a.R + b.R) / 2.0,
-            alpha=(a.alpha + b.alpha) / 2.0,
-            beta=(a.beta + b.beta) / 2.0,
+            **{
+                name: (getattr(previous.problem, name) + getattr(problem, name)) / 2.0
+                for name in ("x0", "xf", "Q", "R", "alpha", "beta")
+            }
         )
         halfway = self._continued(middle, previous, depth - 1)
         if halfway is None:
@@ -343,14 +328,21 @@ class Batch:
 
     def __init__(
         self,
-        problems: Sequence[Problem],
+        problems: Iterable[Problem],
         method: str,
         tol: float,
         warm_start: bool,
         chunk_size: int,
         options: dict[str, Any],
     ) -> None:
-        for index, problem in enumerate(problems):
+        try:
+            points = iter(problems)
+        except TypeError:
+            raise TypeError(
+                f"problems must be an iterable of Problem, got {type(problems).__name__}"
+            ) from None
+        self.problems = list(points)
+        for index, problem in enumerate(self.problems):
             if not isinstance(problem, Problem):
                 raise TypeError(
                     f"problems[{index}] must be a Problem, got {type(problem).__name__}"
@@ -359,9 +351,8 @@ class Batch:
         # are no points, else for every point below).
         check_options(None, method, tol=tol, **{**options, "cancel": None})
         self.tol = float(tol)
-        if isinstance(chunk_size, bool) or not isinstance(chunk_size, numbers.Integral):
-            raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
-        if chunk_size < 1:
+        integral = isinstance(chunk_size, numbers.Integral) and not isinstance(chunk_size, bool)
+        if not integral or chunk_size < 1:
             raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
         if not isinstance(warm_start, (bool, np.bool_)):
             raise ValueError(f"warm_start must be True or False, got {warm_start!r}")
@@ -371,9 +362,8 @@ class Batch:
             )
         # Every point is checked as solve() would check it, so that a bad option or a limit
         # the method cannot model is an error now, not in a worker after hours of solving.
-        for problem in problems:
+        for problem in self.problems:
             check_options(problem, method, tol=self.tol, **options)
-        self.problems = list(problems)
         self.method = method
         self.warm_start = bool(warm_start)
         self.options = dict(options)
@@ -381,12 +371,25 @@ class Batch:
         size = int(chunk_size)
         self.chunks = [order[i : i + size] for i in range(0, len(order), size)]
 
-    def _run(self, chunk: list[int], cancel: _core.CancelToken) -> list[Solution]:
+    def _arguments(
+        self, chunk: list[int]
+    ) -> tuple[list[Problem], str, float, bool, dict[str, Any]]:
+        """The arguments of :func:`_solve_chunk` for ``chunk``, but the cancel token."""
         problems = [self.problems[i] for i in chunk]
-        solved = _solve_chunk(
-            problems, self.method, self.tol, self.warm_start, self.options, cancel
-        )
-        return solved[1]
+        return problems, self.method, self.tol, self.warm_start, self.options
+
+    def _run(self, chunk: list[int], cancel: _core.CancelToken) -> list[Solution]:
+        return _solve_chunk(*self._arguments(chunk), cancel)[1]
+
+    def solve(self, workers: int, client: Any, progress: bool) -> list[Solution]:
+        """The solutions of all the problems, in their order, with a progress bar."""
+        results: dict[int, Solution] = {}
+        with progress_bar(len(self.problems), 0, progress, "solve_many") as bar:
+            for chunk, solutions in self.stream(self.chunks, workers, client):
+                # Each chunk's solutions land at their indices, whatever the finishing order.
+                results.update(zip(chunk, solutions))
+                bar.update(len(chunk))
+        return [results[index] for index in range(len(self.problems))]
 
     def stream(
         self, chunks: Sequence[list[int]], workers: int, client: Any = None
@@ -427,29 +430,14 @@ class Batch:
         pending = iter(chunks)
         owner: dict[str, list[int]] = {}
 
-        def submit() -> Any:
-            chunk = next(pending, None)
-            if chunk is None:
-                return None
-            problems = [self.problems[i] for i in chunk]
-            future = client.submit(
-                _solve_chunk,
-                problems,
-                self.method,
-                self.tol,
-                self.warm_start,
-                self.options,
-                pure=False,
-            )
+        def submit(chunk: list[int]) -> Any:
+            future = client.submit(_solve_chunk, *self._arguments(chunk), pure=False)
             owner[future.key] = chunk
             return future
 
-        live: set[Any] = set()
-        for _ in range(_DASK_CHUNKS_PER_THREAD * threads):
-            future = submit()
-            if future is None:
-                break
-            live.add(future)
+        live = {
+            submit(chunk) for chunk in itertools.islice(pending, _DASK_CHUNKS_PER_THREAD * threads)
+        }
         running: Any = dask_as_completed(list(live))  # type: ignore[no-untyped-call]
         try:
             for future in running:
@@ -461,10 +449,11 @@ class Batch:
                         f"{_core.__version__}: install the same version on every worker"
                     )
                 chunk = owner.pop(future.key)
-                following = submit()
+                following = next(pending, None)
                 if following is not None:
-                    live.add(following)
-                    running.add(following)
+                    submitted = submit(following)
+                    live.add(submitted)
+                    running.add(submitted)
                 future.release()
                 yield chunk, solutions
         finally:
@@ -566,20 +555,6 @@ def solve_many(
     """
     if not isinstance(progress, (bool, np.bool_)):
         raise ValueError(f"progress must be True or False, got {progress!r}")
-    threads = worker_count(workers)
-    dask_client = checked_client(client)
-    try:
-        points = iter(problems)
-    except TypeError:
-        raise TypeError(
-            f"problems must be an iterable of Problem, got {type(problems).__name__}"
-        ) from None
-    run = Batch(list(points), method, tol, warm_start, chunk_size, dict(solve_options))
-    results: list[Solution | None] = [None] * len(run.problems)
-    with progress_bar(len(results), 0, bool(progress), "solve_many") as bar:
-        for chunk, solutions in run.stream(run.chunks, threads, dask_client):
-            # Each chunk's solutions land at their input indices, whatever the finishing order.
-            for index, solution in zip(chunk, solutions):
-                results[index] = solution
-            bar.update(len(chunk))
-    return [solution for solution in results if solution is not None]
+    threads, dask_client = worker_count(workers), checked_client(client)
+    run = Batch(problems, method, tol, warm_start, chunk_size, dict(solve_options))
+    return run.solve(threads, dask_client, bool(progress))
