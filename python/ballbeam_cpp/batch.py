@@ -277,13 +277,12 @@ class _Solver:
         return solutions
 
 
+#: How a batch solves each chunk: method, tol, warm_start and the solve options.
+_Settings = tuple[str, float, bool, dict[str, Any]]
+
+
 def _solve_chunk(
-    problems: Sequence[Problem],
-    method: str,
-    tol: float,
-    warm_start: bool,
-    options: dict[str, Any],
-    cancel: _core.CancelToken | None = None,
+    problems: Sequence[Problem], settings: _Settings, cancel: _core.CancelToken | None = None
 ) -> tuple[str, list[Solution]]:
     """Solve one chunk; runs in a thread (with the batch's ``cancel`` token) or on a Dask
     worker (without: a token does not cross processes).
@@ -291,7 +290,7 @@ def _solve_chunk(
     Returns the worker's package version with the solutions, so that a cluster whose
     workers run another version of ballbeam-cpp is detected rather than mixed in.
     """
-    solver = _Solver(method, tol, warm_start, options, cancel)
+    solver = _Solver(*settings, cancel)
     return str(_core.__version__), solver.chunk(problems)
 
 
@@ -318,13 +317,6 @@ class Batch:
     any subset of them (all of them for :func:`solve_many`, the unfinished ones for a
     resumed sweep) in threads or on a Dask cluster.
     """
-
-    problems: list[Problem]
-    method: str
-    tol: float
-    warm_start: bool
-    options: dict[str, Any]
-    chunks: list[list[int]]
 
     def __init__(
         self,
@@ -367,19 +359,13 @@ class Batch:
         self.method = method
         self.warm_start = bool(warm_start)
         self.options = dict(options)
+        self.settings: _Settings = (method, self.tol, self.warm_start, self.options)
         order = _solve_order(self.problems)
         size = int(chunk_size)
         self.chunks = [order[i : i + size] for i in range(0, len(order), size)]
 
-    def _arguments(
-        self, chunk: list[int]
-    ) -> tuple[list[Problem], str, float, bool, dict[str, Any]]:
-        """The arguments of :func:`_solve_chunk` for ``chunk``, but the cancel token."""
-        problems = [self.problems[i] for i in chunk]
-        return problems, self.method, self.tol, self.warm_start, self.options
-
     def _run(self, chunk: list[int], cancel: _core.CancelToken) -> list[Solution]:
-        return _solve_chunk(*self._arguments(chunk), cancel)[1]
+        return _solve_chunk([self.problems[i] for i in chunk], self.settings, cancel)[1]
 
     def solve(self, workers: int, client: Any, progress: bool) -> list[Solution]:
         """The solutions of all the problems, in their order, with a progress bar."""
@@ -431,7 +417,8 @@ class Batch:
         owner: dict[str, list[int]] = {}
 
         def submit(chunk: list[int]) -> Any:
-            future = client.submit(_solve_chunk, *self._arguments(chunk), pure=False)
+            problems = [self.problems[i] for i in chunk]
+            future = client.submit(_solve_chunk, problems, self.settings, pure=False)
             owner[future.key] = chunk
             return future
 
