@@ -170,11 +170,15 @@ class _Solver:
         self.min_segments = 0  # the chunk's finest warm mesh so far (see _SLOW_WARM_ITERATIONS)
         self.cancel = cancel
         self.options = dict(options) if cancel is None else {**options, "cancel": cancel}
-        # What a warm start keeps of the batch's options: it is shooting on its own mesh.
-        self.warm_options = {
-            name: self.options[name]
-            for name in ("max_iter", "output_points", "verbose", "max_time", "cancel")
-            if name in self.options
+        # What a warm start keeps of the batch's options: it is shooting on its own mesh,
+        # from the nodes it is given.
+        self.warm_options: dict[str, Any] = {
+            "continuation": False,
+            **{
+                name: self.options[name]
+                for name in ("max_iter", "output_points", "verbose", "max_time", "cancel")
+                if name in self.options
+            },
         }
 
     def _warm(
@@ -219,14 +223,9 @@ class _Solver:
         nodes = previous(times)
         if before is not None and step != 0.0:
             nodes = nodes + step * (nodes - before(times))
-        solution = solve(
-            problem,
-            "shooting",
-            self.tol,
-            initial_guess=np.ascontiguousarray(nodes.T),
-            continuation=False,
-            **self.warm_options,
-        ).with_start("warm")
+        guess = np.ascontiguousarray(nodes.T)
+        solution = solve(problem, "shooting", self.tol, initial_guess=guess, **self.warm_options)
+        solution = solution.with_start("warm")
         return solution if self._final(solution) else None
 
     def _final(self, solution: Solution) -> bool:
