@@ -187,9 +187,8 @@ class _Solver:
         """Shooting from ``previous``'s trajectory (extrapolated along the line from
         ``before``, if given), on its mesh or a finer one; ``None`` when it does not apply or
         fails (other than by running out of time)."""
-        if not (previous.converged and previous.problem.T == problem.T):
-            return None
-        if previous.method not in _WARM_METHODS or problem.limits:
+        same_horizon = previous.converged and previous.problem.T == problem.T
+        if not same_horizon or previous.method not in _WARM_METHODS or problem.limits:
             return None
         step = _extrapolation(before, previous, problem)
         segments = max(previous.segments, self.min_segments)

@@ -114,12 +114,10 @@ def parse_vary(text: str) -> tuple[str, tuple[float, ...]]:
         if len(parts) != 3:
             raise _vary_error(text, "a range is START:STOP:COUNT")
         try:
-            start, stop = float(parts[0]), float(parts[1])
-            count = int(parts[2])
+            start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
         except ValueError:
-            raise _vary_error(
-                text, "a range is START:STOP:COUNT with numbers and an integer COUNT"
-            ) from None
+            why = "a range is START:STOP:COUNT with numbers and an integer COUNT"
+            raise _vary_error(text, why) from None
         if not (math.isfinite(start) and math.isfinite(stop)):
             raise _vary_error(text, "START and STOP must be finite")
         if count < 1:
@@ -581,8 +579,8 @@ def _new_output(output: str | os.PathLike[str], size: int, resume: bool) -> Path
     _check_suffix(target)
     if not target.parent.is_dir():
         raise ValueError(f"output folder {str(target.parent)!r} does not exist")
-    journal = _journal(target)
-    if not resume and (target.exists() or (target.suffix.lower() != ".csv" and journal.exists())):
+    has_journal = target.suffix.lower() != ".csv" and _journal(target).exists()
+    if not resume and (target.exists() or has_journal):
         raise ValueError(
             f"output {str(target)!r} exists: resume it (resume=True, --resume) or remove it"
         )
