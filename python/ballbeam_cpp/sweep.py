@@ -314,9 +314,8 @@ def _read_table(path: Path, repair: bool) -> tuple[list[Row], tuple[str, ...]]:
     table = pq.read_table(path)
     metadata = table.schema.metadata or {}
     text = metadata.get(b"ballbeam_cpp.varied", b"").decode()
-    return _rows_of({name: table.column(name).to_numpy() for name in table.column_names}), tuple(
-        name for name in text.split(",") if name
-    )
+    columns = {name: table.column(name).to_numpy() for name in table.column_names}
+    return _rows_of(columns), tuple(name for name in text.split(",") if name)
 
 
 def _journal(path: Path) -> Path:
