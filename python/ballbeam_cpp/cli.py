@@ -12,6 +12,7 @@ usage errors.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import importlib.util
 import json
@@ -21,9 +22,9 @@ import re
 import sys
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, TypeVar
 
 import numpy as np
 
@@ -54,6 +55,57 @@ _EXIT_INTERRUPTED: Final[int] = 130
 
 _NEGATIVE_VALUE: Final[re.Pattern[str]] = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
 
+_T = TypeVar("_T")
+
+
+class _UsageError(Exception):
+    """A mistake in the command line found after parsing (exit 2)."""
+
+
+class _Exit(Exception):
+    """Ends a command: :func:`main` prints the message after the command's name and returns
+    the code."""
+
+    def __init__(self, code: int, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+@contextlib.contextmanager
+def _exits(*usage: type[Exception]) -> Iterator[None]:
+    """Invalid input (ValueError, _UsageError or one of ``usage``) exits 2, a solver error 1."""
+    invalid: tuple[type[Exception], ...] = (ValueError, _UsageError, *usage)
+    try:
+        yield
+    except invalid as error:
+        raise _Exit(_EXIT_USAGE, f"error: {error}") from None
+    except _core.BallBeamError as error:
+        raise _Exit(_EXIT_NOT_CONVERGED, f"solver error: {error}") from None
+
+
+@contextlib.contextmanager
+def _controller_errors(*usage: type[Exception]) -> Iterator[None]:
+    """A controller that raises (a user's, say) exits 1 with its traceback; ``usage`` 2."""
+    try:
+        yield
+    except usage as error:
+        raise _Exit(_EXIT_USAGE, f"error: {error}") from None
+    except Exception:
+        trace = traceback.format_exc().rstrip("\n")
+        raise _Exit(_EXIT_NOT_CONVERGED, f"a controller raised an exception:\n{trace}") from None
+
+
+@contextlib.contextmanager
+def _writing() -> Iterator[None]:
+    """An output file that cannot be written is a usage error (exit 2)."""
+    try:
+        yield
+    except OSError as error:
+        raise _Exit(_EXIT_USAGE, f"error: output could not be written: {error}") from None
+
+
+# -- parsing ------------------------------------------------------------------------------
+
 
 def _value_options(parser: argparse.ArgumentParser) -> set[str]:
     """The flags that take a value, in ``parser`` and its subcommands."""
@@ -71,30 +123,30 @@ def _attach_negative_values(argv: Sequence[str], value_options: set[str]) -> lis
     """Rewrite ``--x0 -1.5,0.4`` as ``--x0=-1.5,0.4`` for every value-taking option, since
     argparse would take "-1.5,0.4,0.1,-0.2" for an option."""
     result: list[str] = []
-    index = 0
-    while index < len(argv):
-        item = argv[index]
+    for index, item in enumerate(argv):
         if item == "--":
-            result.extend(argv[index:])
-            break
-        following = argv[index + 1] if index + 1 < len(argv) else None
-        if item in value_options and following is not None and _NEGATIVE_VALUE.match(following):
-            result.append(f"{item}={following}")
-            index += 2
+            return result + list(argv[index:])
+        if result and result[-1] in value_options and _NEGATIVE_VALUE.match(item):
+            result[-1] += f"={item}"
         else:
             result.append(item)
-            index += 1
     return result
 
 
-def _scalar(name: str, rule: str) -> Callable[[str], float]:
-    def parse(text: str) -> float:
+def _typed(convert: Callable[[str], _T], name: str, rule: str) -> Callable[[str], _T]:
+    """An argparse type: ``convert``, its ValueError reported as "NAME RULE, got 'TEXT'"."""
+
+    def parse(text: str) -> _T:
         try:
-            return float(text)
+            return convert(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} {rule}, got {text!r}") from None
 
     return parse
+
+
+def _scalar(name: str, rule: str) -> Callable[[str], float]:
+    return _typed(float, name, rule)
 
 
 #: Rules of the integer flags that are not options of solve().
@@ -106,89 +158,60 @@ _INTEGER_RULES: Final[dict[str, str]] = {
 
 
 def _integer(name: str) -> Callable[[str], int]:
-    rule = OPTION_RULES.get(name) or _INTEGER_RULES[name]
-
-    def parse(text: str) -> int:
-        try:
-            return int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} {rule}, got {text!r}") from None
-
-    return parse
+    return _typed(int, name, OPTION_RULES.get(name) or _INTEGER_RULES[name])
 
 
 def _vector(name: str) -> Callable[[str], float | list[float]]:
     """Parse comma-separated numbers; a single number stays a scalar (meaningful for Q)."""
 
-    def parse(text: str) -> float | list[float]:
-        try:
-            values = [float(item) for item in text.split(",")]
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name} {FIELD_RULES[name]} (comma-separated numbers), got {text!r}"
-            ) from None
+    def numbers(text: str) -> float | list[float]:
+        values = [float(item) for item in text.split(",")]
         return values[0] if len(values) == 1 and name == "Q" else values
 
-    return parse
+    return _typed(numbers, name, f"{FIELD_RULES[name]} (comma-separated numbers)")
+
+
+def _add_flags(group: Any, flags: dict[str, str], **extras: dict[str, Any]) -> None:
+    """Add flags given as ``{"--name METAVAR": help}``, a switch where no metavar is given;
+    ``extras`` holds other options of ``add_argument`` by the flag's name (``name``)."""
+    for spec, help_text in flags.items():
+        flag, _, metavar = spec.partition(" ")
+        kind = {"metavar": metavar} if metavar else {"action": "store_true"}
+        extra = extras.get(flag[2:].replace("-", "_"), {})
+        group.add_argument(flag, help=help_text, **{**kind, **extra})
 
 
 def _add_problem_arguments(cmd: argparse.ArgumentParser) -> None:
     """The problem flags shared by ``solve`` and ``compare``; defaults are the paper's."""
-    default = Problem()
+    paper = Problem()
     model = cmd.add_argument_group("problem")
     for name, help_text in (
         ("alpha", "mass/inertia factor of the ball, > 0"),
         ("beta", "gravitational acceleration, > 0"),
         ("T", "final time, in (0, 1e4]"),
         ("R", "control weight, > 0"),
+        ("x0", "initial state"),
+        ("xf", "target state"),
+        ("Q", "state weights, 4 numbers or one for all, each > 0"),
+        ("umax", "limit |u| <= UMAX on the control, > 0; collocation only"),
+        ("theta_max", "limit |x3| <= THETA_MAX on the beam angle, > 0; collocation only"),
+        ("r_max", "limit |x1| <= R_MAX on the ball position, > 0; collocation only"),
     ):
-        model.add_argument(
-            f"--{name}",
-            type=_scalar(name, FIELD_RULES[name]),
-            metavar="NUM",
-            help=f"{help_text} (default: {getattr(default, name)!r})",
-        )
-
-    def shown(name: str) -> str:
-        return ",".join(f"{v:g}" for v in getattr(default, name))
-
-    model.add_argument(
-        "--x0", type=_vector("x0"), metavar="V", help=f"initial state (default: {shown('x0')})"
-    )
-    model.add_argument(
-        "--xf", type=_vector("xf"), metavar="V", help=f"target state (default: {shown('xf')})"
-    )
-    model.add_argument(
-        "--Q",
-        type=_vector("Q"),
-        metavar="V",
-        help=f"state weights, 4 numbers or one for all, each > 0 (default: {shown('Q')})",
-    )
-    for name, help_text in (
-        ("umax", "limit |u| <= UMAX on the control"),
-        ("theta_max", "limit |x3| <= THETA_MAX on the beam angle"),
-        ("r_max", "limit |x1| <= R_MAX on the ball position"),
-    ):
+        default, vector = getattr(paper, name), name in ("x0", "xf", "Q")
+        shown = ",".join(f"{v:g}" for v in default) if vector else repr(default)
         model.add_argument(
             f"--{name.replace('_', '-')}",
             dest=name,
-            type=_scalar(name, FIELD_RULES[name]),
-            metavar="NUM",
-            help=f"{help_text}, > 0; collocation only (default: none)",
+            type=_vector(name) if vector else _scalar(name, FIELD_RULES[name]),
+            metavar="V" if vector else "NUM",
+            help=f"{help_text} (default: {'none' if default is None else shown})",
         )
 
 
 #: The solver flags: the options of :func:`solve` (help, ranges and defaults from the core's
-#: option table) with their metavars.
-_SOLVER_FLAGS: Final[tuple[tuple[str, str], ...]] = (
-    ("tol", "NUM"),
-    ("max_iter", "N"),
-    ("max_time", "S"),
-    ("segments", "N"),
-    ("intervals", "N"),
-    ("mesh_tol", "TOL"),
-    ("output_points", "N"),
-)
+#: option table); integer ones take the metavar N, the others the one given here.
+_SOLVER_FLAGS: Final = ("tol", "max_iter", "max_time", "segments", "intervals", "mesh_tol")
+_METAVARS: Final[dict[str, str]] = {"tol": "NUM", "max_time": "S", "mesh_tol": "TOL"}
 
 
 def _add_solver_arguments(cmd: argparse.ArgumentParser, *, output_points: bool) -> None:
@@ -201,27 +224,23 @@ def _add_solver_arguments(cmd: argparse.ArgumentParser, *, output_points: bool) 
         help=f"one of {', '.join(METHODS)} (default: shooting); only collocation models "
         "the limits --umax, --theta-max, --r-max",
     )
-    for name, metavar in _SOLVER_FLAGS:
-        if name == "output_points" and not output_points:
-            continue
+    for name in (*_SOLVER_FLAGS, "output_points") if output_points else _SOLVER_FLAGS:
         integer = option_kind(name) == "integer"
         solver.add_argument(
             f"--{name.replace('_', '-')}",
             type=_integer(name) if integer else _scalar(name, OPTION_RULES[name]),
             default=DEFAULT_TOL if name == "tol" else None,
-            metavar=metavar,
+            metavar="N" if integer else _METAVARS[name],
             help=option_help(name),
         )
-    solver.add_argument(
-        "--no-continuation",
-        dest="continuation",
-        action="store_false",
-        help=f"do not {option_help('continuation')}",
-    )
-    solver.add_argument(
-        "--verbose",
-        action="store_true",
-        help=option_help("verbose") + "; for collocation, Ipopt's iteration log (also on stderr)",
+    _add_flags(
+        solver,
+        {
+            "--no-continuation": f"do not {option_help('continuation')}",
+            "--verbose": option_help("verbose")
+            + "; for collocation, Ipopt's iteration log (also on stderr)",
+        },
+        no_continuation={"dest": "continuation", "action": "store_false"},
     )
 
 
@@ -241,6 +260,12 @@ def _problem(args: argparse.Namespace) -> Problem:
     return Problem(**fields)
 
 
+def _solver_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The options of :func:`solve` the solver flags set, by name (not the method)."""
+    names = (*_SOLVER_FLAGS, "output_points", "continuation", "verbose")
+    return {name: getattr(args, name) for name in names if name in vars(args)}
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG,
@@ -250,132 +275,9 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_core.__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    epilog = (
-        "Vectors are 4 comma-separated numbers, e.g. --x0 -1.5,0.4,0.1,-0.2. "
-        "Exit status: 0 converged, 1 not converged (the result is still printed; also "
-        "when --max-time ran out), 2 invalid input, 130 interrupted (Ctrl-C)."
-    )
-    cmd = commands.add_parser(
-        "solve",
-        help="solve one problem and print the result",
-        description="Solve the optimal control problem; defaults are the paper's problem.",
-        epilog=epilog,
-        allow_abbrev=False,
-    )
-    _add_problem_arguments(cmd)
-
-    _add_solver_arguments(cmd, output_points=True)
-
-    output = cmd.add_argument_group("output")
-    output.add_argument(
-        "--json", action="store_true", help="print the result as a JSON document only"
-    )
-    output.add_argument(
-        "--output",
-        metavar="FILE",
-        help=f"also write the result with its trajectory to FILE ({', '.join(OUTPUT_SUFFIXES)})",
-    )
-    output.add_argument(
-        "--plot",
-        metavar="FILE.png",
-        help="also draw the paper's Figure 2 (r, r', theta, u against t) to FILE.png "
-        "(needs the [plot] extra)",
-    )
-    cmd.set_defaults(handler=_solve_command)
-    _add_compare_parser(commands)
-    _add_animate_parser(commands)
-    _add_sweep_parser(commands)
+    for add in (_add_solve_parser, _add_compare_parser, _add_animate_parser, _add_sweep_parser):
+        add(commands)
     return parser
-
-
-def _check_plot_path(
-    path: str | None, suffixes: tuple[str, ...] = (".png",), name: str = "plot"
-) -> None:
-    """Refuse a figure path before any work is done (a usage error, exit 2)."""
-    if path is None:
-        return
-    check_file_name(name, path, suffixes)
-    try:
-        import matplotlib  # noqa: F401
-        import PIL  # noqa: F401
-    except ImportError:
-        raise ValueError(
-            'figures need matplotlib and Pillow: pip install "ballbeam-cpp[plot]"'
-        ) from None
-
-
-def _summary(solution: Solution, output: str | None) -> str:
-    z0 = ", ".join(f"{v:.13g}" for v in solution.z0)
-    rows = [
-        ("status", str(solution.status)),
-        ("message", solution.message),
-        ("z(0)", f"[{z0}]"),
-        ("J", f"{solution.cost:.13g}"),
-        ("boundary residual", f"{solution.boundary_residual:.3g}"),
-        ("Hamiltonian spread", f"{solution.hamiltonian_spread:.3g}"),
-        ("iterations", str(solution.iterations)),
-        ("segments", str(solution.segments)),
-    ]
-    if solution.intervals is not None:
-        rows += [
-            ("intervals", str(solution.intervals)),
-            ("max defect", f"{solution.max_defect:.3g}"),
-            ("Ipopt iterations", str(solution.ipopt_iterations)),
-            ("Ipopt status", str(solution.ipopt_status)),
-        ]
-    rows += [(name, f"{value:g}") for name, value in solution.limits.items()]
-    rows.append(("solve time", f"{solution.solve_time_s:.3g} s"))
-    if output is not None:
-        rows.append(("output", output))
-    return "\n".join(f"{label:<20}{value}" for label, value in rows)
-
-
-def _fail(message: str) -> int:
-    print(f"{PROG} solve: error: {message}", file=sys.stderr)
-    return _EXIT_USAGE
-
-
-def _solve_command(args: argparse.Namespace) -> int:
-    try:
-        problem = _problem(args)
-        _check_plot_path(args.plot)
-        if args.output is not None:
-            check_file_name("output", args.output, OUTPUT_SUFFIXES)
-        solution = solve(
-            problem,
-            method=args.method,
-            tol=args.tol,
-            max_iter=args.max_iter,
-            max_time=args.max_time,
-            segments=args.segments,
-            intervals=args.intervals,
-            mesh_tol=args.mesh_tol,
-            output_points=args.output_points,
-            continuation=args.continuation,
-            verbose=args.verbose,
-        )
-    except ValueError as error:
-        return _fail(str(error))
-    except _core.BallBeamError as error:
-        print(f"{PROG} solve: solver error: {error}", file=sys.stderr)
-        return _EXIT_NOT_CONVERGED
-
-    if args.output is not None:
-        try:
-            write_output(solution, args.output)
-        except OSError as error:
-            return _fail(f"output could not be written: {error}")
-    if args.plot is not None and solution.converged:
-        from .plot import plot_solution
-
-        plot_solution(solution, args.plot)
-    if args.json:
-        print(json.dumps(solution.to_dict(), indent=2, allow_nan=False))
-    else:
-        print(_summary(solution, args.output))
-        if args.plot is not None:
-            print(f"{'plot':<20}{args.plot if solution.converged else 'not drawn (no solution)'}")
-    return _EXIT_CONVERGED if solution.converged else _EXIT_NOT_CONVERGED
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -402,6 +304,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler: Callable[[argparse.Namespace], int] = args.handler
     try:
         return handler(args)
+    except _Exit as stop:
+        print(f"{PROG} {args.command}: {stop}", file=sys.stderr)
+        return stop.code
     except BrokenPipeError:  # stdout closed early, e.g. piped into `head`
         _silence_stdout()
         return _EXIT_NOT_CONVERGED
@@ -419,20 +324,112 @@ def _silence_stdout() -> None:
         pass
 
 
+def _check_plot_path(
+    path: str | None, suffixes: tuple[str, ...] = (".png",), name: str = "plot"
+) -> None:
+    """Refuse a figure path before any work is done (a usage error, exit 2)."""
+    if path is None:
+        return
+    check_file_name(name, path, suffixes)
+    try:
+        import matplotlib  # noqa: F401
+        import PIL  # noqa: F401
+    except ImportError:
+        raise ValueError(
+            'figures need matplotlib and Pillow: pip install "ballbeam-cpp[plot]"'
+        ) from None
+
+
+def _rows(rows: Sequence[tuple[str, str]], width: int) -> str:
+    """Labelled lines, the values aligned at column ``width``."""
+    return "\n".join(f"{label:<{width}}{value}" for label, value in rows)
+
+
+# -- solve --------------------------------------------------------------------------------
+
+
+def _add_solve_parser(commands: Any) -> None:
+    cmd = commands.add_parser(
+        "solve",
+        help="solve one problem and print the result",
+        description="Solve the optimal control problem; defaults are the paper's problem.",
+        epilog="Vectors are 4 comma-separated numbers, e.g. --x0 -1.5,0.4,0.1,-0.2. "
+        "Exit status: 0 converged, 1 not converged (the result is still printed; also "
+        "when --max-time ran out), 2 invalid input, 130 interrupted (Ctrl-C).",
+        allow_abbrev=False,
+    )
+    _add_problem_arguments(cmd)
+    _add_solver_arguments(cmd, output_points=True)
+    _add_flags(
+        cmd.add_argument_group("output"),
+        {
+            "--json": "print the result as a JSON document only",
+            "--output FILE": "also write the result with its trajectory to FILE "
+            f"({', '.join(OUTPUT_SUFFIXES)})",
+            "--plot FILE.png": "also draw the paper's Figure 2 (r, r', theta, u against t) to "
+            "FILE.png (needs the [plot] extra)",
+        },
+    )
+    cmd.set_defaults(handler=_solve_command)
+
+
+def _summary(solution: Solution, output: str | None, plot: str | None) -> str:
+    z0 = ", ".join(f"{v:.13g}" for v in solution.z0)
+    rows = [
+        ("status", str(solution.status)),
+        ("message", solution.message),
+        ("z(0)", f"[{z0}]"),
+        ("J", f"{solution.cost:.13g}"),
+        ("boundary residual", f"{solution.boundary_residual:.3g}"),
+        ("Hamiltonian spread", f"{solution.hamiltonian_spread:.3g}"),
+        ("iterations", str(solution.iterations)),
+        ("segments", str(solution.segments)),
+    ]
+    if solution.intervals is not None:
+        rows += [
+            ("intervals", str(solution.intervals)),
+            ("max defect", f"{solution.max_defect:.3g}"),
+            ("Ipopt iterations", str(solution.ipopt_iterations)),
+            ("Ipopt status", str(solution.ipopt_status)),
+        ]
+    rows += [(name, f"{value:g}") for name, value in solution.limits.items()]
+    rows.append(("solve time", f"{solution.solve_time_s:.3g} s"))
+    if output is not None:
+        rows.append(("output", output))
+    if plot is not None:
+        rows.append(("plot", plot if solution.converged else "not drawn (no solution)"))
+    return _rows(rows, 20)
+
+
+def _solve_command(args: argparse.Namespace) -> int:
+    with _exits():
+        problem = _problem(args)
+        _check_plot_path(args.plot)
+        if args.output is not None:
+            check_file_name("output", args.output, OUTPUT_SUFFIXES)
+        solution = solve(problem, method=args.method, **_solver_options(args))
+    if args.output is not None:
+        with _writing():
+            write_output(solution, args.output)
+    if args.plot is not None and solution.converged:
+        from .plot import plot_solution
+
+        plot_solution(solution, args.plot)
+    if args.json:
+        print(json.dumps(solution.to_dict(), indent=2, allow_nan=False))
+    else:
+        print(_summary(solution, args.output, args.plot))
+    return _EXIT_CONVERGED if solution.converged else _EXIT_NOT_CONVERGED
+
+
 # -- compare ------------------------------------------------------------------------------
 
 #: Built-in controllers of ``compare --controller``.
-CONTROLLERS: Final[tuple[str, ...]] = (
-    "lqr",
-    "tvlqr",
-    "linear",
-    "optimal-open-loop",
-    "optimal-feedback",
-)
+CONTROLLERS: Final = ("lqr", "tvlqr", "linear", "optimal-open-loop", "optimal-feedback")
 
-
-class _UsageError(Exception):
-    """A mistake in the command line found after parsing (exit 2)."""
+#: The ``--period`` flag of ``compare`` and ``animate``.
+_PERIOD_HELP: Final = "sampling period of optimal-feedback in seconds (default: 0.5)"
+_PERIOD: Final = {"type": _scalar("period", "must be a finite number > 0"), "default": 0.5}
 
 
 def _add_compare_parser(commands: Any) -> None:
@@ -448,36 +445,25 @@ def _add_compare_parser(commands: Any) -> None:
         allow_abbrev=False,
     )
     _add_problem_arguments(cmd)
-    group = cmd.add_argument_group("controllers")
-    group.add_argument(
-        "--controller",
-        action="append",
-        required=True,
-        metavar="NAME",
-        help=f"one of {', '.join(CONTROLLERS)}, or MODULE:FUNCTION (a Python callable "
-        "u = f(t, x); MODULE may be a .py file); repeat for several",
+    _add_flags(
+        cmd.add_argument_group("controllers"),
+        {
+            "--controller NAME": f"one of {', '.join(CONTROLLERS)}, or MODULE:FUNCTION (a "
+            "Python callable u = f(t, x); MODULE may be a .py file); repeat for several",
+            "--gain K": "gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
+            "--period S": _PERIOD_HELP,
+        },
+        controller={"action": "append", "required": True},
+        period=_PERIOD,
     )
-    group.add_argument(
-        "--gain",
-        metavar="K",
-        help="gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
-    )
-    group.add_argument(
-        "--period",
-        type=_scalar("period", "must be a finite number > 0"),
-        default=0.5,
-        metavar="S",
-        help="sampling period of optimal-feedback in seconds (default: 0.5)",
-    )
-    output = cmd.add_argument_group("output")
-    output.add_argument("--json", action="store_true", help="print the report as JSON only")
-    output.add_argument(
-        "--output", metavar="FILE", help="also write the report to FILE (.csv summary or .json)"
-    )
-    output.add_argument(
-        "--plot",
-        metavar="FILE.png",
-        help="also draw each controller's trajectory over the optimum to FILE.png",
+    _add_flags(
+        cmd.add_argument_group("output"),
+        {
+            "--json": "print the report as JSON only",
+            "--output FILE": "also write the report to FILE (.csv summary or .json)",
+            "--plot FILE.png": "also draw each controller's trajectory over the optimum to "
+            "FILE.png",
+        },
     )
     cmd.set_defaults(handler=_compare_command)
 
@@ -493,6 +479,12 @@ def _gain(text: str | None) -> list[float]:
     if len(values) != 4 or not all(math.isfinite(v) for v in values):
         raise _UsageError(f"{rule}, got {text!r}")
     return values
+
+
+def _period(period: float) -> float:
+    if not (math.isfinite(period) and period > 0.0):
+        raise _UsageError(f"--period must be a finite number > 0, got {period!r}")
+    return period
 
 
 def _user_controller(spec: str) -> Callable[[float, Any], float]:
@@ -522,46 +514,45 @@ def _controllers(args: argparse.Namespace, problem: Problem) -> dict[str, Any]:
     """The controllers by name; ``optimal-open-loop`` is None until the optimum is known."""
     from . import controllers
 
+    built_in: dict[str, Callable[[], Any]] = {
+        "lqr": lambda: controllers.lqr(problem),
+        "tvlqr": lambda: controllers.tvlqr(problem),
+        "linear": lambda: controllers.linear(_gain(args.gain)),
+        "optimal-open-loop": lambda: None,
+        "optimal-feedback": lambda: controllers.optimal_feedback(_period(args.period)),
+    }
     chosen: dict[str, Any] = {}
     for name in args.controller:
         if name in chosen:
             raise _UsageError(f"controller {name!r} given twice")
-        if name == "lqr":
-            chosen[name] = controllers.lqr(problem)
-        elif name == "tvlqr":
-            chosen[name] = controllers.tvlqr(problem)
-        elif name == "linear":
-            chosen[name] = controllers.linear(_gain(args.gain))
-        elif name == "optimal-open-loop":
-            chosen[name] = None
-        elif name == "optimal-feedback":
-            if not (math.isfinite(args.period) and args.period > 0.0):
-                raise _UsageError(f"--period must be a finite number > 0, got {args.period!r}")
-            chosen[name] = controllers.optimal_feedback(args.period)
-        else:
-            chosen[name] = _user_controller(name)
+        chosen[name] = built_in[name]() if name in built_in else _user_controller(name)
     if args.gain is not None and "linear" not in chosen:
         raise _UsageError("--gain applies to --controller linear only")
     return chosen
+
+
+def _optimum(problem: Problem, chosen: dict[str, Any]) -> Solution:
+    """The optimum the controllers are rated against (exit 1 if it failed); it completes
+    ``optimal-open-loop`` in ``chosen``."""
+    optimum = solve(problem, method=default_method(problem))
+    if not optimum.converged:
+        raise _Exit(_EXIT_NOT_CONVERGED, f"the optimum did not converge: {optimum.message}")
+    if "optimal-open-loop" in chosen:
+        from .controllers import optimal_open_loop
+
+        chosen["optimal-open-loop"] = optimal_open_loop(optimum)
+    return optimum
 
 
 def _number(value: float | None, spec: str = ".6g") -> str:
     return "-" if value is None or not math.isfinite(value) else format(value, spec)
 
 
+_COLUMNS: Final = ("controller", "J", "J/J*", "|x(T)-xf|", "max|u|", "max|theta|", "max|r|")
+
+
 def _table(report: ComparisonReport) -> str:
-    header = (
-        "controller",
-        "J",
-        "J/J*",
-        "|x(T)-xf|",
-        "max|u|",
-        "max|theta|",
-        "max|r|",
-        "limits broken",
-        "diverged",
-    )
-    rows = [header]
+    rows = [(*_COLUMNS, "limits broken", "diverged")]
     for run in report.runs:
         rows.append(
             (
@@ -576,52 +567,30 @@ def _table(report: ComparisonReport) -> str:
                 "no" if not run.diverged else f"at t={_number(run.diverged_at, '.4g')}",
             )
         )
-    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = [f"J* = {report.optimal_cost:.13g} ({report.optimum.method})"]
     lines += ["  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip() for row in rows]
     return "\n".join(lines)
 
 
 def _compare_command(args: argparse.Namespace) -> int:
-    prefix = f"{PROG} compare"
-    try:
+    with _exits():
         problem = _problem(args)
         if args.output is not None:
             check_file_name("output", args.output, (".csv", ".json"))
         _check_plot_path(args.plot)
         # The controllers' names, gains and modules are checked before the (slower) optimum.
         chosen = _controllers(args, problem)
-        optimum = solve(problem, method=default_method(problem))
-    except (ValueError, _UsageError) as error:
-        print(f"{prefix}: error: {error}", file=sys.stderr)
-        return _EXIT_USAGE
-    except _core.BallBeamError as error:
-        print(f"{prefix}: solver error: {error}", file=sys.stderr)
-        return _EXIT_NOT_CONVERGED
-    if not optimum.converged:
-        print(f"{prefix}: the optimum did not converge: {optimum.message}", file=sys.stderr)
-        return _EXIT_NOT_CONVERGED
-    if "optimal-open-loop" in chosen:
-        from .controllers import optimal_open_loop
-
-        chosen["optimal-open-loop"] = optimal_open_loop(optimum)
-    try:
+        optimum = _optimum(problem, chosen)
+    with _controller_errors():
         report = compare(problem, chosen, optimum=optimum)
-    except Exception:  # a user's controller raised: show it, exit 1
-        print(f"{prefix}: a controller raised an exception:", file=sys.stderr)
-        traceback.print_exc(file=sys.stderr)
-        return _EXIT_NOT_CONVERGED
     if args.output is not None:
-        try:
+        with _writing():
             if args.output.lower().endswith(".csv"):
                 report.write_csv(args.output)
             else:
-                Path(args.output).write_text(
-                    json.dumps(report.to_dict(trajectory=True), allow_nan=False), encoding="utf-8"
-                )
-        except OSError as error:
-            print(f"{prefix}: error: output could not be written: {error}", file=sys.stderr)
-            return _EXIT_USAGE
+                document = json.dumps(report.to_dict(trajectory=True), allow_nan=False)
+                Path(args.output).write_text(document, encoding="utf-8")
     if args.plot is not None:
         from .plot import plot_comparison
 
@@ -645,32 +614,26 @@ def _add_animate_parser(commands: Any) -> None:
         allow_abbrev=False,
     )
     _add_problem_arguments(cmd)
-    cmd.add_argument(
-        "--controller",
-        action="append",
-        metavar="NAME",
-        help="animate this controller's closed-loop run instead of the optimum (as in compare)",
-    )
-    cmd.add_argument("--gain", metavar="K", help="gain of --controller linear")
-    cmd.add_argument(
-        "--period",
-        type=_scalar("period", "must be a finite number > 0"),
-        default=0.5,
-        metavar="S",
-        help="sampling period of optimal-feedback in seconds (default: 0.5)",
-    )
-    cmd.add_argument(
-        "--output", required=True, metavar="FILE", help="the animation, FILE.gif or FILE.mp4"
-    )
-    cmd.add_argument(
-        "--fps", type=_integer("fps"), default=30, metavar="N", help="frames per second (30)"
+    _add_flags(
+        cmd,
+        {
+            "--controller NAME": "animate this controller's closed-loop run instead of the "
+            "optimum (as in compare)",
+            "--gain K": "gain of --controller linear",
+            "--period S": _PERIOD_HELP,
+            "--output FILE": "the animation, FILE.gif or FILE.mp4",
+            "--fps N": "frames per second (30)",
+        },
+        controller={"action": "append"},
+        period=_PERIOD,
+        output={"required": True},
+        fps={"type": _integer("fps"), "default": 30},
     )
     cmd.set_defaults(handler=_animate_command)
 
 
 def _animate_command(args: argparse.Namespace) -> int:
-    prefix = f"{PROG} animate"
-    try:
+    with _exits():
         problem = _problem(args)
         _check_plot_path(args.output, (".gif", ".mp4"), name="output")
         if args.fps < 1 or args.fps > 120:
@@ -678,32 +641,16 @@ def _animate_command(args: argparse.Namespace) -> int:
         if args.controller is not None and len(args.controller) != 1:
             raise ValueError("animate takes at most one --controller")
         chosen = _controllers(args, problem) if args.controller else {}
-        optimum = solve(problem, method=default_method(problem))
-    except (ValueError, _UsageError) as error:
-        print(f"{prefix}: error: {error}", file=sys.stderr)
-        return _EXIT_USAGE
-    if not optimum.converged:
-        print(f"{prefix}: the optimum did not converge: {optimum.message}", file=sys.stderr)
-        return _EXIT_NOT_CONVERGED
+        optimum = _optimum(problem, chosen)
     from .plot import animate
 
-    try:
+    options = {"beam_half_length": problem.r_max, "fps": args.fps}
+    with _controller_errors(ValueError):
         if chosen:
-            if "optimal-open-loop" in chosen:
-                from .controllers import optimal_open_loop
-
-                chosen["optimal-open-loop"] = optimal_open_loop(optimum)
             run = compare(problem, chosen, optimum=optimum).runs[0]
-            animate(run.t, run.x, args.output, beam_half_length=problem.r_max, fps=args.fps)
+            animate(run.t, run.x, args.output, **options)
         else:
-            animate(optimum, path=args.output, beam_half_length=problem.r_max, fps=args.fps)
-    except ValueError as error:
-        print(f"{prefix}: error: {error}", file=sys.stderr)
-        return _EXIT_USAGE
-    except Exception:  # a user's controller raised: show it, exit 1
-        print(f"{prefix}: a controller raised an exception:", file=sys.stderr)
-        traceback.print_exc(file=sys.stderr)
-        return _EXIT_NOT_CONVERGED
+            animate(optimum, path=args.output, **options)
     print(args.output)
     return _EXIT_CONVERGED
 
@@ -726,60 +673,41 @@ def _add_sweep_parser(commands: Any) -> None:
         "far are saved).",
         allow_abbrev=False,
     )
-    group = cmd.add_argument_group("grid")
-    group.add_argument(
-        "--vary",
-        action="append",
-        required=True,
-        metavar="NAME=SPEC",
-        help="a varied parameter: NAME=START:STOP:COUNT (COUNT values, ends included) or "
-        f"NAME=V1,V2,...; NAME one of {', '.join(PARAMETERS)} (x0_1 is r(0), Q all four "
-        "weights); repeat for a grid",
+    _add_flags(
+        cmd.add_argument_group("grid"),
+        {
+            "--vary NAME=SPEC": "a varied parameter: NAME=START:STOP:COUNT (COUNT values, ends "
+            f"included) or NAME=V1,V2,...; NAME one of {', '.join(PARAMETERS)} (x0_1 is r(0), "
+            "Q all four weights); repeat for a grid",
+        },
+        vary={"action": "append", "required": True},
     )
     _add_problem_arguments(cmd)
     _add_solver_arguments(cmd, output_points=False)
-    run = cmd.add_argument_group("execution")
-    run.add_argument(
-        "--workers",
-        type=_integer("workers"),
-        metavar="N",
-        help="threads (default: the number of CPUs)",
+    _add_flags(
+        cmd.add_argument_group("execution"),
+        {
+            "--workers N": "threads (default: the number of CPUs)",
+            "--chunk-size N": "points per chunk, solved in a row with warm starts; the results "
+            "depend on it (default: 16)",
+            "--cold": "no warm starts: every point solved from scratch",
+            "--dask ADDRESS": "run the chunks on the Dask scheduler at ADDRESS (e.g. "
+            "tcp://10.0.0.5:8786); needs the [dask] extra and ballbeam-cpp on every worker",
+            "--no-progress": "no progress bar",
+        },
+        workers={"type": _integer("workers")},
+        chunk_size={"type": _integer("chunk_size"), "default": 16},
     )
-    run.add_argument(
-        "--chunk-size",
-        type=_integer("chunk_size"),
-        default=16,
-        metavar="N",
-        help="points per chunk, solved in a row with warm starts; the results depend on it "
-        "(default: 16)",
-    )
-    run.add_argument(
-        "--cold", action="store_true", help="no warm starts: every point solved from scratch"
-    )
-    run.add_argument(
-        "--dask",
-        metavar="ADDRESS",
-        help="run the chunks on the Dask scheduler at ADDRESS (e.g. tcp://10.0.0.5:8786); "
-        "needs the [dask] extra and ballbeam-cpp on every worker",
-    )
-    run.add_argument("--no-progress", action="store_true", help="no progress bar")
-    output = cmd.add_argument_group("output")
-    output.add_argument(
-        "--output",
-        required=True,
-        metavar="FILE",
-        help=f"the table, one row per point ({', '.join(SUFFIXES)}; .parquet needs the "
-        "[parquet] extra)",
-    )
-    output.add_argument(
-        "--resume",
-        action="store_true",
-        help="continue the table in --output, solving only the points it lacks",
-    )
-    output.add_argument(
-        "--plot",
-        metavar="FILE.png",
-        help="also draw J* over the grid: a line over one varied parameter, a heat map over two",
+    _add_flags(
+        cmd.add_argument_group("output"),
+        {
+            "--output FILE": f"the table, one row per point ({', '.join(SUFFIXES)}; .parquet "
+            "needs the [parquet] extra)",
+            "--resume": "continue the table in --output, solving only the points it lacks",
+            "--plot FILE.png": "also draw J* over the grid: a line over one varied parameter, a "
+            "heat map over two",
+        },
+        output={"required": True},
     )
     cmd.set_defaults(handler=_sweep_command)
 
@@ -795,64 +723,60 @@ def _dask_client(address: str) -> Any:
         raise _UsageError(f"--dask: cannot connect to {address!r}: {error}") from None
 
 
-def _sweep_command(args: argparse.Namespace) -> int:
-    from .sweep import parse_vary, run_sweep
+def _grid(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
+    """The values of each ``--vary`` parameter, checked against ``--plot``."""
+    from .sweep import parse_vary
 
-    prefix = f"{PROG} sweep"
+    vary: dict[str, tuple[float, ...]] = {}
+    for text in args.vary:
+        name, values = parse_vary(text)
+        if name in vary:
+            raise _UsageError(f"--vary {name} given twice")
+        vary[name] = values
+    if args.plot is not None:
+        _check_plot_path(args.plot)
+        varied = [name for name, values in vary.items() if len(values) > 1]
+        if not 1 <= len(varied) <= 2:
+            raise _UsageError(
+                "--plot draws J* over one or two varied parameters with more than one "
+                f"value, got {len(varied)}"
+            )
+    return vary
+
+
+def _sweep_command(args: argparse.Namespace) -> int:
+    from .sweep import run_sweep
+
     client = None
     try:
-        base = _problem(args)
-        vary: dict[str, tuple[float, ...]] = {}
-        for text in args.vary:
-            name, values = parse_vary(text)
-            if name in vary:
-                raise _UsageError(f"--vary {name} given twice")
-            vary[name] = values
-        if args.plot is not None:
-            _check_plot_path(args.plot)
-            varied = [name for name, values in vary.items() if len(values) > 1]
-            if not 1 <= len(varied) <= 2:
-                raise _UsageError(
-                    "--plot draws J* over one or two varied parameters with more than one "
-                    f"value, got {len(varied)}"
-                )
-        if args.dask is not None:
-            client = _dask_client(args.dask)
-        options = {
-            "max_iter": args.max_iter,
-            "max_time": args.max_time,
-            "segments": args.segments,
-            "intervals": args.intervals,
-            "mesh_tol": args.mesh_tol,
-            "continuation": args.continuation,
-            "verbose": args.verbose,
-        }
-        started = time.perf_counter()
-        result = run_sweep(
-            base,
-            vary,
-            args.output,
-            args.method,
-            args.tol,
-            workers=args.workers,
-            warm_start=not args.cold,
-            chunk_size=args.chunk_size,
-            client=client,
-            resume=args.resume,
-            progress=not args.no_progress,
-            **options,
-        )
-        elapsed = time.perf_counter() - started
-    except (ValueError, TypeError, _UsageError) as error:
-        print(f"{prefix}: error: {error}", file=sys.stderr)
-        return _EXIT_USAGE
+        with _exits(TypeError):
+            base = _problem(args)
+            vary = _grid(args)
+            if args.dask is not None:
+                client = _dask_client(args.dask)
+            options = _solver_options(args)
+            tol = options.pop("tol")
+            started = time.perf_counter()
+            result = run_sweep(
+                base,
+                vary,
+                args.output,
+                args.method,
+                tol,
+                workers=args.workers,
+                warm_start=not args.cold,
+                chunk_size=args.chunk_size,
+                client=client,
+                resume=args.resume,
+                progress=not args.no_progress,
+                **options,
+            )
+            elapsed = time.perf_counter() - started
     except KeyboardInterrupt:
-        print(
-            f"{prefix}: interrupted; the points done are saved in {args.output} "
-            "(continue with --resume)",
-            file=sys.stderr,
-        )
-        return _EXIT_INTERRUPTED
+        raise _Exit(
+            _EXIT_INTERRUPTED,
+            f"interrupted; the points done are saved in {args.output} (continue with --resume)",
+        ) from None
     finally:
         if client is not None:
             client.close()
@@ -861,18 +785,14 @@ def _sweep_command(args: argparse.Namespace) -> int:
 
         plot_sweep(result, args.plot)
     starts = result["start"]
-    counts = ", ".join(
-        f"{np.count_nonzero(starts == kind)} {kind}" for kind in ("warm", "cold", "fallback")
-    )
-    lines = [
+    counts = (f"{np.count_nonzero(starts == kind)} {kind}" for kind in ("warm", "cold", "fallback"))
+    rows = [
         ("points", f"{len(result)} ({' x '.join(map(str, result.shape))})"),
         ("converged", str(len(result) - result.failed)),
         ("failed", str(result.failed)),
-        ("starts", counts),
+        ("starts", ", ".join(counts)),
         ("time", f"{elapsed:.3g} s"),
         ("output", args.output),
     ]
-    if args.plot is not None:
-        lines.append(("plot", args.plot))
-    print("\n".join(f"{label:<12}{value}" for label, value in lines))
+    print(_rows(rows + ([("plot", args.plot)] if args.plot is not None else []), 12))
     return _EXIT_CONVERGED if result.failed == 0 else _EXIT_NOT_CONVERGED
