@@ -145,20 +145,9 @@ def _typed(convert: Callable[[str], _T], name: str, rule: str) -> Callable[[str]
     return parse
 
 
-def _scalar(name: str, rule: str) -> Callable[[str], float]:
-    return _typed(float, name, rule)
-
-
-#: Rules of the integer flags that are not options of solve().
-_INTEGER_RULES: Final[dict[str, str]] = {
-    "fps": "must be an integer in [1, 120]",
-    "workers": "must be an integer >= 1",
-    "chunk_size": "must be an integer >= 1",
-}
-
-
-def _integer(name: str) -> Callable[[str], int]:
-    return _typed(int, name, OPTION_RULES.get(name) or _INTEGER_RULES[name])
+def _integer(name: str, rule: str | None = None) -> Callable[[str], int]:
+    """An integer flag; its rule is the option's of :func:`solve` unless given."""
+    return _typed(int, name, rule or OPTION_RULES[name])
 
 
 def _vector(name: str) -> Callable[[str], float | list[float]]:
@@ -202,7 +191,7 @@ def _add_problem_arguments(cmd: argparse.ArgumentParser) -> None:
         model.add_argument(
             f"--{name.replace('_', '-')}",
             dest=name,
-            type=_vector(name) if vector else _scalar(name, FIELD_RULES[name]),
+            type=_vector(name) if vector else _typed(float, name, FIELD_RULES[name]),
             metavar="V" if vector else "NUM",
             help=f"{help_text} (default: {'none' if default is None else shown})",
         )
@@ -228,7 +217,7 @@ def _add_solver_arguments(cmd: argparse.ArgumentParser, *, output_points: bool) 
         integer = option_kind(name) == "integer"
         solver.add_argument(
             f"--{name.replace('_', '-')}",
-            type=_integer(name) if integer else _scalar(name, OPTION_RULES[name]),
+            type=_integer(name) if integer else _typed(float, name, OPTION_RULES[name]),
             default=DEFAULT_TOL if name == "tol" else None,
             metavar="N" if integer else _METAVARS[name],
             help=option_help(name),
@@ -429,7 +418,7 @@ CONTROLLERS: Final = ("lqr", "tvlqr", "linear", "optimal-open-loop", "optimal-fe
 
 #: The ``--period`` flag of ``compare`` and ``animate``.
 _PERIOD_HELP: Final = "sampling period of optimal-feedback in seconds (default: 0.5)"
-_PERIOD: Final = {"type": _scalar("period", "must be a finite number > 0"), "default": 0.5}
+_PERIOD: Final = {"type": _typed(float, "period", "must be a finite number > 0"), "default": 0.5}
 
 
 def _add_compare_parser(commands: Any) -> None:
@@ -627,7 +616,7 @@ def _add_animate_parser(commands: Any) -> None:
         controller={"action": "append"},
         period=_PERIOD,
         output={"required": True},
-        fps={"type": _integer("fps"), "default": 30},
+        fps={"type": _integer("fps", "must be an integer in [1, 120]"), "default": 30},
     )
     cmd.set_defaults(handler=_animate_command)
 
@@ -695,8 +684,8 @@ def _add_sweep_parser(commands: Any) -> None:
             "tcp://10.0.0.5:8786); needs the [dask] extra and ballbeam-cpp on every worker",
             "--no-progress": "no progress bar",
         },
-        workers={"type": _integer("workers")},
-        chunk_size={"type": _integer("chunk_size"), "default": 16},
+        workers={"type": _integer("workers", "must be an integer >= 1")},
+        chunk_size={"type": _integer("chunk_size", "must be an integer >= 1"), "default": 16},
     )
     _add_flags(
         cmd.add_argument_group("output"),
@@ -754,22 +743,19 @@ def _sweep_command(args: argparse.Namespace) -> int:
             vary = _grid(args)
             if args.dask is not None:
                 client = _dask_client(args.dask)
-            options = _solver_options(args)
-            tol = options.pop("tol")
             started = time.perf_counter()
             result = run_sweep(
                 base,
                 vary,
                 args.output,
                 args.method,
-                tol,
                 workers=args.workers,
                 warm_start=not args.cold,
                 chunk_size=args.chunk_size,
                 client=client,
                 resume=args.resume,
                 progress=not args.no_progress,
-                **options,
+                **_solver_options(args),
             )
             elapsed = time.perf_counter() - started
     except KeyboardInterrupt:

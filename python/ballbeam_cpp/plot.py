@@ -21,7 +21,7 @@ import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final, Literal, Protocol, Union, overload
+from typing import TYPE_CHECKING, Any, Final, Literal, Protocol, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -173,48 +173,36 @@ def _figure(
 _Vector = npt.NDArray[np.float64]
 
 
-@overload
-def _trajectory(
-    what: str, t: npt.ArrayLike, x: npt.ArrayLike, u: npt.ArrayLike
-) -> tuple[_Vector, _Vector, _Vector]: ...
-
-
-@overload
-def _trajectory(
-    what: str, t: npt.ArrayLike, x: npt.ArrayLike, u: None = None
-) -> tuple[_Vector, _Vector, None]: ...
-
-
 def _trajectory(
     what: str, t: npt.ArrayLike, x: npt.ArrayLike, u: npt.ArrayLike | None = None
-) -> tuple[_Vector, _Vector, _Vector | None]:
-    """Check and convert a trajectory: t of shape (n,), x (4, n), u (n,), all finite."""
+) -> tuple[_Vector, _Vector, _Vector]:
+    """Check and convert a trajectory: t of shape (n,), x (4, n), u (n,) or empty if not given."""
     times = np.asarray(t, dtype=np.float64)
     states = np.asarray(x, dtype=np.float64)
+    controls = np.asarray(() if u is None else u, dtype=np.float64)
     if times.ndim != 1 or times.size < 2:
         raise ValueError(f"{what}: t must have shape (n,) with n >= 2, got shape {times.shape}")
     if states.shape != (4, times.size):
         raise ValueError(
             f"{what}: x must have shape (4, n) = (4, {times.size}), got shape {states.shape}"
         )
-    controls = None
-    if u is not None:
-        controls = np.asarray(u, dtype=np.float64)
-        if controls.shape != times.shape:
-            raise ValueError(
-                f"{what}: u must have shape (n,) = ({times.size},), got shape {controls.shape}"
-            )
+    if u is not None and controls.shape != times.shape:
+        raise ValueError(
+            f"{what}: u must have shape (n,) = ({times.size},), got shape {controls.shape}"
+        )
     if not np.all(np.diff(times) > 0.0):
         raise ValueError(f"{what}: t must be strictly increasing")
     return times, states, controls
 
 
-def _problem_text(problem: Problem) -> str:
+def _title(heading: str, solution: Solution) -> str:
+    """A default title: ``heading``, the problem (T, x0, and xf unless 0) and the cost J*."""
+    problem = solution.problem
     x0 = ", ".join(f"{v:g}" for v in problem.x0)
-    text = f"T = {problem.T:g} s, $x_0$ = ({x0})"
+    text = f"{heading}: T = {problem.T:g} s, $x_0$ = ({x0})"
     if np.any(problem.xf != 0.0):
         text += ", $x_f$ = (" + ", ".join(f"{v:g}" for v in problem.xf) + ")"
-    return text
+    return f"{text}, $J^*$ = {solution.cost:.6g}"
 
 
 # -- the four panels --------------------------------------------------------------------------
@@ -230,12 +218,7 @@ def _panels(figure: Figure) -> list[Axes]:
 
 
 def _draw(
-    axes: Sequence[Axes],
-    label: str,
-    t: npt.NDArray[np.float64],
-    x: npt.NDArray[np.float64],
-    u: npt.NDArray[np.float64],
-    **style: Any,
+    axes: Sequence[Axes], label: str, t: _Vector, x: _Vector, u: _Vector, **style: Any
 ) -> PlotData:
     series = (x[0], x[1], x[2], u)
     lines = [ax.plot(t, y, label=label, **style)[0] for ax, y in zip(axes, series)]
@@ -249,14 +232,10 @@ def _draw(
 
 def _draw_limits(axes: Sequence[Axes], problem: Problem) -> None:
     """Dotted lines at the problem's limits on r, theta and u, where they are set."""
-    for ax, limit in (
-        (axes[0], problem.r_max),
-        (axes[2], problem.theta_max),
-        (axes[3], problem.umax),
-    ):
-        if limit is not None:
+    for panel, name in ((0, "r_max"), (2, "theta_max"), (3, "umax")):
+        if (limit := getattr(problem, name)) is not None:
             for level in (-limit, limit):
-                ax.axhline(level, color="0.4", linestyle=":", linewidth=1.0)
+                axes[panel].axhline(level, color="0.4", linestyle=":", linewidth=1.0)
 
 
 def _save(figure: Figure, path: PathLike) -> None:
@@ -264,6 +243,31 @@ def _save(figure: Figure, path: PathLike) -> None:
     if target.suffix.lower() != ".png":
         raise ValueError(f"figures are written as PNG: path must end in .png, got {str(path)!r}")
     figure.savefig(target, dpi=FIGURE_DPI, format="png")
+
+
+_Checked = tuple[str, _Vector, _Vector, _Vector]
+
+
+def _figure_2(
+    problem: Problem,
+    optimum: _Checked,
+    runs: list[_Checked] | None,
+    path: PathLike,
+    title: str,
+    **style: Any,
+) -> list[PlotData]:
+    """Draw the four panels, the checked optimum (black, in ``style``) and ``runs`` over it,
+    with a legend unless ``runs`` is None, and the limits of ``problem``; save to ``path``."""
+    figure = _figure(FIGURE_SIZE_IN)
+    axes = _panels(figure)
+    drawn = [_draw(axes, *optimum, color="black", **style)]
+    drawn += [_draw(axes, *run, linewidth=1.2, zorder=3) for run in runs or ()]
+    _draw_limits(axes, problem)
+    if runs is not None:
+        axes[0].legend(loc="best", fontsize="small")
+    figure.suptitle(title)
+    _save(figure, path)
+    return drawn
 
 
 def plot_solution(solution: Solution, path: PathLike, *, title: str | None = None) -> PlotData:
@@ -296,19 +300,10 @@ def plot_solution(solution: Solution, path: PathLike, *, title: str | None = Non
     ValueError
         If ``path`` does not end in ``.png`` or the solution has no trajectory.
     """
-    t, x, u = _trajectory("solution", solution.t, solution.x, solution.u)
-    figure = _figure(FIGURE_SIZE_IN)
-    axes = _panels(figure)
-    data = _draw(axes, "optimum", t, x, u, color="black", linewidth=1.5)
-    _draw_limits(axes, solution.problem)
+    optimum = ("optimum", *_trajectory("solution", solution.t, solution.x, solution.u))
     if title is None:
-        title = (
-            f"Optimal ball-and-beam trajectory: {_problem_text(solution.problem)}, "
-            f"$J^*$ = {solution.cost:.6g}"
-        )
-    figure.suptitle(title)
-    _save(figure, path)
-    return data
+        title = _title("Optimal ball-and-beam trajectory", solution)
+    return _figure_2(solution.problem, optimum, None, path, title, linewidth=1.5)[0]
 
 
 def plot_comparison(
@@ -340,42 +335,32 @@ def plot_comparison(
     ValueError
         If ``path`` does not end in ``.png`` or a trajectory has inconsistent shapes.
     """
-    runs = list(runs)
-    checked = [
+    checked: list[_Checked] = [
         (str(run.name), *_trajectory(f"run {run.name!r}", run.t, run.x, run.u)) for run in runs
     ]
-    t, x, u = _trajectory("optimum", optimum.t, optimum.x, optimum.u)
-    figure = _figure(FIGURE_SIZE_IN)
-    axes = _panels(figure)
-    # The optimum is drawn thick and underneath, so a run that tracks it stays visible.
-    drawn = [_draw(axes, "optimum", t, x, u, color="black", linewidth=2.5, zorder=2)]
-    for name, run_t, run_x, run_u in checked:
-        drawn.append(_draw(axes, name, run_t, run_x, run_u, linewidth=1.2, zorder=3))
-    _draw_limits(axes, optimum.problem)
-    axes[0].legend(loc="best", fontsize="small")
+    optimum_checked = ("optimum", *_trajectory("optimum", optimum.t, optimum.x, optimum.u))
     if title is None:
-        title = (
-            f"Controllers against the optimum: {_problem_text(optimum.problem)}, "
-            f"$J^*$ = {optimum.cost:.6g}"
-        )
-    figure.suptitle(title)
-    _save(figure, path)
-    return drawn
+        title = _title("Controllers against the optimum", optimum)
+    # The optimum is drawn thick and underneath, so a run that tracks it stays visible.
+    return _figure_2(
+        optimum.problem, optimum_checked, checked, path, title, linewidth=2.5, zorder=2
+    )
 
 
 # -- animation --------------------------------------------------------------------------------
 
 
 def _animation_writer(path: Path, fps: int) -> Any:
-    suffix = path.suffix.lower()
+    import matplotlib
     from matplotlib import animation
 
-    if suffix == ".gif":
+    if path.suffix.lower() == ".gif":
         return _gif_writer(animation.PillowWriter)(fps=fps)
     if not animation.FFMpegWriter.isAvailable():
+        ffmpeg = str(matplotlib.rcParams["animation.ffmpeg_path"])
         raise ValueError(
             f"writing {path.name!r} (.mp4) needs ffmpeg, which was not found "
-            f"(rcParams['animation.ffmpeg_path'] = {_ffmpeg_path()!r}); write a .gif instead"
+            f"(rcParams['animation.ffmpeg_path'] = {ffmpeg!r}); write a .gif instead"
         )
     return animation.FFMpegWriter(fps=fps)
 
@@ -402,15 +387,9 @@ def _gif_writer(base: type) -> type:
     return PaletteGifWriter
 
 
-def _ffmpeg_path() -> str:
-    import matplotlib
-
-    return str(matplotlib.rcParams["animation.ffmpeg_path"])
-
-
 def _frames(
     source: Any, x: npt.ArrayLike | None, duration: float | None, fps: int
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+) -> tuple[_Vector, _Vector]:
     """Resample a trajectory at uniformly spaced frame times."""
     if x is None:
         if not (hasattr(source, "t") and hasattr(source, "x")):
@@ -506,24 +485,17 @@ def animate(
             beam_half_length = 1.0
     elif not (math.isfinite(beam_half_length) and beam_half_length > 0.0):
         raise ValueError(f"beam_half_length must be a finite number > 0, got {beam_half_length!r}")
-    half = float(beam_half_length)
-
-    figure = _figure(ANIMATION_SIZE_IN, layout=None)
-    writer = _animation_writer(target, fps)
-    _draw_frames(figure, writer, target, times, frames, half)
-    return AnimationData(t=times, x=frames, fps=fps, beam_half_length=half)
+    data = AnimationData(t=times, x=frames, fps=fps, beam_half_length=float(beam_half_length))
+    _draw_frames(target, data)
+    return data
 
 
-def _draw_frames(
-    figure: Figure,
-    writer: Any,
-    target: Path,
-    times: npt.NDArray[np.float64],
-    frames: npt.NDArray[np.float64],
-    half: float,
-) -> None:
+def _draw_frames(target: Path, data: AnimationData) -> None:
     from matplotlib.patches import Circle
 
+    figure = _figure(ANIMATION_SIZE_IN, layout=None)
+    writer = _animation_writer(target, data.fps)
+    times, frames, half = data.t, data.x, data.beam_half_length
     ax = figure.add_axes((0.02, 0.02, 0.96, 0.96))
     radius = 0.05 * half
     reach = 1.05 * (max(half, float(np.max(np.abs(frames[0])))) + 2.0 * radius)
