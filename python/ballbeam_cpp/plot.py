@@ -142,25 +142,22 @@ class AnimationData:
 # -- matplotlib, lazily -----------------------------------------------------------------------
 
 
-def _matplotlib() -> None:
-    """Import matplotlib (and Pillow, for the GIF writer), or say how to install them."""
+def _figure(
+    size_in: tuple[float, float], *, layout: Literal["constrained"] | None = "constrained"
+) -> Figure:
+    """A figure on its own Agg canvas: no pyplot state, independent of the session's backend.
+
+    Needs matplotlib and Pillow (for the GIF writer); if they are missing, says how to install
+    them."""
     try:
-        import matplotlib  # noqa: F401
         import PIL  # noqa: F401
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
     except ImportError as error:
         raise ImportError(
             f"plotting needs matplotlib and Pillow ({error}); "
             'install them with: pip install "ballbeam-cpp[plot]"'
         ) from error
-
-
-def _figure(
-    size_in: tuple[float, float], *, layout: Literal["constrained"] | None = "constrained"
-) -> Figure:
-    """A figure on its own Agg canvas: no pyplot state, independent of the session's backend."""
-    _matplotlib()
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
 
     figure = Figure(figsize=size_in, dpi=FIGURE_DPI, layout=layout)
     FigureCanvasAgg(figure)
@@ -574,27 +571,21 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
     failed = int(np.count_nonzero(np.isnan(cost)))
     figure = _figure(SWEEP_SIZE_IN)
     axes = figure.add_subplot()
+    labels = [_SWEEP_LABELS.get(name, name) for name in names]
     if len(names) == 1:
         axes.plot(result.axes[names[0]], cost, marker=".", color="C0")
-        axes.set_xlabel(_SWEEP_LABELS.get(names[0], names[0]))
+        axes.set_xlabel(labels[0])
         axes.set_ylabel("optimal cost $J^*$")
         axes.grid(True, alpha=0.3)
     else:
         from matplotlib import colormaps
 
         colours = colormaps["viridis"].with_extremes(bad="0.7")  # failed points grey
-        mesh = axes.pcolormesh(
-            result.axes[names[1]],
-            result.axes[names[0]],
-            np.ma.masked_invalid(cost),
-            shading="nearest",
-            cmap=colours,
-        )
+        x, y = result.axes[names[1]], result.axes[names[0]]
+        mesh = axes.pcolormesh(x, y, np.ma.masked_invalid(cost), shading="nearest", cmap=colours)
         figure.colorbar(mesh, ax=axes, label="optimal cost $J^*$")
-        axes.set_xlabel(_SWEEP_LABELS.get(names[1], names[1]))
-        axes.set_ylabel(_SWEEP_LABELS.get(names[0], names[0]))
-    title = f"$J^*$ over {len(result)} points"
-    if failed:
-        title += f" ({failed} failed)"
-    axes.set_title(title)
+        axes.set_xlabel(labels[1])
+        axes.set_ylabel(labels[0])
+    failures = f" ({failed} failed)" if failed else ""
+    axes.set_title(f"$J^*$ over {len(result)} points{failures}")
     _save(figure, path)
