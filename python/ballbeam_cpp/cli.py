@@ -520,17 +520,21 @@ def _controllers(args: argparse.Namespace, problem: Problem) -> dict[str, Any]:
     return chosen
 
 
-def _optimum(problem: Problem, chosen: dict[str, Any]) -> Solution:
-    """The optimum the controllers are rated against (exit 1 if it failed); it completes
-    ``optimal-open-loop`` in ``chosen``."""
+def _optimum(problem: Problem) -> Solution:
+    """The optimum the controllers are rated against (exit 1 if it failed)."""
     optimum = solve(problem, method=default_method(problem))
     if not optimum.converged:
         raise _Exit(_EXIT_NOT_CONVERGED, f"the optimum did not converge: {optimum.message}")
+    return optimum
+
+
+def _with_open_loop(chosen: dict[str, Any], optimum: Solution) -> dict[str, Any]:
+    """``chosen`` with ``optimal-open-loop``, if chosen, made from the optimum."""
     if "optimal-open-loop" in chosen:
         from .controllers import optimal_open_loop
 
         chosen["optimal-open-loop"] = optimal_open_loop(optimum)
-    return optimum
+    return chosen
 
 
 def _number(value: float | None, spec: str = ".6g") -> str:
@@ -570,7 +574,8 @@ def _compare_command(args: argparse.Namespace) -> int:
         _check_plot_path(args.plot)
         # The controllers' names, gains and modules are checked before the (slower) optimum.
         chosen = _controllers(args, problem)
-        optimum = _optimum(problem, chosen)
+        optimum = _optimum(problem)
+    chosen = _with_open_loop(chosen, optimum)
     with _controller_errors():
         report = compare(problem, chosen, optimum=optimum)
     if args.output is not None:
@@ -630,13 +635,13 @@ def _animate_command(args: argparse.Namespace) -> int:
         if args.controller is not None and len(args.controller) != 1:
             raise ValueError("animate takes at most one --controller")
         chosen = _controllers(args, problem) if args.controller else {}
-        optimum = _optimum(problem, chosen)
+        optimum = _optimum(problem)
     from .plot import animate
 
     options = {"beam_half_length": problem.r_max, "fps": args.fps}
     with _controller_errors(ValueError):
         if chosen:
-            run = compare(problem, chosen, optimum=optimum).runs[0]
+            run = compare(problem, _with_open_loop(chosen, optimum), optimum=optimum).runs[0]
             animate(run.t, run.x, args.output, **options)
         else:
             animate(optimum, path=args.output, **options)
