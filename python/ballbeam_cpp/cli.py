@@ -31,7 +31,7 @@ import numpy as np
 from . import _core
 from .compare import ComparisonReport, compare
 from .io import OUTPUT_SUFFIXES, check_file_name, write_output
-from .problem import FIELD_RULES, LIMITS, Problem
+from .problem import FIELD_RULES, Problem
 from .solution import Solution
 from .solve import (
     DEFAULT_TOL,
@@ -170,22 +170,26 @@ def _add_flags(group: Any, flags: dict[str, str], **extras: dict[str, Any]) -> N
         group.add_argument(flag, help=help_text, **{**kind, **extra})
 
 
+#: The problem flags shared by the commands, in their order in --help: field and help.
+_PROBLEM_FLAGS: Final = (
+    ("alpha", "mass/inertia factor of the ball, > 0"),
+    ("beta", "gravitational acceleration, > 0"),
+    ("T", "final time, in (0, 1e4]"),
+    ("R", "control weight, > 0"),
+    ("x0", "initial state"),
+    ("xf", "target state"),
+    ("Q", "state weights, 4 numbers or one for all, each > 0"),
+    ("umax", "limit |u| <= UMAX on the control, > 0; collocation only"),
+    ("theta_max", "limit |x3| <= THETA_MAX on the beam angle, > 0; collocation only"),
+    ("r_max", "limit |x1| <= R_MAX on the ball position, > 0; collocation only"),
+)
+
+
 def _add_problem_arguments(cmd: argparse.ArgumentParser) -> None:
     """The problem flags shared by ``solve`` and ``compare``; defaults are the paper's."""
     paper = Problem()
     model = cmd.add_argument_group("problem")
-    for name, help_text in (
-        ("alpha", "mass/inertia factor of the ball, > 0"),
-        ("beta", "gravitational acceleration, > 0"),
-        ("T", "final time, in (0, 1e4]"),
-        ("R", "control weight, > 0"),
-        ("x0", "initial state"),
-        ("xf", "target state"),
-        ("Q", "state weights, 4 numbers or one for all, each > 0"),
-        ("umax", "limit |u| <= UMAX on the control, > 0; collocation only"),
-        ("theta_max", "limit |x3| <= THETA_MAX on the beam angle, > 0; collocation only"),
-        ("r_max", "limit |x1| <= R_MAX on the ball position, > 0; collocation only"),
-    ):
+    for name, help_text in _PROBLEM_FLAGS:
         default, vector = getattr(paper, name), name in ("x0", "xf", "Q")
         shown = ",".join(f"{v:g}" for v in default) if vector else repr(default)
         model.add_argument(
@@ -242,9 +246,7 @@ def _problem(args: argparse.Namespace) -> Problem:
         If a value is invalid (the message names the field).
     """
     fields = {
-        name: getattr(args, name)
-        for name in ("alpha", "beta", "T", "x0", "xf", "Q", "R", *LIMITS)
-        if getattr(args, name) is not None
+        name: getattr(args, name) for name, _ in _PROBLEM_FLAGS if getattr(args, name) is not None
     }
     return Problem(**fields)
 
