@@ -77,22 +77,18 @@ class Run(Protocol):
     @property
     def name(self) -> str:
         """Label for the legend."""
-        ...
 
     @property
     def t(self) -> npt.NDArray[np.float64]:
         """Times, shape (n,)."""
-        ...
 
     @property
     def x(self) -> npt.NDArray[np.float64]:
         """States ``[r, r', theta, theta']`` at those times, shape (4, n)."""
-        ...
 
     @property
     def u(self) -> npt.NDArray[np.float64]:
         """Controls at those times, shape (n,)."""
-        ...
 
 
 @dataclass(frozen=True)
