@@ -31,6 +31,7 @@ import numpy as np
 from . import _core
 from .compare import ComparisonReport, compare
 from .io import OUTPUT_SUFFIXES, check_file_name, write_output
+from .plot import MAX_FPS
 from .problem import FIELD_RULES, Problem
 from .solution import Solution
 from .solve import (
@@ -623,7 +624,7 @@ def _add_animate_parser(commands: Any) -> None:
         controller={"action": "append"},
         period=_PERIOD,
         output={"required": True},
-        fps={"type": _integer("fps", "must be an integer in [1, 120]"), "default": 30},
+        fps={"type": _integer("fps", f"must be an integer in [1, {MAX_FPS}]"), "default": 30},
     )
     cmd.set_defaults(handler=_animate_command)
 
@@ -632,8 +633,8 @@ def _animate_command(args: argparse.Namespace) -> int:
     with _exits():
         problem = _problem(args)
         _check_plot_path(args.output, (".gif", ".mp4"), name="output")
-        if args.fps < 1 or args.fps > 120:
-            raise ValueError(f"fps must be an integer in [1, 120], got {args.fps}")
+        if args.fps < 1 or args.fps > MAX_FPS:
+            raise ValueError(f"fps must be an integer in [1, {MAX_FPS}], got {args.fps}")
         if args.controller is not None and len(args.controller) != 1:
             raise ValueError("animate takes at most one --controller")
         chosen = _controllers(args, problem) if args.controller else {}

@@ -48,6 +48,9 @@ __all__ = [
     "plot_sweep",
 ]
 
+#: Largest frame rate of an animation (the CLI's ``--fps`` takes its range from here).
+MAX_FPS: Final[int] = 100
+
 #: Size (width, height) in inches and resolution of the saved figures: 800 x 1000 pixels.
 FIGURE_SIZE_IN: Final[tuple[float, float]] = (8.0, 10.0)
 FIGURE_DPI: Final[int] = 100
@@ -468,8 +471,8 @@ def animate(
             f"cannot write an animation to {str(path)!r}: the suffix must be .gif or .mp4 "
             f"(.mp4 needs ffmpeg), got {target.suffix or 'none'!r}"
         )
-    if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not 1 <= fps <= 100:
-        raise ValueError(f"fps must be an integer in [1, 100], got {fps!r}")
+    if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not 1 <= fps <= MAX_FPS:
+        raise ValueError(f"fps must be an integer in [1, {MAX_FPS}], got {fps!r}")
     fps = int(fps)
     times, frames = _frames(t, x, duration, fps)
     if beam_half_length is None:

@@ -422,7 +422,7 @@ class SweepResult:
         return int(self.columns["index"].size)
 
     def __getitem__(self, name: str) -> npt.NDArray[Any]:
-        return self.columns[name]
+        return _column(self.columns, name)
 
     @property
     def failed(self) -> int:
@@ -434,7 +434,12 @@ class SweepResult:
         complete = np.array_equal(self.columns["index"], np.arange(len(self)))
         if not self.axes or not complete or len(self) != math.prod(self.shape):
             raise ValueError("grid() needs the table of a complete sweep with known axes")
-        return self.columns[name].reshape(self.shape)
+        return _column(self.columns, name).reshape(self.shape)
+
+
+def _column(columns: Mapping[str, npt.NDArray[Any]], name: str) -> npt.NDArray[Any]:
+    """A column by name; ``"Q"`` (all four weights varied at once) is the ``Q_1`` column."""
+    return columns["Q_1" if name == "Q" else name]
 
 
 def _axes_of(columns: Mapping[str, npt.NDArray[Any]], varied: Sequence[str]) -> dict[str, Any]:
@@ -442,7 +447,7 @@ def _axes_of(columns: Mapping[str, npt.NDArray[Any]], varied: Sequence[str]) -> 
     appearance (the table is sorted by index, C order)."""
     axes = {}
     for name in varied:
-        column = np.asarray(columns[name])
+        column = np.asarray(_column(columns, name))
         _, first = np.unique(column, return_index=True)
         axes[name] = column[np.sort(first)]
     return axes

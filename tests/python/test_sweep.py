@@ -389,3 +389,15 @@ def test_cli_output_checks(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
 def test_exported() -> None:
     assert ballbeam_cpp.run_sweep is run_sweep
     assert ballbeam_cpp.read_sweep is read_sweep
+
+
+@pytest.mark.parametrize("suffix", [".npz", PARQUET])
+def test_a_table_varying_all_weights_reads_back_with_its_axis(tmp_path: Path, suffix: str) -> None:
+    # "Q" varies the four weights at once; the table stores Q_1..Q_4. Reading it back failed
+    # with KeyError: 'Q' (the axis was looked up as a column).
+    path = tmp_path / f"weights{suffix}"
+    written = run_sweep(Problem(), {"Q": [1.0, 2.0]}, path, workers=1, progress=False)
+    back = read_sweep(path)
+    assert back.varied == ("Q",) and list(back.axes["Q"]) == [1.0, 2.0]
+    assert np.array_equal(back.grid("cost"), written.grid("cost"))
+    assert np.array_equal(back["Q"], back["Q_4"])
