@@ -337,8 +337,8 @@ class Batch:
                 raise TypeError(
                     f"problems[{index}] must be a Problem, got {type(problem).__name__}"
                 )
-        # The options are checked as solve() checks them (for the paper's problem when there
-        # are no points, else for every point below).
+        # The options are checked as solve() checks them, once up front (so that a bad option is
+        # an error even without points), then with each point's limits below.
         check_options(None, method, tol=tol, **{**options, "cancel": None})
         self.tol = float(tol)
         integral = isinstance(chunk_size, numbers.Integral) and not isinstance(chunk_size, bool)

@@ -203,6 +203,7 @@ class _Checked:
     max_time: float  # 0: no limit
     cancel: _core.CancelToken | None
     initial_nodes: npt.NDArray[np.float64] | None  # shooting's starting nodes, (segments, 8)
+    core: _core.Problem  # the problem in the core's form, built once for the check and solve
 
 
 def _initial_nodes(
@@ -225,7 +226,7 @@ def _initial_nodes(
             )
         own = guess.method != "collocation" and segments in (0, guess.segments)
         count = segments or min(guess.segments, _HIGHEST["segments"])
-        times = guess.node_times[:-1] if own else np.linspace(0.0, problem.T, count + 1)[:-1]
+        times = guess.node_times[:-1] if own else _core.uniform_grid(problem.T, count + 1)[:-1]
         nodes = np.ascontiguousarray(guess(times).T)
     else:
         nodes = np.array(guess, dtype=np.float64) if _is_numeric(guess) else np.empty(0)
@@ -299,7 +300,8 @@ def _checked(
         raise ValueError(f"mesh_tol applies to method 'collocation' only, got method {method!r}")
     seconds = float(_number("max_time", max_time))
     token = _cancel_token(cancel)
-    _core.require_modelled_limits(problem.to_core(), method)
+    core = problem.to_core()
+    _core.require_modelled_limits(core, method)
     return _Checked(
         tolerance,
         iterations,
@@ -312,6 +314,7 @@ def _checked(
         seconds,
         token,
         _initial_nodes(initial_guess, problem, method, n_segments),
+        core,
     )
 
 
@@ -467,7 +470,7 @@ def _run(problem: Problem, method: str, checked: _Checked) -> Solution:
     """The solve itself, from validated options."""
     common = {"tol": checked.tol, "max_iter": checked.max_iter, "max_time": checked.max_time}
     ipopt_log = _IPOPT_VERBOSE_PRINT_LEVEL if checked.verbose else 0
-    core = problem.to_core()
+    core = checked.core
     if method == "collocation":
         options = _core_options(
             _core.CollocationOptions,
