@@ -7,6 +7,7 @@ add_library(ballbeam_core STATIC
   src/flow.cpp
   src/grid.cpp
   src/solution.cpp
+  src/result.cpp
   src/shooting.cpp
   src/hybrid.cpp
   src/collocation.cpp
@@ -34,6 +35,7 @@ if(BALLBEAM_BUILD_PYTHON)
     bindings/bind_grid.cpp
     bindings/bind_shooting.cpp
     bindings/bind_collocation.cpp
+    bindings/bind_result.cpp
     bindings/bind_simulate.cpp
     bindings/pickle_state.cpp
     bindings/bind_stop.cpp

@@ -9,6 +9,15 @@
 #include "pybind.hpp"
 
 namespace ballbeam::bindings {
+
+Method method_of(const std::string& name) {
+  for (Method m : {Method::Shooting, Method::Collocation, Method::Hybrid}) {
+    if (name == method_name(m)) return m;
+  }
+  throw InvalidArgument("method must be one of 'shooting', 'collocation', 'hybrid', got '" + name +
+                        "'");
+}
+
 namespace {
 
 Vec8 to_vec8(const Eigen::Ref<const Eigen::VectorXd>& v) {
@@ -17,14 +26,6 @@ Vec8 to_vec8(const Eigen::Ref<const Eigen::VectorXd>& v) {
                           std::to_string(v.size()));
   }
   return Vec8(v);
-}
-
-Method method_of(const std::string& name) {
-  for (Method m : {Method::Shooting, Method::Collocation, Method::Hybrid}) {
-    if (name == method_name(m)) return m;
-  }
-  throw InvalidArgument("method must be one of 'shooting', 'collocation', 'hybrid', got '" + name +
-                        "'");
 }
 
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;

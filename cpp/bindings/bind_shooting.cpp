@@ -11,8 +11,6 @@
 #include "pybind.hpp"
 
 namespace ballbeam::bindings {
-namespace {
-
 py::dict stats_dict(const IntegratorStats& s) {
   py::dict d;
   d["steps"] = s.steps;
@@ -27,6 +25,8 @@ py::dict stats_dict(const IntegratorStats& s) {
   d["integrations"] = s.integrations;
   return d;
 }
+
+namespace {
 
 void bind_enums(py::module_& m) {
   py::enum_<Status> status(m, "Status", "Algorithmic outcome of a solve.");
@@ -75,7 +75,7 @@ void bind_shooting_options(py::module_& m) {
           "Initial guess z(t_k) at uniform nodes, shape (segments, 8); empty: LQ guess.");
 }
 
-void bind_result(py::module_& m) {
+void bind_shooting_result(py::module_& m) {
   py::class_<Solution>(m, "ShootingResult",
                        "Result of solve_shooting; picklable, with every field (so also the "
                        "dense output) restored exactly.")
@@ -128,7 +128,7 @@ void bind_result(py::module_& m) {
 void bind_shooting(py::module_& m) {
   bind_enums(m);
   bind_shooting_options(m);
-  bind_result(m);
+  bind_shooting_result(m);
 
   m.def(
       "solve_shooting",

@@ -13,5 +13,6 @@ PYBIND11_MODULE(_core, m) {
   ballbeam::bindings::bind_grid(m);
   ballbeam::bindings::bind_shooting(m);  // Status and ShootingResult, used by the next
   ballbeam::bindings::bind_collocation(m);
+  ballbeam::bindings::bind_result(m);  // after the per-method results it is made from
   ballbeam::bindings::bind_simulate(m);
 }

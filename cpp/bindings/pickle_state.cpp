@@ -11,12 +11,14 @@
  *     ShootingResult  {"__version__": 2, "status": 0, "message": "...", "problem": {"alpha":
  *                      ...}, "z0": array([...]), ..., "stats": {"steps": 812, ...}, ...}
  *     HybridResult    {"__version__": 2, "solution": {...}, "collocation": {...}}
+ *     Result          {"__version__": 2, "method": 0, ..., "shooting": {...} or None,
+ *                      "collocation": {...} or None}
  *
  * The fields are each type's table below, listed once, which drives both directions. Values:
- * float, int, bool, str as in C++; an unset optional (a limit) as None; an enum as its integer
- * value; a list of numbers or a fixed
- * vector as a 1-D float64 array, a list of N-vectors as an (n, N) one; a nested record as the
- * dict of its fields (under the top-level version), a list of them as a tuple of such dicts.
+ * float, int, bool, str as in C++; an unset optional (a limit, a method's diagnostics) as None;
+ * an enum as its integer value; a list of numbers or a fixed vector as a 1-D float64 array, a
+ * list of N-vectors as an (n, N) one; a nested record as the dict of its fields (under the
+ * top-level version), a list of them as a tuple of such dicts.
  * Doubles pass unchanged, so a round trip rebuilds the value bit for bit.
  *
  * Reading: a field absent from a dict takes its value in the type's default-constructed value
@@ -50,6 +52,7 @@
 #include "ballbeam/hybrid.hpp"
 #include "ballbeam/integrator.hpp"
 #include "ballbeam/problem.hpp"
+#include "ballbeam/result.hpp"
 #include "ballbeam/solution.hpp"
 
 namespace ballbeam::bindings {
@@ -97,6 +100,9 @@ TABLE(CollocationResult, FIELD(status), FIELD(message), FIELD(ipopt_status),
       FIELD(cost), FIELD(max_defect), FIELD(mesh_iterations), FIELD(error_estimate),
       FIELD(interval_error), FIELD(mesh_history), FIELD(z0))
 TABLE(HybridResult, FIELD(solution), FIELD(collocation))
+TABLE(Result, FIELD(method), FIELD(status), FIELD(message), FIELD(problem), FIELD(z0), FIELD(cost),
+      FIELD(hamiltonian_spread), FIELD(solve_time_s), FIELD(t), FIELD(z), FIELD(u),
+      FIELD(hamiltonian), FIELD(shooting), FIELD(collocation))
 
 #undef FIELD
 #undef TABLE
@@ -152,6 +158,14 @@ void check(const Solution& s, const std::string& what) {
                  "one more than the rows of 'nodes', or none without nodes");
   require_length(what, "z", s.z.size(), s.t.size(), "one row per entry of 't'");
   require_length(what, "hamiltonian", s.hamiltonian.size(), s.t.size(), "one per entry of 't'");
+}
+
+void check(const Result& r, const std::string& what) {
+  try {
+    r.check();
+  } catch (const InvalidArgument& e) {
+    throw InvalidArgument(what + ": " + e.what());
+  }
 }
 
 void check(const CollocationResult& c, const std::string& what) {
@@ -217,6 +231,12 @@ struct Codec {
     return std::move(out);
   }
 
+  /// An optional record as the dict of its fields, or None when unset.
+  template <typename T, typename = Table<T>>
+  static py::object to_py(const std::optional<T>& record) {
+    return record ? to_py(*record) : py::object(py::none());
+  }
+
   template <typename T, typename = Table<T>>
   static py::object to_py(const std::vector<T>& records) {
     py::tuple out(records.size());
@@ -259,6 +279,7 @@ struct Codec {
   static constexpr int last(Status) { return static_cast<int>(kLastStatus); }
   static constexpr int last(Lmm) { return static_cast<int>(Lmm::Bdf); }
   static constexpr int last(Corrector) { return static_cast<int>(Corrector::FixedPoint); }
+  static constexpr int last(Method) { return static_cast<int>(Method::Hybrid); }
 
   /// An enum stored as its integer value, in [0, last].
   template <typename E, std::enable_if_t<std::is_enum_v<E>, int> = 0>
@@ -310,6 +331,15 @@ struct Codec {
   template <typename T, typename = Table<T>>
   static void from_py(py::handle h, T& out, const Where& w) {
     out = read<T>(h, w.nested(), w.version);
+  }
+
+  template <typename T, typename = Table<T>>
+  static void from_py(py::handle h, std::optional<T>& out, const Where& w) {
+    if (h.is_none()) {
+      out.reset();
+    } else {
+      out = read<T>(h, w.nested(), w.version);
+    }
   }
 
   template <typename T, typename = Table<T>>
@@ -428,6 +458,7 @@ PICKLED(Problem)
 PICKLED(Solution)
 PICKLED(CollocationResult)
 PICKLED(HybridResult)
+PICKLED(Result)
 #undef PICKLED
 
 }  // namespace ballbeam::bindings

@@ -1,7 +1,7 @@
 /**
  * @file pickle_state.hpp
- * @brief Pickle support for Problem, Solution ("ShootingResult" in Python), CollocationResult
- *        and HybridResult: states of named, versioned fields (described in pickle_state.cpp).
+ * @brief Pickle support for Problem, Solution ("ShootingResult" in Python), CollocationResult,
+ *        HybridResult and Result: states of named, versioned fields (see pickle_state.cpp).
  */
 #ifndef BALLBEAM_BINDINGS_PICKLE_STATE_HPP
 #define BALLBEAM_BINDINGS_PICKLE_STATE_HPP

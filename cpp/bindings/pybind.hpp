@@ -11,11 +11,15 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <string>
+
 namespace py = pybind11;
 
 namespace ballbeam {
 enum class OptionScope;
-}
+struct IntegratorStats;
+enum class Method;
+}  // namespace ballbeam
 
 namespace ballbeam::bindings {
 
@@ -28,6 +32,13 @@ void bind_grid(py::module_& m);
 void bind_shooting(py::module_& m);
 void bind_collocation(py::module_& m);
 void bind_simulate(py::module_& m);
+void bind_result(py::module_& m);
+
+/// The method named `name` ("shooting", ...); InvalidArgument (ValueError) otherwise.
+Method method_of(const std::string& name);
+
+/// The integrator's counters by name (a ShootingResult's and a Result's `stats`).
+py::dict stats_dict(const IntegratorStats& s);
 void bind_stop(py::module_& m);
 
 }  // namespace ballbeam::bindings

@@ -22,6 +22,7 @@ __all__: list[str] = [
     "Linearisation",
     "Lmm",
     "Problem",
+    "Result",
     "ShootingOptions",
     "ShootingResult",
     "SimulationOptions",
@@ -37,6 +38,7 @@ __all__: list[str] = [
     "hamiltonian_rhs",
     "linear_feedback",
     "linearise_at_target",
+    "make_result",
     "models_limits",
     "open_loop",
     "open_loop_cubic",
@@ -45,6 +47,7 @@ __all__: list[str] = [
     "require_modelled_limits",
     "running_cost",
     "simulate",
+    "solve",
     "solve_collocation",
     "solve_hybrid",
     "solve_shooting",
@@ -629,6 +632,161 @@ class HybridResult:
         The polished shooting solution (a ShootingResult; its status is final).
         """
 
+class Result:
+    """
+    The result of a solve by any method (see result.hpp); picklable, every field restored exactly.
+
+    Arrays are read-only views of the result's memory. Shooting-side fields (``segments``,
+    ``node_times``, ``nodes``, ``boundary_residual``, ``continuation_steps``) are None for
+    collocation, collocation-side ones (``intervals``, ``max_defect``, ``ipopt_iterations``,
+    ``ipopt_status``, ``mesh_iterations``, ``error_estimate``) None for shooting; the hybrid has
+    both (its collocation is the coarse solve that seeded shooting).
+    """
+    def __getstate__(self) -> dict: ...
+    def __setstate__(self, arg0: typing.Any) -> None: ...
+    def evaluate(
+        self, t: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
+    ) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"]:
+        """
+        Dense output z(t) = [x(t), lambda(t)], shape (len(t), 8), for times in [0, T].
+
+        Shooting and hybrid integrate from the nearest shooting node at the solve's tolerance;
+        collocation gives the cubic Hermite interpolant of the state with slopes f(x_k, u_k) (fourth
+        order) and the linear interpolant of the costate (second order).
+        """
+    @property
+    def boundary_residual(self) -> typing.Any:
+        """
+        Largest boundary-condition or segment-matching residual; None for collocation.
+        """
+    @property
+    def collocation(self) -> CollocationResult | None:
+        """
+        The collocation solve (a CollocationResult) or None.
+        """
+    @property
+    def continuation_steps(self) -> typing.Any:
+        """
+        Homotopy steps in x0 taken; None for collocation.
+        """
+    @property
+    def converged(self) -> bool: ...
+    @property
+    def cost(self) -> float:
+        """
+        J; NaN when the solve did not converge.
+        """
+    @property
+    def costate(self) -> numpy.ndarray:
+        """
+        Costate on the grid, shape (4, n).
+        """
+    @property
+    def error_estimate(self) -> typing.Any:
+        """
+        Largest per-interval error estimate of the final mesh; None for shooting.
+        """
+    @property
+    def hamiltonian(self) -> numpy.ndarray:
+        """
+        H = L + lambda^T f on the grid at the control u, shape (n,).
+        """
+    @property
+    def hamiltonian_spread(self) -> float:
+        """
+        max |H(t) - H(0)| over the output grid.
+        """
+    @property
+    def intervals(self) -> typing.Any:
+        """
+        Collocation mesh intervals; None for shooting.
+        """
+    @property
+    def ipopt_iterations(self) -> typing.Any:
+        """
+        Ipopt iterations, all meshes; None for shooting.
+        """
+    @property
+    def ipopt_status(self) -> typing.Any:
+        """
+        Ipopt's return status name (e.g. 'Solve_Succeeded'); None for shooting.
+        """
+    @property
+    def iterations(self) -> int:
+        """
+        Newton iterations (shooting, hybrid) or Ipopt's (collocation).
+        """
+    @property
+    def max_defect(self) -> typing.Any:
+        """
+        Largest collocation defect or boundary residual; None for shooting.
+        """
+    @property
+    def mesh_iterations(self) -> typing.Any:
+        """
+        Re-solves done by mesh refinement; None for shooting.
+        """
+    @property
+    def message(self) -> str: ...
+    @property
+    def method(self) -> str: ...
+    @property
+    def node_times(self) -> typing.Any:
+        """
+        Shooting node times, shape (segments + 1,); None for collocation.
+        """
+    @property
+    def nodes(self) -> typing.Any:
+        """
+        z at the first segments nodes, shape (segments, 8); None for collocation.
+        """
+    @property
+    def problem(self) -> Problem: ...
+    @property
+    def segments(self) -> typing.Any:
+        """
+        Shooting segments; None for collocation.
+        """
+    @property
+    def shooting(self) -> ShootingResult | None:
+        """
+        The Newton solve (a ShootingResult without its trajectory) or None.
+        """
+    @property
+    def solve_time_s(self) -> float: ...
+    @property
+    def stats(self) -> dict:
+        """
+        Integrator counters (shooting, hybrid) or the mesh refinement's mesh_iterations and error_estimate (collocation); a new dict.
+        """
+    @property
+    def status(self) -> Status: ...
+    @property
+    def t(self) -> numpy.ndarray:
+        """
+        Output grid, shape (n,).
+        """
+    @property
+    def u(self) -> numpy.ndarray:
+        """
+        The control on the grid, shape (n,).
+        """
+    @property
+    def x(self) -> numpy.ndarray:
+        """
+        State on the grid, shape (4, n).
+        """
+    @property
+    def z(self) -> numpy.ndarray:
+        """
+        State and costate on the grid, shape (n, 8).
+        """
+    @property
+    def z0(self) -> numpy.ndarray:
+        """
+        [x(0), lambda(0)], shape (8,).
+        """
+
 class SimulationStatus:
     """
     How a closed-loop simulation ended.
@@ -863,6 +1021,24 @@ def linearise_at_target(problem: Problem) -> Linearisation:
     The linearisation of the model and of its state/costate system at the target xf.
     """
 
+@typing.overload
+def make_result(result: ShootingResult) -> Result:
+    """
+    The Result of a ShootingResult (e.g. one read from an old pickle).
+    """
+
+@typing.overload
+def make_result(result: HybridResult) -> Result:
+    """
+    The Result of a HybridResult.
+    """
+
+@typing.overload
+def make_result(result: CollocationResult, problem: Problem) -> Result:
+    """
+    The Result of a CollocationResult of ``problem``.
+    """
+
 def models_limits(method: str) -> bool:
     """
     Whether a method ("shooting", ...) models the problem's limits.
@@ -951,6 +1127,21 @@ def simulate(
     ------
     Exception
         Whatever the Python callable raises, unchanged (with its traceback).
+    """
+
+def solve(
+    problem: Problem,
+    method: str,
+    shooting_options: ShootingOptions,
+    collocation_options: CollocationOptions,
+) -> Result:
+    """
+    Solve by ``method`` ("shooting", "collocation" or "hybrid") and return a Result.
+
+    Shooting reads ``shooting_options``, collocation ``collocation_options``, the hybrid both
+    (``shooting_options``' max_time and cancel bound its whole call; the collocation options
+    shape its coarse solve). Runs without the GIL; Ctrl-C on the main thread stops the solve and
+    raises KeyboardInterrupt.
     """
 
 def solve_collocation(problem: Problem, options: CollocationOptions) -> CollocationResult:

@@ -191,7 +191,7 @@ class _Solver:
         if not same_horizon or previous.method not in _WARM_METHODS or problem.limits:
             return None
         step = _extrapolation(before, previous, problem)
-        segments = max(previous.segments, self.min_segments)
+        segments = max(previous.segments or 0, self.min_segments)
         solution = self._warm_on(problem, previous, segments, before, step)
         if solution is None and 2 * segments <= _MAX_WARM_SEGMENTS:
             segments *= 2
@@ -215,7 +215,7 @@ class _Solver:
         # Node values z(t_k), k = 0..N-1, from the previous solution's dense output (exact at
         # the nodes it integrates from, integrated between them); the first node's state is
         # the new x0.
-        if segments == previous.segments:
+        if segments == previous.segments and previous.node_times is not None:
             times = previous.node_times[:-1]
         else:
             times = np.linspace(0.0, problem.T, segments + 1)[:-1]

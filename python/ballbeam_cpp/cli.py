@@ -372,11 +372,14 @@ def _summary(solution: Solution, output: str | None, plot: str | None) -> str:
         ("message", solution.message),
         ("z(0)", f"[{z0}]"),
         ("J", f"{solution.cost:.13g}"),
-        ("boundary residual", f"{solution.boundary_residual:.3g}"),
         ("Hamiltonian spread", f"{solution.hamiltonian_spread:.3g}"),
         ("iterations", str(solution.iterations)),
-        ("segments", str(solution.segments)),
     ]
+    if solution.segments is not None:
+        rows += [
+            ("boundary residual", f"{solution.boundary_residual:.3g}"),
+            ("segments", str(solution.segments)),
+        ]
     if solution.intervals is not None:
         rows += [
             ("intervals", str(solution.intervals)),

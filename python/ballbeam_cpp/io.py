@@ -130,16 +130,13 @@ def _write_npz(solution: Solution, path: Path) -> None:
         "u": solution.u,
         "z0": solution.z0,
         "cost": np.float64(solution.cost),
-        "node_times": solution.node_times,
         # Scalar metadata as 0-d arrays: loadable without allow_pickle.
         "method": np.str_(solution.method),
         "converged": np.bool_(solution.converged),
         "status": np.str_(solution.status.value),
         "message": np.str_(solution.message),
-        "boundary_residual": np.float64(solution.boundary_residual),
         "hamiltonian_spread": np.float64(solution.hamiltonian_spread),
         "iterations": np.int64(solution.iterations),
-        "segments": np.int64(solution.segments),
         "solve_time_s": np.float64(solution.solve_time_s),
         "tol": np.float64(solution.tol),
         "alpha": np.float64(problem.alpha),
@@ -150,6 +147,10 @@ def _write_npz(solution: Solution, path: Path) -> None:
         "Q": problem.Q,
         "R": np.float64(problem.R),
     }
+    if solution.segments is not None:  # shooting diagnostics (shooting and hybrid)
+        arrays["node_times"] = solution.node_times
+        arrays["boundary_residual"] = np.float64(solution.boundary_residual)
+        arrays["segments"] = np.int64(solution.segments)
     if solution.intervals is not None:  # collocation diagnostics (collocation and hybrid)
         arrays["intervals"] = np.int64(solution.intervals)
         arrays["max_defect"] = np.float64(solution.max_defect)
@@ -180,10 +181,12 @@ def write_output(solution: Solution, path: str | os.PathLike[str]) -> None:
             Header ``t,x1,x2,x3,x4,lambda1,lambda2,lambda3,lambda4,u``, then one row per
             grid point, numbers written with full precision.
         ``.npz``
-            Arrays ``t``, ``x``, ``costate``, ``u``, ``z0``, ``cost``, ``node_times``; the
-            scalar diagnostics and the problem's fields (limits only when set; the
-            collocation diagnostics ``intervals``, ``max_defect``, ``ipopt_iterations``,
-            ``ipopt_status`` only for collocation and hybrid); ``stats_<name>`` counters.
+            Arrays ``t``, ``x``, ``costate``, ``u``, ``z0``, ``cost``; the scalar
+            diagnostics and the problem's fields (limits only when set; the shooting
+            diagnostics ``node_times``, ``boundary_residual``, ``segments`` only for
+            shooting and hybrid, the collocation ones ``intervals``, ``max_defect``,
+            ``ipopt_iterations``, ``ipopt_status`` only for collocation and hybrid);
+            ``stats_<name>`` counters.
 
     Raises
     ------

@@ -13,7 +13,7 @@ import numpy.typing as npt
 from . import _core
 from ._core import CancelToken  # a flag any thread may set to stop solves (solve(cancel=))
 from .problem import Problem
-from .solution import CoreResult, Solution
+from .solution import Solution
 
 __all__ = [
     "DEFAULT_TOL",
@@ -224,9 +224,11 @@ def _initial_nodes(
                 f"initial_guess must solve a problem with T = {problem.T!r}, "
                 f"got a solution for T = {guess.problem.T!r}"
             )
-        own = guess.method != "collocation" and segments in (0, guess.segments)
-        count = segments or min(guess.segments, _HIGHEST["segments"])
-        times = guess.node_times[:-1] if own else _core.uniform_grid(problem.T, count + 1)[:-1]
+        own = guess.node_times  # a shooting solution's nodes; collocation has its mesh
+        count = segments or min(guess.segments or guess.intervals or 1, _HIGHEST["segments"])
+        if own is None or segments not in (0, guess.segments):
+            own = _core.uniform_grid(problem.T, count + 1)
+        times = own[:-1]
         nodes = np.ascontiguousarray(guess(times).T)
     else:
         nodes = np.array(guess, dtype=np.float64) if _is_numeric(guess) else np.empty(0)
@@ -468,49 +470,42 @@ def solve(
 
 def _run(problem: Problem, method: str, checked: _Checked) -> Solution:
     """The solve itself, from validated options."""
-    common = {"tol": checked.tol, "max_iter": checked.max_iter, "max_time": checked.max_time}
-    ipopt_log = _IPOPT_VERBOSE_PRINT_LEVEL if checked.verbose else 0
-    core = checked.core
+    c = checked
+    common = {"tol": c.tol, "max_iter": c.max_iter, "max_time": c.max_time, "cancel": c.cancel}
+    ipopt_log = _IPOPT_VERBOSE_PRINT_LEVEL if c.verbose else 0
+    recorded: dict[str, int | float | bool | None] = {"max_iter": c.max_iter}
     if method == "collocation":
-        options = _core_options(
+        shooting = _core.ShootingOptions()
+        collocation = _core_options(
             _core.CollocationOptions,
             **common,
-            intervals=checked.intervals,
-            mesh_tol=checked.mesh_tol,
-            cancel=checked.cancel,
+            intervals=c.intervals,
+            mesh_tol=c.mesh_tol,
             print_level=ipopt_log,
         )
-        result: CoreResult = _core.solve_collocation(core, options)
-        recorded: dict[str, int | float | bool | None] = {
-            "max_iter": checked.max_iter,
-            "intervals": checked.intervals or None,
-            "mesh_tol": checked.mesh_tol or None,
-        }
+        recorded.update(intervals=c.intervals or None, mesh_tol=c.mesh_tol or None)
     else:
-        nodes = checked.initial_nodes
+        nodes = c.initial_nodes
         shooting = _core_options(
             _core.ShootingOptions,
             **common,
-            segments=checked.segments,
-            output_points=checked.output_points,
-            continuation=checked.continuation,
-            verbose=checked.verbose,
-            cancel=checked.cancel,
+            segments=c.segments,
+            output_points=c.output_points,
+            continuation=c.continuation,
+            verbose=c.verbose,
             initial_nodes=nodes,
         )
-        recorded = {
-            "max_iter": checked.max_iter,
-            "segments": (checked.segments if nodes is None else nodes.shape[0]) or None,
-            "output_points": checked.output_points or None,
-            "continuation": checked.continuation,
-        }
-        if method == "shooting":
-            result = _core.solve_shooting(core, shooting)
-        else:
-            coarse = _core_options(
-                _core.CollocationOptions, intervals=checked.intervals, print_level=ipopt_log
-            )
-            result = _core.solve_hybrid(core, shooting, coarse)
-            recorded["intervals"] = checked.intervals or None
-    recorded["max_time"] = checked.max_time or None
-    return Solution(result, problem, method=method, tol=checked.tol, options=recorded)
+        # The hybrid's coarse collocation: its mesh, and Ipopt's log with verbose.
+        collocation = _core_options(
+            _core.CollocationOptions, intervals=c.intervals, print_level=ipopt_log
+        )
+        recorded.update(
+            segments=(c.segments if nodes is None else nodes.shape[0]) or None,
+            output_points=c.output_points or None,
+            continuation=c.continuation,
+        )
+        if method == "hybrid":
+            recorded["intervals"] = c.intervals or None
+    recorded["max_time"] = c.max_time or None
+    result = _core.solve(c.core, method, shooting, collocation)
+    return Solution(result, problem, tol=c.tol, options=recorded)

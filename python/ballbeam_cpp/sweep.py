@@ -206,9 +206,15 @@ _SOLUTION_COLUMNS: Final = (
 )
 
 
+def _or_nan(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
 def _row(index: int, solution: Solution) -> Row:
     row: Row = {"index": index, **_problem_values(solution.problem)}
     row.update((name, getattr(solution, name)) for name in _SOLUTION_COLUMNS)
+    # A method without segments or a boundary residual (collocation) has 0 and NaN there.
+    row.update(segments=row["segments"] or 0, boundary_residual=_or_nan(row["boundary_residual"]))
     row.update(status=str(solution.status), start=solution.start or "")
     row.update((f"z0_{i}", float(value)) for i, value in enumerate(solution.z0, start=1))
     return row

@@ -137,7 +137,7 @@ def test_paper_by_collocation(collocation: Solution, shooting: Solution) -> None
     # x(0) = x0 is an equality constraint of the NLP (not a fixed variable): met to Ipopt's tol.
     np.testing.assert_allclose(collocation.z0[:4], Problem().x0, rtol=0, atol=TERMINAL_ATOL)
     assert collocation.max_defect is not None and collocation.max_defect < TERMINAL_ATOL
-    assert collocation.boundary_residual == collocation.max_defect
+    assert collocation.boundary_residual is None  # shooting's; collocation has max_defect
 
 
 def test_collocation_solution_shapes(collocation: Solution) -> None:
@@ -145,8 +145,8 @@ def test_collocation_solution_shapes(collocation: Solution) -> None:
     assert collocation.t.shape == (n,)
     assert collocation.x.shape == collocation.costate.shape == (4, n)
     assert collocation.u.shape == collocation.hamiltonian.shape == (n,)
-    assert collocation.segments == 480
-    np.testing.assert_array_equal(collocation.node_times, collocation.t)
+    assert collocation.intervals == 480 and collocation.segments is None
+    assert collocation.node_times is None and collocation.continuation_steps is None
     assert collocation.t[0] == 0.0 and collocation.t[-1] == 6.0
     assert np.all(np.diff(collocation.t) > 0.0)
     for array in (collocation.t, collocation.x, collocation.costate, collocation.u):
@@ -216,7 +216,7 @@ def test_collocation_honours_intervals() -> None:
     # the automatic mesh (measured 1.6e-7); 1e-6.
     coarse = solve(method="collocation", intervals=160)
     assert coarse.converged
-    assert coarse.intervals == coarse.segments == 160
+    assert coarse.intervals == 160 and coarse.segments is None
     assert coarse.t.size == 161
     assert coarse.cost == pytest.approx(PAPER_COST, rel=1e-6, abs=0)
 

@@ -468,7 +468,7 @@ def _recomputed_cost(solution: Solution) -> float:
     """
     problem = solution.problem
     if solution.method == "collocation":
-        core = solution._result  # the midpoints are not part of the public Solution
+        core = solution._result.collocation  # the midpoints are not in the public Solution
         mid = _running(problem, np.asarray(core.x_mid).T, np.asarray(core.u_mid))
         ends = _running(problem, solution.x, solution.u)
         h = np.diff(solution.t)

@@ -74,13 +74,18 @@ SCALARS = (
 )
 
 
+#: The Solution fields of shooting's diagnostics, None for collocation.
+SHOOTING_ONLY = ("segments", "node_times", "boundary_residual", "continuation_steps")
+
+
 def assert_same_solution(original: Solution, copy: Solution) -> None:
     assert type(copy) is Solution
     # The core result, field by field: its state is a dict of all of them.
     assert_same_bits(original._result.__getstate__(), copy._result.__getstate__())
     for name in ARRAYS:
         assert_same_bits(getattr(original, name), getattr(copy, name))
-        assert not getattr(copy, name).flags.writeable
+        if getattr(copy, name) is not None:  # node_times of collocation
+            assert not getattr(copy, name).flags.writeable
     for name in SCALARS:
         assert_same_bits(getattr(original, name), getattr(copy, name))
     assert copy.to_dict() == original.to_dict()
@@ -102,7 +107,8 @@ def test_round_trip_preserves_the_dense_output(solution: Solution) -> None:
     rng = np.random.default_rng(20240611)
     T = solution.problem.T
     # Arbitrary times, unsorted, plus the ends and the nodes (segment and interval edges).
-    times = np.concatenate((rng.uniform(0.0, T, 200), [0.0, T], solution.node_times))
+    edges = solution.t if solution.node_times is None else solution.node_times
+    times = np.concatenate((rng.uniform(0.0, T, 200), [0.0, T], edges))
     assert np.array_equal(copy(times), solution(times))
     assert np.array_equal(copy(1.2345), solution(1.2345))
     grid = times[:200].reshape(10, 20)
@@ -410,7 +416,15 @@ def test_a_version_0_pickle_loads_with_its_fields(name: str) -> None:
     if isinstance(value, Solution):
         # to_dict's "version" is the package's when it is called, not a field of the pickle.
         as_dict = {k: v for k, v in recorded["to_dict"].items() if k != "version"}
-        assert_as_recorded(solution_fields(value), {**recorded, "to_dict": as_dict}, False)
+        got = solution_fields(value)
+        if value.method == "collocation":
+            # Since issue 11 collocation no longer reports its intervals, mesh, largest defect
+            # and 0 under shooting's names: the old pickle's values there are None now.
+            for renamed in SHOOTING_ONLY:
+                assert getattr(value, renamed) is None and got["to_dict"][renamed] is None
+                del got["to_dict"][renamed], as_dict[renamed]
+                got.pop(renamed, None), recorded.pop(renamed, None)
+        assert_as_recorded(got, {**recorded, "to_dict": as_dict}, False)
     else:
         assert_as_recorded(fields(value), recorded, True)
 

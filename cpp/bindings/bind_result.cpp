@@ -1,0 +1,229 @@
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "arrays.hpp"
+#include "ballbeam/collocation.hpp"
+#include "ballbeam/hybrid.hpp"
+#include "ballbeam/result.hpp"
+#include "ballbeam/shooting.hpp"
+#include "interrupt.hpp"
+#include "pickle_state.hpp"
+#include "pybind.hpp"
+
+namespace ballbeam::bindings {
+namespace {
+
+/// A read-only array over `count` rows of the result's memory (no copy): `owner`, the Python
+/// Result, stays alive as long as the array does. Row r, column c is at data[r * row + c * col].
+py::array view(const py::object& owner, const double* data, std::vector<py::ssize_t> shape,
+               std::vector<py::ssize_t> strides) {
+  for (py::ssize_t& s : strides) s *= static_cast<py::ssize_t>(sizeof(double));
+  py::array out(py::dtype::of<double>(), std::move(shape), std::move(strides), data, owner);
+  out.attr("flags").attr("writeable") = false;
+  return out;
+}
+
+py::array view(const py::object& owner, const std::vector<double>& v) {
+  return view(owner, v.data(), {static_cast<py::ssize_t>(v.size())}, {1});
+}
+
+/// Columns [first, first + 4) of the (n, 8) z as a (4, n) array (x: 0, costate: 4).
+py::array half(const py::object& owner, const std::vector<Vec8>& z, int first) {
+  const auto n = static_cast<py::ssize_t>(z.size());
+  return view(owner, z.empty() ? nullptr : z.front().data() + first, {4, n}, {1, 8});
+}
+
+const Result& of(const py::object& self) {
+  return self.cast<const Result&>();
+}
+
+/// A getter of a shooting-side (`Shooting`) or collocation-side field: None when the result's
+/// method has no such side.
+template <typename Side, typename Get>
+auto side_field(std::optional<Side> Result::*side, Get get) {
+  return [side, get](const Result& r) -> py::object {
+    const std::optional<Side>& part = r.*side;
+    return part ? py::cast(get(*part)) : py::none();
+  };
+}
+
+void bind_sides(py::class_<Result>& cls) {
+  const auto shooting = [](auto get) { return side_field(&Result::shooting, get); };
+  const auto collocation = [](auto get) { return side_field(&Result::collocation, get); };
+  cls.def_property_readonly(
+         "shooting", [](const Result& r) { return r.shooting; },
+         "The Newton solve (a ShootingResult without its trajectory) or None.")
+      .def_property_readonly(
+          "collocation", [](const Result& r) { return r.collocation; },
+          "The collocation solve (a CollocationResult) or None.")
+      .def_property_readonly("segments", shooting([](const Solution& s) { return s.segments(); }),
+                             "Shooting segments; None for collocation.")
+      .def_property_readonly(
+          "node_times",
+          [](const py::object& self) -> py::object {
+            const Result& r = of(self);
+            return r.shooting ? py::object(view(self, r.shooting->node_times)) : py::none();
+          },
+          "Shooting node times, shape (segments + 1,); None for collocation.")
+      .def_property_readonly(
+          "nodes",
+          [](const py::object& self) -> py::object {
+            const Result& r = of(self);
+            if (!r.shooting) return py::none();
+            const std::vector<Vec8>& nodes = r.shooting->nodes;
+            const auto n = static_cast<py::ssize_t>(nodes.size());
+            return view(self, nodes.empty() ? nullptr : nodes.front().data(), {n, 8}, {8, 1});
+          },
+          "z at the first segments nodes, shape (segments, 8); None for collocation.")
+      .def_property_readonly(
+          "boundary_residual", shooting([](const Solution& s) { return s.boundary_residual; }),
+          "Largest boundary-condition or segment-matching residual; None for collocation.")
+      .def_property_readonly("continuation_steps",
+                             shooting([](const Solution& s) { return s.continuation_steps; }),
+                             "Homotopy steps in x0 taken; None for collocation.")
+      .def_property_readonly("intervals",
+                             collocation([](const CollocationResult& c) { return c.intervals; }),
+                             "Collocation mesh intervals; None for shooting.")
+      .def_property_readonly("max_defect",
+                             collocation([](const CollocationResult& c) { return c.max_defect; }),
+                             "Largest collocation defect or boundary residual; None for shooting.")
+      .def_property_readonly("ipopt_iterations", collocation([](const CollocationResult& c) {
+                               return c.ipopt_iterations;
+                             }),
+                             "Ipopt iterations, all meshes; None for shooting.")
+      .def_property_readonly(
+          "ipopt_status",
+          collocation([](const CollocationResult& c) { return c.ipopt_status_name; }),
+          "Ipopt's return status name (e.g. 'Solve_Succeeded'); None for shooting.")
+      .def_property_readonly("mesh_iterations", collocation([](const CollocationResult& c) {
+                               return c.mesh_iterations;
+                             }),
+                             "Re-solves done by mesh refinement; None for shooting.")
+      .def_property_readonly(
+          "error_estimate",
+          collocation([](const CollocationResult& c) { return c.error_estimate; }),
+          "Largest per-interval error estimate of the final mesh; None for shooting.");
+}
+
+void bind_result_class(py::module_& m) {
+  py::class_<Result> cls(m, "Result", R"doc(
+The result of a solve by any method (see result.hpp); picklable, every field restored exactly.
+
+Arrays are read-only views of the result's memory. Shooting-side fields (``segments``,
+``node_times``, ``nodes``, ``boundary_residual``, ``continuation_steps``) are None for
+collocation, collocation-side ones (``intervals``, ``max_defect``, ``ipopt_iterations``,
+``ipopt_status``, ``mesh_iterations``, ``error_estimate``) None for shooting; the hybrid has
+both (its collocation is the coarse solve that seeded shooting).
+)doc");
+  cls.def_property_readonly("method",
+                            [](const Result& r) { return std::string(method_name(r.method)); })
+      .def_readonly("status", &Result::status)
+      .def_readonly("message", &Result::message)
+      .def_property_readonly("converged", &Result::converged)
+      .def_readonly("problem", &Result::problem)
+      .def_readonly("cost", &Result::cost, "J; NaN when the solve did not converge.")
+      .def_readonly("hamiltonian_spread", &Result::hamiltonian_spread,
+                    "max |H(t) - H(0)| over the output grid.")
+      .def_readonly("solve_time_s", &Result::solve_time_s)
+      .def_property_readonly("iterations", &Result::iterations,
+                             "Newton iterations (shooting, hybrid) or Ipopt's (collocation).")
+      .def_property_readonly(
+          "z0", [](const py::object& s) { return view(s, of(s).z0.data(), {8}, {1}); },
+          "[x(0), lambda(0)], shape (8,).")
+      .def_property_readonly(
+          "t", [](const py::object& s) { return view(s, of(s).t); }, "Output grid, shape (n,).")
+      .def_property_readonly(
+          "z",
+          [](const py::object& s) {
+            const std::vector<Vec8>& z = of(s).z;
+            const auto n = static_cast<py::ssize_t>(z.size());
+            return view(s, z.empty() ? nullptr : z.front().data(), {n, 8}, {8, 1});
+          },
+          "State and costate on the grid, shape (n, 8).")
+      .def_property_readonly(
+          "x", [](const py::object& s) { return half(s, of(s).z, 0); },
+          "State on the grid, shape (4, n).")
+      .def_property_readonly(
+          "costate", [](const py::object& s) { return half(s, of(s).z, 4); },
+          "Costate on the grid, shape (4, n).")
+      .def_property_readonly(
+          "u", [](const py::object& s) { return view(s, of(s).u); },
+          "The control on the grid, shape (n,).")
+      .def_property_readonly(
+          "hamiltonian", [](const py::object& s) { return view(s, of(s).hamiltonian); },
+          "H = L + lambda^T f on the grid at the control u, shape (n,).")
+      .def_property_readonly(
+          "stats",
+          [](const Result& r) {
+            if (r.shooting) return stats_dict(r.shooting->stats);
+            py::dict d;
+            d["mesh_iterations"] = r.collocation->mesh_iterations;
+            d["error_estimate"] = r.collocation->error_estimate;
+            return d;
+          },
+          "Integrator counters (shooting, hybrid) or the mesh refinement's "
+          "mesh_iterations and error_estimate (collocation); a new dict.");
+  bind_sides(cls);
+  cls.def(
+         "evaluate",
+         [](const Result& r, const Eigen::Ref<const Eigen::VectorXd>& t) {
+           const std::vector<double> times = to_vector(t);
+           std::vector<Vec8> z;
+           {
+             py::gil_scoped_release release;
+             z = r.evaluate(times);
+           }
+           return stack(z);
+         },
+         py::arg("t"), R"doc(
+Dense output z(t) = [x(t), lambda(t)], shape (len(t), 8), for times in [0, T].
+
+Shooting and hybrid integrate from the nearest shooting node at the solve's tolerance;
+collocation gives the cubic Hermite interpolant of the state with slopes f(x_k, u_k) (fourth
+order) and the linear interpolant of the costate (second order).
+)doc")
+      .def(py::pickle(&pickle_state<Result>, &from_pickle_state<Result>));
+}
+
+}  // namespace
+
+void bind_result(py::module_& m) {
+  bind_result_class(m);
+  m.def(
+      "solve",
+      [](const Problem& problem, const std::string& name, const ShootingOptions& shooting,
+         const CollocationOptions& collocation) {
+        const Method method = method_of(name);
+        if (method == Method::Collocation) {
+          return run_interruptibly(collocation, [&problem](const CollocationOptions& o) {
+            return make_result(solve_collocation(problem, o), problem);
+          });
+        }
+        return run_interruptibly(shooting, [&](const ShootingOptions& o) {
+          return method == Method::Shooting ? make_result(solve_shooting(problem, o))
+                                            : make_result(solve_hybrid(problem, o, collocation));
+        });
+      },
+      py::arg("problem"), py::arg("method"), py::arg("shooting_options"),
+      py::arg("collocation_options"), R"doc(
+Solve by ``method`` ("shooting", "collocation" or "hybrid") and return a Result.
+
+Shooting reads ``shooting_options``, collocation ``collocation_options``, the hybrid both
+(``shooting_options``' max_time and cancel bound its whole call; the collocation options
+shape its coarse solve). Runs without the GIL; Ctrl-C on the main thread stops the solve and
+raises KeyboardInterrupt.
+)doc");
+  m.def(
+      "make_result", [](const Solution& s) { return make_result(s); }, py::arg("result"),
+      "The Result of a ShootingResult (e.g. one read from an old pickle).");
+  m.def(
+      "make_result", [](const HybridResult& h) { return make_result(h); }, py::arg("result"),
+      "The Result of a HybridResult.");
+  m.def(
+      "make_result",
+      [](const CollocationResult& c, const Problem& problem) { return make_result(c, problem); },
+      py::arg("result"), py::arg("problem"), "The Result of a CollocationResult of ``problem``.");
+}
+
+}  // namespace ballbeam::bindings

@@ -1,0 +1,125 @@
+#include "ballbeam/result.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <limits>
+#include <string>
+#include <utility>
+
+#include "ballbeam/error.hpp"
+#include "ballbeam/hamiltonian.hpp"
+
+namespace ballbeam {
+namespace {
+
+/// max |H(t) - H(0)|; NaN when an entry is NaN (a failed iterate's H may overflow) or there is
+/// no grid.
+double spread_of(const std::vector<double>& hamiltonian) {
+  if (hamiltonian.empty()) return std::numeric_limits<double>::quiet_NaN();
+  double spread = 0.0;
+  for (double h : hamiltonian) {
+    const double d = std::abs(h - hamiltonian.front());
+    if (std::isnan(d)) return d;
+    spread = std::max(spread, d);
+  }
+  return spread;
+}
+
+/// The common fields from the Newton solve, whose trajectory moves into the result.
+Result from_shooting(Method method, Solution shooting) {
+  Result r;
+  r.method = method;
+  r.status = shooting.status;
+  r.message = shooting.message;
+  r.problem = shooting.problem;
+  r.z0 = shooting.z0;
+  r.cost = shooting.cost;
+  r.hamiltonian_spread = shooting.hamiltonian_spread;
+  r.solve_time_s = shooting.solve_time_s;
+  r.t = std::move(shooting.t);
+  r.z = std::move(shooting.z);
+  r.hamiltonian = std::move(shooting.hamiltonian);
+  r.u.reserve(r.z.size());
+  for (const Vec8& z : r.z) r.u.push_back(optimal_control(r.problem, z));
+  shooting.t.clear();
+  shooting.z.clear();
+  shooting.hamiltonian.clear();
+  r.shooting = std::move(shooting);
+  return r;
+}
+
+void require(bool ok, const std::string& what) {
+  if (!ok) throw InvalidArgument("Result: " + what);
+}
+
+}  // namespace
+
+Result make_result(Solution shooting) {
+  return from_shooting(Method::Shooting, std::move(shooting));
+}
+
+Result make_result(CollocationResult collocation, const Problem& problem) {
+  Result r;
+  r.method = Method::Collocation;
+  r.status = collocation.status;
+  r.message = collocation.message;
+  r.problem = problem;
+  r.z0 = collocation.z0;
+  r.cost = collocation.cost;
+  r.solve_time_s = collocation.solve_time_s;
+  r.t = collocation.t;
+  r.u = collocation.u;
+  const std::size_t n = std::min({r.t.size(), collocation.x.size(), collocation.lambda.size()});
+  for (std::size_t k = 0; k < n; ++k) {
+    Vec8 z;
+    z << collocation.x[k], collocation.lambda[k];
+    r.z.push_back(z);
+    r.hamiltonian.push_back(hamiltonian(problem, z, r.u[k]));
+  }
+  r.hamiltonian_spread = spread_of(r.hamiltonian);
+  r.collocation = std::move(collocation);
+  return r;
+}
+
+Result make_result(HybridResult hybrid) {
+  Result r = from_shooting(Method::Hybrid, std::move(hybrid.solution));
+  r.collocation = std::move(hybrid.collocation);
+  return r;
+}
+
+int Result::iterations() const {
+  if (shooting) return shooting->iterations;
+  return collocation ? collocation->ipopt_iterations : 0;
+}
+
+std::vector<Vec8> Result::evaluate(const std::vector<double>& times) const {
+  if (shooting) return shooting->evaluate(times);
+  if (collocation) {
+    const double T = problem.T();
+    for (double time : times) {
+      if (!std::isfinite(time) || time < 0.0 || time > T) {
+        throw InvalidArgument("t must be finite and in [0, " + std::to_string(T) + "], got " +
+                              std::to_string(time));
+      }
+    }
+    return collocation->evaluate(problem, times);
+  }
+  throw InvalidArgument("this result has no trajectory to evaluate: " + message);
+}
+
+void Result::check() const {
+  require(z.size() == t.size(), "'z' must have one row per entry of 't'");
+  require(u.size() == t.size(), "'u' must have one entry per entry of 't'");
+  require(hamiltonian.size() == t.size(), "'hamiltonian' must have one entry per entry of 't'");
+  const bool shoots = method != Method::Collocation;
+  const bool collocates = method != Method::Shooting;
+  require(shooting.has_value() == shoots, std::string("'shooting' must be ") +
+                                              (shoots ? "set" : "None") + " for method " +
+                                              method_name(method));
+  require(collocation.has_value() == collocates, std::string("'collocation' must be ") +
+                                                     (collocates ? "set" : "None") +
+                                                     " for method " + method_name(method));
+}
+
+}  // namespace ballbeam
