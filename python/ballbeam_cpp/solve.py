@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
+import textwrap
 from collections.abc import Callable
 from typing import Any, Final
 
@@ -369,79 +370,44 @@ def solve(
         ``"collocation"``: Hermite-Simpson collocation solved by Ipopt (the direct method;
         the only one that models the problem's limits ``umax``, ``theta_max``, ``r_max``).
         ``"hybrid"``: coarse collocation whose states and costates seed multiple shooting.
-    tol : float, default 1e-10
-        Tolerance, in (0, 1e-2]: on the boundary and segment-matching residuals for
-        shooting (and the hybrid's polish), Ipopt's ``tol`` for collocation (the hybrid's
-        coarse collocation keeps the core's default).
-    max_iter : int, optional
-        Iteration limit, in [1, 100000]: Newton iterations per mesh and per continuation
-        step of shooting (and of the hybrid's polish; its coarse collocation keeps Ipopt's
-        default), Ipopt iterations of each collocation solve. ``None`` means the method's
-        default: 100 for shooting and hybrid, Ipopt's 3000 for collocation. A solve
-        stopped by it reports ``Status.max_iterations`` (shooting only when no finer mesh
-        or continuation is left to try: with continuation on, a stalled homotopy is
-        reported as ``continuation_failure``).
-    segments : int, optional
-        Number of shooting segments; ``None`` lets the solver choose from ``T``.
-    output_points : int, optional
-        Size of the output grid ``Solution.t``, >= 2; ``None`` lets the solver choose.
-        Shooting and hybrid only (collocation reports the mesh).
-    continuation : bool, default True
-        Fall back to a homotopy in ``x0`` when Newton from the linear-quadratic initial
-        guess fails.
-    intervals : int, optional
-        Collocation mesh intervals, in [1, 200000]; ``None`` lets the solver choose
-        (``max(50, 80 T)`` for collocation, a coarse mesh for the hybrid).
-    mesh_tol : float, optional
-        Collocation only: refine the mesh (starting from ``intervals``) until every
-        interval's error estimate (the integrated ODE residual of the collocation
-        polynomials, relative to the state's size) is at most ``mesh_tol``, in (0, 1e-2];
-        ``None`` solves on one mesh. ``Solution.stats`` reports ``mesh_iterations`` and
-        ``error_estimate``.
-    verbose : bool, default False
-        Log each mesh, continuation step and Newton iteration to stderr; for collocation,
-        Ipopt's iteration log (``print_level`` 5, on stdout).
-    max_time : float, optional
-        Wall-clock limit of the whole solve in seconds, finite and > 0; ``None``: none.
-        When it runs out the solve stops and reports ``Status.time_limit``. Shooting checks
-        it about every 0.1 ms of work; collocation once per Ipopt iteration, i.e. after
-        each sparse factorisation, the first one only after Ipopt's set-up (MUMPS's
-        analysis: 0.15-0.5 s on meshes of 600-1600 intervals, more on larger ones).
+    {options}
     cancel : CancelToken, optional
-        Stops the solve soon after ``cancel.set()`` is called from any thread; it then
-        reports ``Status.interrupted``. For solves in worker threads, where Ctrl-C cannot
-        reach them.
+        Stops the solve soon after ``cancel.set()`` is called from any thread (it then
+        reports ``Status.interrupted``): for solves in worker threads, which Ctrl-C cannot
+        reach.
     initial_guess : Solution or array_like, optional
-        Shooting only: start Newton from a previous converged solution with the same ``T``
-        (its dense output at its own shooting nodes, or at ``segments`` uniform ones; a
-        collocation solution needs ``segments`` or gives its mesh's count), or from node
-        values ``z(t_k)`` of shape ``(segments, 8)`` at uniform nodes ``t_k = k T /
-        segments``. The first node's state is replaced by ``x0``. ``None``: the
-        linear-quadratic guess and the solver's own mesh. A warm start from a neighbouring
-        problem usually converges in a few iterations; see
-        :func:`ballbeam_cpp.solve_many` for whole batches.
+        Shooting only: start Newton from a converged solution with the same ``T`` (its
+        dense output at its shooting nodes, or at ``segments`` uniform ones), or from node
+        values ``z(t_k)``, shape ``(segments, 8)``, at ``t_k = k T / segments``; the first
+        node's state becomes ``x0``. ``None``: the linear-quadratic guess.
 
     Returns
     -------
     Solution
-        The result; check ``Solution.converged`` (a solve that fails to converge returns a
-        solution with ``converged`` false rather than raising). A solve stopped by
-        ``max_time`` or ``cancel`` is not converged and, like other failures, has NaN
-        numbers and no trajectory.
+        Check ``Solution.converged``: a solve that fails, or is stopped by ``max_time`` or
+        ``cancel``, returns a solution that is not converged (with NaN numbers and no
+        trajectory) rather than raising.
 
     Raises
     ------
     TypeError
         If ``problem`` is neither a :class:`Problem` nor ``None``.
     ValueError
-        If an option is invalid; the message names it and its allowed values. Also when
-        the problem has limits and ``method`` is not ``"collocation"``.
+        If an option is invalid (the message names it and its allowed values), or the
+        problem has limits that ``method`` does not model.
     ballbeam_cpp._core.BallBeamError
         On an internal failure of the C++ core.
     KeyboardInterrupt
-        On Ctrl-C (SIGINT) while solving on the main thread: the solve stops within tens of
-        milliseconds (collocation: at its next Ipopt iteration), releases all it holds and
-        the interrupt is raised as usual.
+        On Ctrl-C while solving on the main thread: the solve stops within tens of
+        milliseconds (collocation: at its next Ipopt iteration).
+
+    Notes
+    -----
+    The options above come from the core's option table (see docs/options.md), where 0
+    means what ``None`` means here. Shooting checks ``max_time`` and ``cancel`` about every
+    0.1 ms of work, collocation once per Ipopt iteration, the first one after MUMPS's
+    analysis (0.15-0.5 s on meshes of 600-1600 intervals). With ``verbose``, collocation
+    logs Ipopt's iterations.
 
     Examples
     --------
@@ -449,23 +415,34 @@ def solve(
     >>> solution.converged
     True
     """
+    options = dict(locals())  # the keyword options, by name, as passed
+    del options["problem"], options["method"], options["tol"]
     problem = Problem() if problem is None else problem
-    checked = _checked(
-        problem,
-        method,
-        tol,
-        max_iter=max_iter,
-        segments=segments,
-        output_points=output_points,
-        continuation=continuation,
-        intervals=intervals,
-        mesh_tol=mesh_tol,
-        verbose=verbose,
-        max_time=max_time,
-        cancel=cancel,
-        initial_guess=initial_guess,
-    )
-    return _run(problem, method, checked)
+    return _run(problem, method, _checked(problem, method, tol, **options))
+
+
+def _parameter(name: str) -> str:
+    """The numpydoc entry of a table option of :func:`solve`."""
+    kind = {"real": "float", "integer": "int", "flag": "bool"}[option_kind(name)]
+    spec = _spec(name)
+    if kind == "bool":
+        default = f"default {bool(spec['default'])}"
+    else:
+        default = f"default {DEFAULT_TOL:g}" if name == "tol" else "optional"
+    help_text = option_help(name)
+    sentence = help_text[:1].upper() + help_text[1:] + "."
+    text = textwrap.fill(sentence, 84, initial_indent="    ", subsequent_indent="    ")
+    return f"{name} : {kind}, {default}\n{text}"
+
+
+#: The table's options in the order of solve()'s signature, documented from the table.
+_DOCUMENTED: Final = ("tol", "max_iter", "segments", "output_points", "continuation")
+_OPTIONS_DOC = "\n".join(
+    _parameter(name) for name in (*_DOCUMENTED, "intervals", "mesh_tol", "verbose", "max_time")
+)
+solve.__doc__ = (solve.__doc__ or "").replace(
+    "{options}", textwrap.indent(_OPTIONS_DOC, "    ").lstrip()
+)
 
 
 def _run(problem: Problem, method: str, checked: _Checked) -> Solution:
