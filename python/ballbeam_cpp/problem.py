@@ -8,16 +8,17 @@ The problem (Palmer & Feng 1999, eqs. (1), (3)-(4), in their weighted form) is::
 optionally with the limits ``|u| <= umax``, ``|theta| = |x3| <= theta_max`` and
 ``|r| = |x1| <= r_max`` (only the collocation method models them).
 
-:class:`Problem` validates every field in Python, so that a mistake is reported with the
-field's name and its allowed range before anything reaches the C++ core (which validates
-again, with the same rules).
+:class:`Problem` checks every field, naming it and its allowed range, before anything reaches
+the C++ core (which checks again, with the same rules).
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Mapping
-from typing import Any, Final, Union
+import operator
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any, Final, Generic, TypeVar, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -47,10 +48,11 @@ FIELD_RULES: Final[Mapping[str, str]] = {
 #: A real scalar: a Python float or int, or a NumPy floating or integer scalar.
 RealLike = Union[float, np.floating[Any], np.integer[Any]]
 
-_FIELDS: Final[tuple[str, ...]] = ("alpha", "beta", "T", "x0", "xf", "Q", "R")
-
 #: The optional limits: ``|u| <= umax``, ``|x3| <= theta_max``, ``|x1| <= r_max``.
 LIMITS: Final[tuple[str, ...]] = ("umax", "theta_max", "r_max")
+
+_T = TypeVar("_T")
+_Array = npt.NDArray[np.float64]
 
 
 def _invalid(name: str, got: str) -> ValueError:
@@ -64,13 +66,11 @@ def _has_bool(value: object) -> bool:
     return isinstance(value, (bool, np.bool_))
 
 
-def _real_array(name: str, value: object) -> npt.NDArray[np.float64]:
-    """Convert ``value`` to a float array, rejecting strings, booleans and non-numbers."""
-    if isinstance(value, (str, bytes)):
-        raise _invalid(name, repr(value))
+def _real_array(name: str, value: object) -> _Array:
+    """A new float array of ``value``, refusing strings, booleans and non-numbers."""
     # A bool among numbers, e.g. x0=[True, 0, 0, 0], is as likely a mistake as a bool alone,
     # but numpy converts the mixed list to numbers; refuse it before it does.
-    if isinstance(value, (list, tuple)) and _has_bool(value):
+    if isinstance(value, (str, bytes)) or _has_bool(value):
         raise _invalid(name, repr(value))
     try:
         array = np.asarray(value)
@@ -82,7 +82,8 @@ def _real_array(name: str, value: object) -> npt.NDArray[np.float64]:
     return array.astype(np.float64)
 
 
-def _positive_scalar(name: str, value: object, upper: float = math.inf) -> float:
+def _scalar(name: str, value: object, upper: float = math.inf) -> float:
+    """A finite number in (0, ``upper``]."""
     array = _real_array(name, value)
     if array.ndim != 0:
         raise _invalid(name, f"an array of shape {array.shape}")
@@ -93,47 +94,49 @@ def _positive_scalar(name: str, value: object, upper: float = math.inf) -> float
 
 
 def _limit(name: str, value: object) -> float | None:
-    """Validate an optional limit: ``None`` (no limit) or a finite number > 0."""
-    if value is None:
-        return None
-    if isinstance(value, (bool, np.bool_)):  # a likely mistake, not a number
-        raise _invalid(name, repr(value))
-    return _positive_scalar(name, value)
+    return None if value is None else _scalar(name, value)
 
 
-def _frozen(array: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    array = np.array(array, dtype=np.float64, copy=True)
+def _vector(name: str, value: object, positive: bool = False) -> _Array:
+    """A read-only array of 4 finite entries (> 0 if ``positive``, which allows a scalar)."""
+    array = _real_array(name, value)
+    if positive and array.ndim == 0:  # a scalar weight means four equal weights
+        array = np.full(4, _scalar(name, array))
+    if array.shape != (4,):
+        got = f"{array.size} entries" if array.ndim == 1 else f"an array of shape {array.shape}"
+        raise _invalid(name, got)
+    for index, entry in enumerate(array):
+        if not (math.isfinite(entry) and (entry > 0.0 or not positive)):
+            raise _invalid(name, f"{float(entry)!r} at index {index}")
     array.setflags(write=False)
     return array
 
 
-def _vector(name: str, value: object) -> npt.NDArray[np.float64]:
-    array = _real_array(name, value)
-    if array.shape != (4,):
-        if array.ndim == 1:
-            raise _invalid(name, f"{array.size} entries")
-        raise _invalid(name, f"an array of shape {array.shape}")
-    for index, entry in enumerate(array):
-        if not math.isfinite(entry):
-            raise _invalid(name, f"{float(entry)!r} at index {index}")
-    return _frozen(array)
+#: Each field's check, in the order the fields are checked (and listed, and shown).
+_CHECKS: Final[Mapping[str, Callable[[str, object], Any]]] = {
+    "alpha": _scalar,
+    "beta": _scalar,
+    "T": functools.partial(_scalar, upper=MAX_HORIZON),
+    "x0": _vector,
+    "xf": _vector,
+    "Q": functools.partial(_vector, positive=True),
+    "R": _scalar,
+    **dict.fromkeys(LIMITS, _limit),
+}
 
 
-def _weights(name: str, value: object) -> npt.NDArray[np.float64]:
-    array = _real_array(name, value)
-    if array.ndim == 0:  # a scalar means four equal weights
-        weight = float(array)
-        if not (math.isfinite(weight) and weight > 0.0):
-            raise _invalid(name, repr(weight))
-        return _frozen(np.full(4, weight))
-    if array.shape != (4,):
-        if array.ndim == 1:
-            raise _invalid(name, f"{array.size} entries")
-        raise _invalid(name, f"an array of shape {array.shape}")
-    for index, entry in enumerate(array):
-        if not (math.isfinite(entry) and entry > 0.0):
-            raise _invalid(name, f"{float(entry)!r} at index {index}")
-    return _frozen(array)
+class _Field(Generic[_T]):
+    """A read-only property of :class:`Problem` returning its slot ``_<name>``."""
+
+    def __init__(self, doc: str) -> None:
+        self.doc = doc
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        setattr(owner, name, property(operator.attrgetter(f"_{name}"), doc=self.doc))
+
+    if TYPE_CHECKING:
+
+        def __get__(self, problem: object, owner: object = None) -> _T: ...
 
 
 def _restore(fields: dict[str, Any]) -> Problem:
@@ -190,18 +193,7 @@ class Problem:
     array([2., 2., 2., 2.])
     """
 
-    __slots__ = ("_Q", "_R", "_T", "_alpha", "_beta", "_r_max", "_theta_max", "_umax", "_x0", "_xf")
-
-    _alpha: float
-    _beta: float
-    _T: float
-    _x0: npt.NDArray[np.float64]
-    _xf: npt.NDArray[np.float64]
-    _Q: npt.NDArray[np.float64]
-    _R: float
-    _umax: float | None
-    _theta_max: float | None
-    _r_max: float | None
+    __slots__ = tuple(f"_{name}" for name in _CHECKS)
 
     def __init__(
         self,
@@ -217,71 +209,20 @@ class Problem:
         theta_max: RealLike | None = None,
         r_max: RealLike | None = None,
     ) -> None:
-        values = {
-            "_alpha": _positive_scalar("alpha", alpha),
-            "_beta": _positive_scalar("beta", beta),
-            "_T": _positive_scalar("T", T, upper=MAX_HORIZON),
-            "_x0": _vector("x0", x0),
-            "_xf": _vector("xf", xf),
-            "_Q": _weights("Q", Q),
-            "_R": _positive_scalar("R", R),
-            "_umax": _limit("umax", umax),
-            "_theta_max": _limit("theta_max", theta_max),
-            "_r_max": _limit("r_max", r_max),
-        }
-        for slot, value in values.items():
-            object.__setattr__(self, slot, value)
+        given = locals()
+        for name, check in _CHECKS.items():
+            object.__setattr__(self, f"_{name}", check(name, given[name]))
 
-    # -- fields ---------------------------------------------------------------------------
-    @property
-    def alpha(self) -> float:
-        """Mass and inertia factor of the ball."""
-        return self._alpha
-
-    @property
-    def beta(self) -> float:
-        """Gravitational acceleration."""
-        return self._beta
-
-    @property
-    def T(self) -> float:
-        """Final time."""
-        return self._T
-
-    @property
-    def x0(self) -> npt.NDArray[np.float64]:
-        """Initial state, read-only array of shape (4,)."""
-        return self._x0
-
-    @property
-    def xf(self) -> npt.NDArray[np.float64]:
-        """Target state at ``t = T``, read-only array of shape (4,)."""
-        return self._xf
-
-    @property
-    def Q(self) -> npt.NDArray[np.float64]:
-        """Diagonal state weights, read-only array of shape (4,)."""
-        return self._Q
-
-    @property
-    def R(self) -> float:
-        """Control weight."""
-        return self._R
-
-    @property
-    def umax(self) -> float | None:
-        """Limit ``|u| <= umax`` on the control, or ``None``."""
-        return self._umax
-
-    @property
-    def theta_max(self) -> float | None:
-        """Limit ``|x3| <= theta_max`` on the beam angle, or ``None``."""
-        return self._theta_max
-
-    @property
-    def r_max(self) -> float | None:
-        """Limit ``|x1| <= r_max`` on the ball position, or ``None``."""
-        return self._r_max
+    alpha: _Field[float] = _Field("Mass and inertia factor of the ball.")
+    beta: _Field[float] = _Field("Gravitational acceleration.")
+    T: _Field[float] = _Field("Final time.")
+    x0: _Field[_Array] = _Field("Initial state, read-only array of shape (4,).")
+    xf: _Field[_Array] = _Field("Target state at ``t = T``, read-only array of shape (4,).")
+    Q: _Field[_Array] = _Field("Diagonal state weights, read-only array of shape (4,).")
+    R: _Field[float] = _Field("Control weight.")
+    umax: _Field[float | None] = _Field("Limit ``|u| <= umax`` on the control, or ``None``.")
+    theta_max: _Field[float | None] = _Field("Limit ``|x3| <= theta_max`` on the angle, or None.")
+    r_max: _Field[float | None] = _Field("Limit ``|x1| <= r_max`` on the position, or None.")
 
     @property
     def limits(self) -> dict[str, float]:
@@ -300,7 +241,15 @@ class Problem:
 
     # -- derived values -------------------------------------------------------------------
     def _fields(self) -> dict[str, Any]:
-        return {name: getattr(self, name) for name in (*_FIELDS, *LIMITS)}
+        return {name: getattr(self, name) for name in _CHECKS}
+
+    def _plain(self) -> dict[str, Any]:
+        """The fields that are set, as floats and tuples of floats."""
+        return {
+            name: tuple(value.tolist()) if isinstance(value, np.ndarray) else value
+            for name, value in self._fields().items()
+            if value is not None
+        }
 
     def replace(self, **changes: Any) -> Problem:
         """Return a copy with some fields changed.
@@ -308,8 +257,7 @@ class Problem:
         Parameters
         ----------
         **changes
-            New values of fields, by name (``alpha``, ``beta``, ``T``, ``x0``, ``xf``, ``Q``,
-            ``R``, ``umax``, ``theta_max``, ``r_max``); validated as in the constructor.
+            New values of fields, by name; validated as in the constructor.
 
         Returns
         -------
@@ -323,12 +271,10 @@ class Problem:
         ValueError
             If a new value is invalid.
         """
-        unknown = sorted(set(changes) - {*_FIELDS, *LIMITS})
+        unknown = sorted(set(changes) - set(_CHECKS))
         if unknown:
             raise TypeError(f"unknown Problem field(s): {', '.join(unknown)}")
-        fields = self._fields()
-        fields.update(changes)
-        return Problem(**fields)
+        return Problem(**{**self._fields(), **changes})
 
     def to_core(self) -> _core.Problem:
         """Build the C++ core's problem object.
@@ -339,18 +285,7 @@ class Problem:
             The same problem, limits included, for the functions of the private ``_core``
             extension.
         """
-        return _core.Problem(
-            self._alpha,
-            self._beta,
-            self._T,
-            self._x0,
-            self._xf,
-            self._Q,
-            self._R,
-            umax=self._umax,
-            theta_max=self._theta_max,
-            r_max=self._r_max,
-        )
+        return _core.Problem(**self._fields())
 
     def as_dict(self) -> dict[str, float | list[float]]:
         """Return the fields as plain floats and lists, ready for JSON.
@@ -362,48 +297,17 @@ class Problem:
             "Q": [...], "R": float}`` plus ``umax``, ``theta_max``, ``r_max`` (floats) for
             the limits that are set; ``Problem(**problem.as_dict()) == problem``.
         """
-        document: dict[str, float | list[float]] = {
-            "alpha": self._alpha,
-            "beta": self._beta,
-            "T": self._T,
-            "x0": [float(v) for v in self._x0],
-            "xf": [float(v) for v in self._xf],
-            "Q": [float(v) for v in self._Q],
-            "R": self._R,
-        }
-        document.update(self.limits)
-        return document
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in self._plain().items()}
 
     # -- value semantics ------------------------------------------------------------------
-    def _key(self) -> tuple[float | None, ...]:
-        return (
-            self._alpha,
-            self._beta,
-            self._T,
-            *map(float, self._x0),
-            *map(float, self._xf),
-            *map(float, self._Q),
-            self._R,
-            self._umax,
-            self._theta_max,
-            self._r_max,
-        )
-
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Problem):
             return NotImplemented
-        return self._key() == other._key()
+        return self._plain() == other._plain()
 
     def __hash__(self) -> int:
-        return hash(self._key())
+        return hash(tuple(self._plain().items()))
 
     def __repr__(self) -> str:
-        def vector(array: npt.NDArray[np.float64]) -> str:
-            return "(" + ", ".join(repr(float(v)) for v in array) + ")"
-
-        limits = "".join(f", {name}={value!r}" for name, value in self.limits.items())
-        return (
-            f"Problem(alpha={self._alpha!r}, beta={self._beta!r}, T={self._T!r}, "
-            f"x0={vector(self._x0)}, xf={vector(self._xf)}, Q={vector(self._Q)}, "
-            f"R={self._R!r}{limits})"
-        )
+        shown = ", ".join(f"{name}={value!r}" for name, value in self._plain().items())
+        return f"Problem({shown})"
