@@ -1,31 +1,7 @@
 """Many solves at once: :func:`solve_many`, parallel threads with warm starts.
 
-A sweep over nearby problems (the value function ``J*(x0)`` over a grid, or its change with
-``T``, the weights or the limits) is much cheaper when each shooting solve starts from the
-nodes of a solved neighbour instead of the linear-quadratic guess. To keep the results
-reproducible bit for bit, the warm-start dependency must not depend on the number of
-threads nor on the input order, so:
-
-1. the points are sorted by their parameter vector ``(T, x0, xf, alpha, beta, Q, R)`` and,
-   within each horizon ``T``, ordered along a greedy nearest-neighbour path that starts from
-   the first sorted point (distances scaled by each parameter's spread over the batch);
-2. that order is cut into chunks of ``chunk_size`` consecutive points;
-3. each chunk is solved sequentially, each point warm-started from the previous point of its
-   chunk, and the chunks are solved in parallel threads (the C++ core releases the GIL).
-
-A warm start extrapolates the last two solutions of the chunk along the path (a secant
-predictor, when the step goes on in the same direction), and runs on the last solution's
-mesh, or on one twice as fine where that fails or converges slowly (the chunk keeps the
-finer mesh): see _extrapolation and _SLOW_WARM_ITERATIONS.
-
-The result of a point thus depends only on the batch's *set* of problems and ``chunk_size``.
-
-Interruption. All chunk solves of one call share a :class:`ballbeam_cpp.CancelToken`. When
-the main thread gets KeyboardInterrupt (Ctrl-C) or any exception while it waits for the
-chunks, it sets the token, so that the running solves stop within milliseconds (Ctrl-C
-itself only reaches the main thread), cancels the chunks not yet started, waits for the
-worker threads to finish and re-raises. A chunk whose solves were stopped raises instead of
-returning, so no interrupted solution is ever returned or written to a sweep's table.
+The canonical solve order, the warm starts and the interruption are described in
+docs/design-batch.md.
 """
 
 from __future__ import annotations
@@ -35,7 +11,7 @@ import numbers
 import os
 import sys
 from collections.abc import Generator, Iterable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from typing import Any, Final
 
 import numpy as np
@@ -51,35 +27,20 @@ __all__ = ["Batch", "checked_client", "progress_bar", "solve_many", "worker_coun
 #: Methods whose solves can start from shooting nodes (the hybrid polishes by shooting).
 _WARM_METHODS: Final[frozenset[str]] = frozenset({"shooting", "hybrid"})
 
-#: Above this many points of one horizon the O(n^2) nearest-neighbour path is replaced by
-#: the lexicographic order (already a path along the fastest-varying parameter on a grid).
+# The values of these constants are explained in docs/design-batch.md.
+#: Most points of one horizon ordered by nearest-neighbour path (above: lexicographic order).
 _MAX_PATH_POINTS: Final[int] = 20_000
-
-#: When a warm start from the neighbour fails, the step to it is halved up to this many times
-#: (at most 2^depth warm solves through intermediate problems) before a cold start: a failed
-#: warm start costs a few Newton iterations, a cold start where warm ones fail often a
-#: mesh ladder of several meshes.
+#: How many times the step to a neighbour is halved when a warm start from it fails.
 _CONTINUATION_DEPTH: Final[int] = 2
-
-#: A warm start runs on the previous solution's mesh, or on one twice as fine (its nodes read
-#: from the previous solution's dense output) when that fails or needed more than
-#: _SLOW_WARM_ITERATIONS Newton iterations. The finer mesh is kept for the rest of the chunk,
-#: up to _MAX_WARM_SEGMENTS. Far out on the value-function grid (x0_1 * x0_3 < 0) a 4-segment
-#: warm start fails (67 ms per failure) and an 8-segment one needs 14 iterations (45 ms), where
-#: 16 segments take 6 (24 ms); near the origin 4 segments take 7.7 (15 ms).
+#: Newton iterations above which a warm start's mesh is refined for the rest of its chunk.
 _SLOW_WARM_ITERATIONS: Final[int] = 12
+#: Finest mesh a warm start refines to.
 _MAX_WARM_SEGMENTS: Final[int] = 64
-
-#: The longest extrapolation of a warm start, in units of the last step (see _extrapolation).
+#: The longest extrapolation of a warm start, in units of the last step.
 _MAX_EXTRAPOLATION: Final[float] = 2.0
-
-#: Chunks in flight per Dask worker thread: enough to keep every thread busy while results
-#: stream back, few enough that an interrupted sweep leaves little work to cancel.
+#: Chunks in flight per Dask worker thread.
 _DASK_CHUNKS_PER_THREAD: Final[int] = 2
-
-#: Longest wait of the main thread for a chunk before it looks at its signals again: Ctrl-C
-#: delivered to a worker thread (the kernel may pick any thread) only wakes a main thread
-#: that is blocked without a timeout when a chunk finishes.
+#: Longest wait of the main thread for a chunk before it looks at its signals again.
 _WAIT_S: Final[float] = 0.05
 
 #: A finished chunk: the input indices of its points and their solutions, in chunk order.
@@ -97,11 +58,9 @@ def _key(problem: Problem) -> tuple[float, ...]:
 
 
 def _extrapolation(before: Solution | None, previous: Solution, problem: Problem) -> float:
-    """How far to extrapolate the solution along the line from ``before`` to ``previous``
-    towards ``problem``: the projection of the step to ``problem`` onto that line, in units
-    of the line's length, within [0, _MAX_EXTRAPOLATION]; 0 without ``before`` or when the
-    horizons differ. Straight on along a grid line it is 1 (a secant predictor, whose error
-    is O(h^2) where the plain warm start's is O(h)); at a turn of the path, 0."""
+    """The secant step from ``previous`` towards ``problem``: the projection of the step onto
+    the line from ``before`` to ``previous``, in units of its length, within
+    [0, _MAX_EXTRAPOLATION]; 0 without ``before`` or across horizons."""
     if before is None or not before.converged or before.problem.T != problem.T:
         return 0.0
     a = np.asarray(_key(before.problem))
@@ -149,6 +108,10 @@ def _solve_order(problems: Sequence[Problem]) -> list[int]:
     return order
 
 
+#: The options of a batch a warm start keeps: it is shooting on its own mesh, from its nodes.
+_WARM_OPTIONS: Final = frozenset({"max_iter", "output_points", "verbose", "max_time", "cancel"})
+
+
 class _Solver:
     """Solves one chunk: warm from the previous point, else cold, else the hybrid.
 
@@ -167,65 +130,47 @@ class _Solver:
         self.method = method
         self.tol = tol
         self.warm_start = warm_start and method in _WARM_METHODS
-        self.min_segments = 0  # the chunk's finest warm mesh so far (see _SLOW_WARM_ITERATIONS)
+        self.min_segments = 0  # the chunk's finest warm mesh so far
         self.cancel = cancel
         self.options = dict(options) if cancel is None else {**options, "cancel": cancel}
-        # What a warm start keeps of the batch's options: it is shooting on its own mesh,
-        # from the nodes it is given.
-        self.warm_options: dict[str, Any] = {
-            "continuation": False,
-            **{
-                name: self.options[name]
-                for name in ("max_iter", "output_points", "verbose", "max_time", "cancel")
-                if name in self.options
-            },
-        }
+        kept = {name: value for name, value in self.options.items() if name in _WARM_OPTIONS}
+        self.warm_options: dict[str, Any] = {"continuation": False, **kept}
 
     def _warm(
         self, problem: Problem, previous: Solution, before: Solution | None = None
     ) -> Solution | None:
         """Shooting from ``previous``'s trajectory (extrapolated along the line from
-        ``before``, if given), on its mesh or a finer one; ``None`` when it does not apply or
-        fails (other than by running out of time)."""
+        ``before``, if given), on its mesh or one twice as fine; ``None`` when it does not
+        apply or fails (other than by running out of time)."""
         same_horizon = previous.converged and previous.problem.T == problem.T
         if not same_horizon or previous.method not in _WARM_METHODS or problem.limits:
             return None
         step = _extrapolation(before, previous, problem)
-        segments = max(previous.segments, self.min_segments)
-        solution = self._warm_on(problem, previous, segments, before, step)
-        if solution is None and 2 * segments <= _MAX_WARM_SEGMENTS:
-            segments *= 2
-            solution = self._warm_on(problem, previous, segments, before, step)
-        if solution is not None and solution.converged:
+        coarse = max(previous.segments, self.min_segments)
+        meshes = [coarse, 2 * coarse] if 2 * coarse <= _MAX_WARM_SEGMENTS else [coarse]
+        for segments in meshes:
+            # The nodes z(t_k), k < N, from the previous solution's dense output.
+            if segments == previous.segments:
+                times = previous.node_times[:-1]
+            else:
+                times = np.linspace(0.0, problem.T, segments + 1)[:-1]
+            nodes = previous(times)
+            if before is not None and step != 0.0:
+                nodes = nodes + step * (nodes - before(times))
+            guess = np.ascontiguousarray(nodes.T)
+            solution = solve(
+                problem, "shooting", self.tol, initial_guess=guess, **self.warm_options
+            )
+            solution = solution.with_start("warm")
+            if self._final(solution):
+                break
+        else:
+            return None
+        if solution.converged:
             if solution.iterations > _SLOW_WARM_ITERATIONS:
                 segments *= 2
             self.min_segments = max(self.min_segments, min(segments, _MAX_WARM_SEGMENTS))
         return solution
-
-    def _warm_on(
-        self,
-        problem: Problem,
-        previous: Solution,
-        segments: int,
-        before: Solution | None,
-        step: float,
-    ) -> Solution | None:
-        """Shooting on ``segments`` uniform segments from ``previous``'s trajectory, plus
-        ``step`` times its difference from ``before``'s."""
-        # Node values z(t_k), k = 0..N-1, from the previous solution's dense output (exact at
-        # the nodes it integrates from, integrated between them); the first node's state is
-        # the new x0.
-        if segments == previous.segments:
-            times = previous.node_times[:-1]
-        else:
-            times = np.linspace(0.0, problem.T, segments + 1)[:-1]
-        nodes = previous(times)
-        if before is not None and step != 0.0:
-            nodes = nodes + step * (nodes - before(times))
-        guess = np.ascontiguousarray(nodes.T)
-        solution = solve(problem, "shooting", self.tol, initial_guess=guess, **self.warm_options)
-        solution = solution.with_start("warm")
-        return solution if self._final(solution) else None
 
     def _final(self, solution: Solution) -> bool:
         """Whether ``solution`` is the point's answer; raises if the batch was cancelled."""
@@ -308,6 +253,13 @@ def progress_bar(total: int, done: int, enabled: bool, label: str) -> Any:
     )
 
 
+def _count(name: str, value: object, rule: str = "an integer >= 1") -> int:
+    """``value`` as an int if it is an integer >= 1 (not a bool); else a ValueError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name} must be {rule}, got {value!r}")
+    return int(value)
+
+
 class Batch:
     """A validated batch: its problems, solve settings and canonical chunks.
 
@@ -337,40 +289,32 @@ class Batch:
                 raise TypeError(
                     f"problems[{index}] must be a Problem, got {type(problem).__name__}"
                 )
-        # The options are checked as solve() checks them, once up front (so that a bad option is
-        # an error even without points), then with each point's limits below.
+        # The options are checked once without a point (so that a bad option is an error even
+        # in an empty batch), then with each point, so that a limit the method cannot model is
+        # an error now, not in a worker after hours of solving.
         check_options(None, method, tol=tol, **{**options, "cancel": None})
         self.tol = float(tol)
-        integral = isinstance(chunk_size, numbers.Integral) and not isinstance(chunk_size, bool)
-        if not integral or chunk_size < 1:
-            raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+        size = _count("chunk_size", chunk_size)
         if not isinstance(warm_start, (bool, np.bool_)):
             raise ValueError(f"warm_start must be True or False, got {warm_start!r}")
         if "cancel" in options:
             raise ValueError(
                 "cancel is not an option of a batch: it stops its own solves on Ctrl-C or an error"
             )
-        # Every point is checked as solve() would check it, so that a bad option or a limit
-        # the method cannot model is an error now, not in a worker after hours of solving.
         for problem in self.problems:
             check_options(problem, method, tol=self.tol, **options)
-        self.method = method
-        self.warm_start = bool(warm_start)
-        self.options = dict(options)
-        self.settings: _Settings = (method, self.tol, self.warm_start, self.options)
+        self.settings: _Settings = (method, self.tol, bool(warm_start), dict(options))
         order = _solve_order(self.problems)
-        size = int(chunk_size)
         self.chunks = [order[i : i + size] for i in range(0, len(order), size)]
 
-    def _run(self, chunk: list[int], cancel: _core.CancelToken) -> list[Solution]:
-        return _solve_chunk([self.problems[i] for i in chunk], self.settings, cancel)[1]
+    def _run(self, chunk: list[int], cancel: _core.CancelToken | None = None) -> Any:
+        return _solve_chunk([self.problems[i] for i in chunk], self.settings, cancel)
 
     def solve(self, workers: int, client: Any, progress: bool) -> list[Solution]:
         """The solutions of all the problems, in their order, with a progress bar."""
         results: dict[int, Solution] = {}
         with progress_bar(len(self.problems), 0, progress, "solve_many") as bar:
             for chunk, solutions in self.stream(self.chunks, workers, client):
-                # Each chunk's solutions land at their indices, whatever the finishing order.
                 results.update(zip(chunk, solutions))
                 bar.update(len(chunk))
         return [results[index] for index in range(len(self.problems))]
@@ -392,53 +336,47 @@ class Batch:
         cancel = _core.CancelToken()
         pool = ThreadPoolExecutor(max_workers=min(workers, len(chunks)))
         try:
-            futures = [pool.submit(self._run, chunk, cancel) for chunk in chunks]
-            owner: dict[Future[list[Solution]], int] = {f: i for i, f in enumerate(futures)}
-            pending = set(futures)
+            owner = {pool.submit(self._run, chunk, cancel): i for i, chunk in enumerate(chunks)}
+            pending = set(owner)
             while pending:
                 done, pending = wait(pending, timeout=_WAIT_S, return_when=FIRST_COMPLETED)
                 for future in sorted(done, key=owner.__getitem__):
-                    yield chunks[owner[future]], future.result()
+                    yield chunks[owner[future]], future.result()[1]
         finally:
-            # Nothing is left to solve after a normal end; otherwise the running solves stop
-            # within milliseconds and the queued chunks never start.
-            cancel.set()
+            cancel.set()  # stops the running solves; the queued chunks never start
             pool.shutdown(wait=True, cancel_futures=True)
 
     def _stream_dask(self, chunks: Sequence[list[int]], client: Any) -> Iterator[Completed]:
-        from dask.distributed import as_completed as dask_as_completed
+        from dask.distributed import as_completed
 
         threads = sum(client.nthreads().values())
         if threads < 1:
             raise RuntimeError("the Dask cluster has no workers")
         pending = iter(chunks)
-        owner: dict[str, list[int]] = {}
+        live: dict[Any, list[int]] = {}  # the submitted chunks not yet returned
 
         def submit(chunk: list[int]) -> Any:
             problems = [self.problems[i] for i in chunk]
             future = client.submit(_solve_chunk, problems, self.settings, pure=False)
-            owner[future.key] = chunk
+            live[future] = chunk
             return future
 
-        live = {
+        first = [
             submit(chunk) for chunk in itertools.islice(pending, _DASK_CHUNKS_PER_THREAD * threads)
-        }
-        running: Any = dask_as_completed(list(live))  # type: ignore[no-untyped-call]
+        ]
+        running: Any = as_completed(first)  # type: ignore[no-untyped-call]
         try:
             for future in running:
-                live.discard(future)
+                chunk = live.pop(future)
                 version, solutions = future.result()
                 if version != _core.__version__:
                     raise RuntimeError(
                         f"a Dask worker runs ballbeam-cpp {version}, this process "
                         f"{_core.__version__}: install the same version on every worker"
                     )
-                chunk = owner.pop(future.key)
                 following = next(pending, None)
                 if following is not None:
-                    submitted = submit(following)
-                    live.add(submitted)
-                    running.add(submitted)
+                    running.add(submit(following))
                 future.release()
                 yield chunk, solutions
         finally:
@@ -451,9 +389,7 @@ def worker_count(workers: object) -> int:
     integer >= 1."""
     if workers is None:
         return os.cpu_count() or 1
-    if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
-        raise ValueError(f"workers must be None or an integer >= 1, got {workers!r}")
-    return int(workers)
+    return _count("workers", workers, "None or an integer >= 1")
 
 
 def checked_client(client: object) -> Any:
@@ -483,60 +419,42 @@ def solve_many(
     ----------
     problems : iterable of Problem
         The problems.
-    method : {"shooting", "collocation", "hybrid"}
-        As in :func:`ballbeam_cpp.solve`.
-    tol : float, default 1e-10
+    method, tol
         As in :func:`ballbeam_cpp.solve`.
     workers : int, optional
         Number of threads, >= 1; ``None`` means ``os.cpu_count()``. Ignored with ``client``.
     warm_start : bool, default True
-        Start each shooting solve from the nodes of the previous point of its chunk when that
-        one converged with the same ``T`` (so the same automatic segment count). Only
-        shooting can be warm-started: warm solves use method ``"shooting"`` for methods
-        ``"shooting"`` and ``"hybrid"``, and ``"collocation"`` points are all solved cold.
+        Start each shooting solve (methods ``"shooting"`` and ``"hybrid"``) from the nodes of
+        the previous point of its chunk with the same ``T``; collocation is always cold.
     progress : bool, default True
         Show a progress bar (count, rate, ETA) on stderr.
     chunk_size : int, default 16
-        Points per chunk, >= 1: a chunk is solved sequentially (warm starts chain within it),
-        the chunks in parallel.
+        Points per chunk, >= 1: a chunk is solved sequentially, the chunks in parallel.
     client : dask.distributed.Client, optional
-        Solve the chunks on this Dask cluster instead of in local threads (each worker
-        needs the same version of ballbeam-cpp). The results are the same as local ones.
+        Solve the chunks on this Dask cluster (its workers need this version of ballbeam-cpp)
+        instead of in threads; the results are the same.
     **solve_options
-        Other options of :func:`ballbeam_cpp.solve` (``max_iter``, ``max_time``,
-        ``segments``, ``output_points``, ``continuation``, ``intervals``, ``mesh_tol``,
-        ``verbose``; not ``cancel``). ``max_time`` bounds each solve: a point whose solve
-        runs out of time is returned with ``Status.time_limit`` (no other start is tried
-        for it), so such results depend on the machine's speed.
+        Other options of :func:`ballbeam_cpp.solve` but ``cancel``. With ``max_time``, a
+        point whose solve runs out of time is returned with ``Status.time_limit``.
 
     Returns
     -------
     list of Solution
-        One per problem, in the input order; ``Solution.start`` says how each was obtained:
-        ``"warm"``; ``"cold"`` (the ordinary :func:`ballbeam_cpp.solve`, the first point of
-        a chunk, or after a failed warm start); ``"fallback"`` (method ``"hybrid"`` after
-        cold shooting failed). A failed solve is returned, not raised.
+        One per problem, in the input order; a failed solve is returned, not raised.
+        ``Solution.start`` says how each was obtained: ``"warm"``, ``"cold"`` (by
+        :func:`ballbeam_cpp.solve`) or ``"fallback"`` (the hybrid after cold shooting failed).
 
     Raises
     ------
-    TypeError
-        If an element of ``problems`` is not a :class:`Problem`, or an option is unknown.
-    ValueError
-        If an option is invalid (as in :func:`ballbeam_cpp.solve`), checked for every
-        point before any is solved.
-    KeyboardInterrupt
-        On Ctrl-C: the running solves stop within milliseconds, the worker threads are
-        joined and nothing is returned (see the module notes).
+    TypeError, ValueError
+        If a problem or an option is invalid (as in :func:`ballbeam_cpp.solve`), checked
+        for every point before any is solved.
 
     Notes
     -----
-    The points are solved in a canonical order (see the module notes): sorted by
-    ``(T, x0, xf, alpha, beta, Q, R)``, along a nearest-neighbour path within each ``T``, cut
-    into chunks of ``chunk_size``. A point's result depends only on the set of problems and
-    ``chunk_size``, so it is bit-for-bit the same whatever ``workers``, the input order and
-    whether it ran on a Dask cluster. With ``warm_start=False`` every result is that of
-    ``solve(problem, method, tol, ...)``. A warm result converges to the same solution as a
-    cold one, to within the tolerance.
+    Each result depends only on the set of problems and ``chunk_size`` (docs/design-batch.md);
+    with ``warm_start=False`` it is that of ``solve(problem, method, tol, ...)``. On Ctrl-C the
+    running solves stop within milliseconds and ``KeyboardInterrupt`` is raised.
     """
     if not isinstance(progress, (bool, np.bool_)):
         raise ValueError(f"progress must be True or False, got {progress!r}")
