@@ -82,17 +82,15 @@ def _nearest_neighbour_path(points: npt.NDArray[np.float64]) -> list[int]:
     n = points.shape[0]
     if n <= 2 or n > _MAX_PATH_POINTS:
         return list(range(n))
-    spread = points.max(axis=0) - points.min(axis=0)
-    scaled = (points - points.min(axis=0)) / np.where(spread > 0.0, spread, 1.0)
-    visited = np.zeros(n, dtype=bool)
+    low = points.min(axis=0)
+    spread = points.max(axis=0) - low
+    scaled = (points - low) / np.where(spread > 0.0, spread, 1.0)
     path = [0]
-    visited[0] = True
+    left = np.arange(n) > 0  # the rows not yet on the path
     for _ in range(n - 1):
         distance = np.sum((scaled - scaled[path[-1]]) ** 2, axis=1)
-        distance[visited] = np.inf
-        nearest = int(np.argmin(distance))
-        path.append(nearest)
-        visited[nearest] = True
+        path.append(int(np.argmin(np.where(left, distance, np.inf))))
+        left[path[-1]] = False
     return path
 
 
@@ -227,14 +225,9 @@ _Settings = tuple[str, float, bool, dict[str, Any]]
 def _solve_chunk(
     problems: Sequence[Problem], settings: _Settings, cancel: _core.CancelToken | None = None
 ) -> tuple[str, list[Solution]]:
-    """Solve one chunk; runs in a thread (with the batch's ``cancel`` token) or on a Dask
-    worker (without: a token does not cross processes).
-
-    Returns the worker's package version with the solutions, so that a cluster whose
-    workers run another version of ballbeam-cpp is detected rather than mixed in.
-    """
-    solver = _Solver(*settings, cancel)
-    return str(_core.__version__), solver.chunk(problems)
+    """Solve one chunk in a thread (with the batch's ``cancel`` token) or on a Dask worker
+    (without); the worker's package version comes with the solutions."""
+    return str(_core.__version__), _Solver(*settings, cancel).chunk(problems)
 
 
 def progress_bar(total: int, done: int, enabled: bool, label: str) -> Any:
@@ -249,7 +242,6 @@ def progress_bar(total: int, done: int, enabled: bool, label: str) -> Any:
         file=sys.stderr,
         disable=not enabled,
         dynamic_ncols=True,
-        leave=True,
     )
 
 
@@ -307,8 +299,8 @@ class Batch:
         order = _solve_order(self.problems)
         self.chunks = [order[i : i + size] for i in range(0, len(order), size)]
 
-    def _run(self, chunk: list[int], cancel: _core.CancelToken | None = None) -> Any:
-        return _solve_chunk([self.problems[i] for i in chunk], self.settings, cancel)
+    def _run(self, chunk: list[int], cancel: _core.CancelToken) -> list[Solution]:
+        return _solve_chunk([self.problems[i] for i in chunk], self.settings, cancel)[1]
 
     def solve(self, workers: int, client: Any, progress: bool) -> list[Solution]:
         """The solutions of all the problems, in their order, with a progress bar."""
@@ -341,7 +333,7 @@ class Batch:
             while pending:
                 done, pending = wait(pending, timeout=_WAIT_S, return_when=FIRST_COMPLETED)
                 for future in sorted(done, key=owner.__getitem__):
-                    yield chunks[owner[future]], future.result()[1]
+                    yield chunks[owner[future]], future.result()
         finally:
             cancel.set()  # stops the running solves; the queued chunks never start
             pool.shutdown(wait=True, cancel_futures=True)
