@@ -209,7 +209,7 @@ class Problem:
         theta_max: RealLike | None = None,
         r_max: RealLike | None = None,
     ) -> None:
-        given = locals()
+        given = locals()  # the arguments, by name
         for name, check in _CHECKS.items():
             object.__setattr__(self, f"_{name}", check(name, given[name]))
 
