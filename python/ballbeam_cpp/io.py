@@ -27,12 +27,16 @@ OUTPUT_SUFFIXES: Final[tuple[str, ...]] = (".json", ".csv", ".npz")
 #: Columns of the CSV file, one row per point of the output grid.
 CSV_HEADER: Final[str] = "t,x1,x2,x3,x4,lambda1,lambda2,lambda3,lambda4,u"
 
+#: The trajectory arrays every format holds, in the CSV's column order.
+_TRAJECTORY: Final = ("t", "x", "costate", "u")
+#: Fields a ``.npz`` file holds as they are, besides the trajectory.
+_NPZ_FIELDS: Final = ("z0", "cost", "method", "converged", "message", "tol", "solve_time_s")
+
 
 def check_file_name(
     name: str, path: str | os.PathLike[str], suffixes: Sequence[str], *, folder: bool = True
 ) -> str:
-    """Refuse a file name whose suffix is not one of ``suffixes`` (or, with ``folder``, whose
-    folder does not exist), before any work is done.
+    """Refuse a file name by its suffix (or its folder) before any work is done.
 
     Parameters
     ----------
@@ -53,8 +57,7 @@ def check_file_name(
     Raises
     ------
     ValueError
-        ``"<name> must be a file name ending in <suffixes>, got <path>"``, or ``"<name> folder
-        <folder> does not exist"``.
+        ``"<name> must be a file name ending in ..."`` or ``"<name> folder ... does not exist"``.
     """
     suffix = Path(path).suffix.lower()
     if suffix not in suffixes:
@@ -77,7 +80,7 @@ def output_format(path: str | os.PathLike[str]) -> str:
     Returns
     -------
     str
-        ``".json"``, ``".csv"`` or ``".npz"`` (the suffix, lower-cased).
+        The suffix, lower-cased: one of :data:`OUTPUT_SUFFIXES`.
 
     Raises
     ------
@@ -88,7 +91,7 @@ def output_format(path: str | os.PathLike[str]) -> str:
 
 
 def solution_document(solution: Solution) -> dict[str, Any]:
-    """Return :meth:`Solution.to_dict` with the trajectory added.
+    """Return :meth:`Solution.to_dict` plus the trajectory: ``t``, ``x``, ``costate``, ``u``.
 
     Parameters
     ----------
@@ -98,69 +101,29 @@ def solution_document(solution: Solution) -> dict[str, Any]:
     Returns
     -------
     dict
-        The summary plus ``t`` (n numbers), ``x`` and ``costate`` (4 lists of n numbers)
-        and ``u`` (n numbers); non-finite numbers are ``None``.
+        JSON-ready: the arrays as nested lists, non-finite numbers as ``None``.
     """
-    document = solution.to_dict()
-    document["t"] = json_list(solution.t)
-    document["x"] = json_list(solution.x)
-    document["costate"] = json_list(solution.costate)
-    document["u"] = json_list(solution.u)
-    return document
+    return solution.to_dict() | {name: json_list(getattr(solution, name)) for name in _TRAJECTORY}
 
 
-def _write_json(solution: Solution, path: Path) -> None:
-    text = json.dumps(solution_document(solution), indent=2, allow_nan=False)
-    path.write_text(text + "\n", encoding="utf-8")
-
-
-def _write_csv(solution: Solution, path: Path) -> None:
-    columns = np.vstack((solution.t, solution.x, solution.costate, solution.u)).T
-    # repr of a float is the shortest string that reads back to the same double.
-    lines = [CSV_HEADER, *(",".join(repr(v) for v in row) for row in columns.tolist())]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-
-
-def _write_npz(solution: Solution, path: Path) -> None:
-    problem = solution.problem
-    arrays: dict[str, Any] = {
-        "t": solution.t,
-        "x": solution.x,
-        "costate": solution.costate,
-        "u": solution.u,
-        "z0": solution.z0,
-        "cost": np.float64(solution.cost),
+def _npz_arrays(solution: Solution) -> dict[str, Any]:
+    # Scalars become 0-d arrays (strings too): the file loads without allow_pickle.
+    arrays: dict[str, Any] = {name: getattr(solution, name) for name in _TRAJECTORY + _NPZ_FIELDS}
+    arrays |= {
         "node_times": solution.node_times,
-        # Scalar metadata as 0-d arrays: loadable without allow_pickle.
-        "method": np.str_(solution.method),
-        "converged": np.bool_(solution.converged),
         "status": np.str_(solution.status.value),
-        "message": np.str_(solution.message),
         "boundary_residual": np.float64(solution.boundary_residual),
         "hamiltonian_spread": np.float64(solution.hamiltonian_spread),
         "iterations": np.int64(solution.iterations),
         "segments": np.int64(solution.segments),
-        "solve_time_s": np.float64(solution.solve_time_s),
-        "tol": np.float64(solution.tol),
-        "alpha": np.float64(problem.alpha),
-        "beta": np.float64(problem.beta),
-        "T": np.float64(problem.T),
-        "x0": problem.x0,
-        "xf": problem.xf,
-        "Q": problem.Q,
-        "R": np.float64(problem.R),
     }
+    arrays |= solution.problem.as_dict()  # the fields, with the limits that are set
     if solution.intervals is not None:  # collocation diagnostics (collocation and hybrid)
         arrays["intervals"] = np.int64(solution.intervals)
         arrays["max_defect"] = np.float64(solution.max_defect)
         arrays["ipopt_iterations"] = np.int64(solution.ipopt_iterations or 0)  # set with intervals
         arrays["ipopt_status"] = np.str_(solution.ipopt_status)
-    for key, value in solution.limits.items():
-        arrays[key] = np.float64(value)
-    for key, value in solution.stats.items():
-        arrays[f"stats_{key}"] = np.asarray(value)
-    with path.open("wb") as handle:  # a file object, so numpy does not append ".npz"
-        np.savez(handle, **arrays)
+    return arrays | {f"stats_{key}": value for key, value in solution.stats.items()}
 
 
 def write_output(solution: Solution, path: str | os.PathLike[str]) -> None:
@@ -173,30 +136,27 @@ def write_output(solution: Solution, path: str | os.PathLike[str]) -> None:
     path : str or path-like
         Destination; its suffix selects the format:
 
-        ``.json``
-            :meth:`Solution.to_dict` plus the trajectory arrays ``t``, ``x``,
-            ``costate`` and ``u`` (see :func:`solution_document`).
-        ``.csv``
-            Header ``t,x1,x2,x3,x4,lambda1,lambda2,lambda3,lambda4,u``, then one row per
-            grid point, numbers written with full precision.
-        ``.npz``
-            Arrays ``t``, ``x``, ``costate``, ``u``, ``z0``, ``cost``, ``node_times``; the
-            scalar diagnostics and the problem's fields (limits only when set; the
-            collocation diagnostics ``intervals``, ``max_defect``, ``ipopt_iterations``,
-            ``ipopt_status`` only for collocation and hybrid); ``stats_<name>`` counters.
+        ``.json`` :func:`solution_document`; ``.csv`` :data:`CSV_HEADER`, then one row per
+        grid point at full precision; ``.npz`` the trajectory, ``z0``, ``cost``,
+        ``node_times``, the scalar diagnostics, the problem's fields (limits when set), the
+        collocation diagnostics (collocation and hybrid only) and ``stats_<name>`` counters.
 
     Raises
     ------
     ValueError
-        If the suffix is not one of ``.json``, ``.csv``, ``.npz``.
+        If the suffix is not one of :data:`OUTPUT_SUFFIXES`.
     OSError
         If the file cannot be written.
     """
-    suffix = output_format(path)
-    target = Path(path)
+    suffix, target = output_format(path), Path(path)
+    if suffix == ".npz":
+        with target.open("wb") as handle:  # a file object, so numpy does not append ".npz"
+            np.savez(handle, **_npz_arrays(solution))
+        return
     if suffix == ".json":
-        _write_json(solution, target)
-    elif suffix == ".csv":
-        _write_csv(solution, target)
+        text = json.dumps(solution_document(solution), indent=2, allow_nan=False)
     else:
-        _write_npz(solution, target)
+        columns = np.vstack([getattr(solution, name) for name in _TRAJECTORY]).T
+        # repr of a float is the shortest string that reads back to the same double.
+        text = "\n".join([CSV_HEADER, *(",".join(map(repr, row)) for row in columns.tolist())])
+    target.write_text(text + "\n", encoding="utf-8")
