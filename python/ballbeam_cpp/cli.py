@@ -1,12 +1,9 @@
-"""Command-line interface: ``ballbeam-cpp solve [options]`` and ``ballbeam-cpp compare``.
+"""Command-line interface: ``ballbeam-cpp solve|compare|animate|sweep [options]``.
 
-Exit codes: 0 the solve converged; 1 it did not (the result is still printed, with
-``converged`` false; also when ``--max-time`` ran out), the solver failed internally, or
-stdout was closed before the result was written; 2 invalid input or usage (a message on
-stderr names the field and its allowed range); 130 interrupted by Ctrl-C (``interrupted``
-on stderr, nothing on stdout). ``compare``: 0 every controller ran (a diverged controller is
-a result), 1 the optimum failed or a user controller raised (its traceback on stderr), 2
-usage errors.
+Exit codes (each command's ``--help`` ends with its own): 0 success; 1 not converged (the
+result is still printed), a solver failure, a user controller that raised (its traceback on
+stderr) or stdout closed early; 2 invalid input or usage (stderr names the field and its
+allowed range); 130 interrupted by Ctrl-C.
 """
 
 from __future__ import annotations
@@ -64,45 +61,31 @@ class _UsageError(Exception):
 
 
 class _Exit(Exception):
-    """Ends a command: :func:`main` prints the message after the command's name and returns
-    the code."""
+    """Ends a command: :func:`main` prints the message after the command's name."""
 
     def __init__(self, code: int, message: str) -> None:
         super().__init__(message)
         self.code = code
 
 
-@contextlib.contextmanager
-def _exits(*usage: type[Exception]) -> Iterator[None]:
-    """Invalid input (ValueError, _UsageError or one of ``usage``) exits 2, a solver error 1."""
-    invalid: tuple[type[Exception], ...] = (ValueError, _UsageError, *usage)
-    try:
-        yield
-    except invalid as error:
-        raise _Exit(_EXIT_USAGE, f"error: {error}") from None
-    except _core.BallBeamError as error:
-        raise _Exit(_EXIT_NOT_CONVERGED, f"solver error: {error}") from None
+#: Rules of :func:`_exits`: the exception types, the exit code, the message.
+_INVALID: Final = ((ValueError, _UsageError), _EXIT_USAGE, "error: {error}")
+_SOLVER_ERROR: Final = (_core.BallBeamError, _EXIT_NOT_CONVERGED, "solver error: {error}")
+_UNWRITABLE: Final = (OSError, _EXIT_USAGE, "error: output could not be written: {error}")
+_RAISED: Final = (Exception, _EXIT_NOT_CONVERGED, "a controller raised an exception:\n{trace}")
 
 
 @contextlib.contextmanager
-def _controller_errors(*usage: type[Exception]) -> Iterator[None]:
-    """A controller that raises (a user's, say) exits 1 with its traceback; ``usage`` 2."""
+def _exits(*rules: tuple[Any, int, str]) -> Iterator[None]:
+    """Turn an exception into an :class:`_Exit` by the first rule whose types it matches."""
     try:
         yield
-    except usage as error:
-        raise _Exit(_EXIT_USAGE, f"error: {error}") from None
-    except Exception:
-        trace = traceback.format_exc().rstrip("\n")
-        raise _Exit(_EXIT_NOT_CONVERGED, f"a controller raised an exception:\n{trace}") from None
-
-
-@contextlib.contextmanager
-def _writing() -> Iterator[None]:
-    """An output file that cannot be written is a usage error (exit 2)."""
-    try:
-        yield
-    except OSError as error:
-        raise _Exit(_EXIT_USAGE, f"error: output could not be written: {error}") from None
+    except Exception as error:
+        for kinds, code, message in rules:
+            if isinstance(error, kinds):
+                trace = traceback.format_exc().rstrip("\n")
+                raise _Exit(code, message.format(error=error, trace=trace)) from None
+        raise
 
 
 # -- parsing ------------------------------------------------------------------------------
@@ -121,8 +104,7 @@ def _value_options(parser: argparse.ArgumentParser) -> set[str]:
 
 
 def _attach_negative_values(argv: Sequence[str], value_options: set[str]) -> list[str]:
-    """Rewrite ``--x0 -1.5,0.4`` as ``--x0=-1.5,0.4`` for every value-taking option, since
-    argparse would take "-1.5,0.4,0.1,-0.2" for an option."""
+    """Rewrite ``--x0 -1.5,0.4`` as ``--x0=-1.5,0.4``, which argparse would take for a flag."""
     result: list[str] = []
     for index, item in enumerate(argv):
         if item == "--":
@@ -146,11 +128,6 @@ def _typed(convert: Callable[[str], _T], name: str, rule: str) -> Callable[[str]
     return parse
 
 
-def _integer(name: str, rule: str | None = None) -> Callable[[str], int]:
-    """An integer flag; its rule is the option's of :func:`solve` unless given."""
-    return _typed(int, name, rule or OPTION_RULES[name])
-
-
 def _vector(name: str) -> Callable[[str], float | list[float]]:
     """Parse comma-separated numbers; a single number stays a scalar (meaningful for Q)."""
 
@@ -161,14 +138,28 @@ def _vector(name: str) -> Callable[[str], float | list[float]]:
     return _typed(numbers, name, f"{FIELD_RULES[name]} (comma-separated numbers)")
 
 
-def _add_flags(group: Any, flags: dict[str, str], **extras: dict[str, Any]) -> None:
-    """Add flags given as ``{"--name METAVAR": help}``, a switch where no metavar is given;
-    ``extras`` holds other options of ``add_argument`` by the flag's name (``name``)."""
-    for spec, help_text in flags.items():
-        flag, _, metavar = spec.partition(" ")
-        kind = {"metavar": metavar} if metavar else {"action": "store_true"}
-        extra = extras.get(flag[2:].replace("-", "_"), {})
-        group.add_argument(flag, help=help_text, **{**kind, **extra})
+#: Flags by ``"--name METAVAR"`` (a switch without a metavar): the help, or the help and more
+#: options of ``add_argument``.
+_Flags = dict[str, Any]
+
+
+def _add_command(
+    commands: Any,
+    name: str,
+    handler: Callable[[argparse.Namespace], int],
+    groups: dict[str | None, _Flags],
+    **options: str,
+) -> None:
+    """Add the command ``name`` with its flags by group title (None: no group)."""
+    cmd = commands.add_parser(name, allow_abbrev=False, **options)
+    for title, flags in groups.items():
+        group = cmd if title is None else cmd.add_argument_group(title)
+        for spec, entry in flags.items():
+            flag, _, metavar = spec.partition(" ")
+            help_text, extra = entry if isinstance(entry, tuple) else (entry, {})
+            kind = {"metavar": metavar} if metavar else {"action": "store_true"}
+            group.add_argument(flag, help=help_text, **{**kind, **extra})
+    cmd.set_defaults(handler=handler)
 
 
 #: The problem flags shared by the commands, in their order in --help: field and help.
@@ -186,20 +177,18 @@ _PROBLEM_FLAGS: Final = (
 )
 
 
-def _add_problem_arguments(cmd: argparse.ArgumentParser) -> None:
-    """The problem flags shared by ``solve`` and ``compare``; defaults are the paper's."""
-    paper = Problem()
-    model = cmd.add_argument_group("problem")
+def _problem_flags() -> _Flags:
+    """The problem flags; their defaults are the paper's."""
+    paper, flags = Problem(), {}
     for name, help_text in _PROBLEM_FLAGS:
         default, vector = getattr(paper, name), name in ("x0", "xf", "Q")
         shown = ",".join(f"{v:g}" for v in default) if vector else repr(default)
-        model.add_argument(
-            f"--{name.replace('_', '-')}",
-            dest=name,
-            type=_vector(name) if vector else _typed(float, name, FIELD_RULES[name]),
-            metavar="V" if vector else "NUM",
-            help=f"{help_text} (default: {'none' if default is None else shown})",
+        convert = _vector(name) if vector else _typed(float, name, FIELD_RULES[name])
+        flags[f"--{name.replace('_', '-')} {'V' if vector else 'NUM'}"] = (
+            f"{help_text} (default: {'none' if default is None else shown})",
+            {"type": convert},
         )
+    return flags
 
 
 #: The solver flags: the options of :func:`solve` (help, ranges and defaults from the core's
@@ -208,48 +197,38 @@ _SOLVER_FLAGS: Final = ("tol", "max_iter", "max_time", "segments", "intervals", 
 _METAVARS: Final[dict[str, str]] = {"tol": "NUM", "max_time": "S", "mesh_tol": "TOL"}
 
 
-def _add_solver_arguments(cmd: argparse.ArgumentParser, *, output_points: bool) -> None:
-    """The solver flags shared by ``solve`` and ``sweep``."""
-    solver = cmd.add_argument_group("solver")
-    solver.add_argument(
-        "--method",
-        default="shooting",
-        metavar="NAME",
-        help=f"one of {', '.join(METHODS)} (default: shooting); only collocation models "
-        "the limits --umax, --theta-max, --r-max",
-    )
-    for name in (*_SOLVER_FLAGS, "output_points") if output_points else _SOLVER_FLAGS:
-        integer = option_kind(name) == "integer"
-        solver.add_argument(
-            f"--{name.replace('_', '-')}",
-            type=_integer(name) if integer else _typed(float, name, OPTION_RULES[name]),
-            default=DEFAULT_TOL if name == "tol" else None,
-            metavar="N" if integer else _METAVARS[name],
-            help=option_help(name),
+def _solver_flags(*names: str) -> _Flags:
+    """``--method``, the solver flags, those of ``names`` and the switches."""
+    flags: _Flags = {
+        "--method NAME": (
+            f"one of {', '.join(METHODS)} (default: shooting); only collocation models the "
+            "limits --umax, --theta-max, --r-max",
+            {"default": "shooting"},
         )
-    _add_flags(
-        solver,
-        {
-            "--no-continuation": f"do not {option_help('continuation')}",
-            "--verbose": option_help("verbose")
-            + "; for collocation, Ipopt's iteration log (also on stderr)",
-        },
-        no_continuation={"dest": "continuation", "action": "store_false"},
-    )
+    }
+    for name in (*_SOLVER_FLAGS, *names):
+        integer = option_kind(name) == "integer"
+        flags[f"--{name.replace('_', '-')} {'N' if integer else _METAVARS[name]}"] = (
+            option_help(name),
+            {
+                "type": _typed(int if integer else float, name, OPTION_RULES[name]),
+                "default": DEFAULT_TOL if name == "tol" else None,
+            },
+        )
+    return flags | {
+        "--no-continuation": (
+            f"do not {option_help('continuation')}",
+            {"dest": "continuation", "action": "store_false"},
+        ),
+        "--verbose": option_help("verbose")
+        + "; for collocation, Ipopt's iteration log (also on stderr)",
+    }
 
 
 def _problem(args: argparse.Namespace) -> Problem:
-    """The problem the shared problem flags describe (unset flags keep the paper's values).
-
-    Raises
-    ------
-    ValueError
-        If a value is invalid (the message names the field).
-    """
-    fields = {
-        name: getattr(args, name) for name, _ in _PROBLEM_FLAGS if getattr(args, name) is not None
-    }
-    return Problem(**fields)
+    """The problem the problem flags describe; raises ValueError naming a bad field."""
+    fields = {name: getattr(args, name) for name, _ in _PROBLEM_FLAGS}
+    return Problem(**{name: value for name, value in fields.items() if value is not None})
 
 
 def _solver_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -283,8 +262,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit status: 0 converged, 1 not converged or solver failure, 2 invalid input or
-        usage, 130 interrupted (Ctrl-C).
+        The exit status (see the module's docstring).
     """
     arguments = list(sys.argv[1:] if argv is None else argv)
     parser = _build_parser()
@@ -332,42 +310,38 @@ def _check_plot_path(
         ) from None
 
 
-def _rows(rows: Sequence[tuple[str, str]], width: int) -> str:
-    """Labelled lines, the values aligned at column ``width``."""
-    return "\n".join(f"{label:<{width}}{value}" for label, value in rows)
+def _rows(rows: Sequence[tuple[str, str | None]], width: int) -> str:
+    """Labelled lines, the values aligned at column ``width``; rows valued None left out."""
+    return "\n".join(f"{label:<{width}}{value}" for label, value in rows if value is not None)
 
 
 # -- solve --------------------------------------------------------------------------------
 
 
 def _add_solve_parser(commands: Any) -> None:
-    cmd = commands.add_parser(
+    output = {
+        "--json": "print the result as a JSON document only",
+        "--output FILE": "also write the result with its trajectory to FILE "
+        f"({', '.join(OUTPUT_SUFFIXES)})",
+        "--plot FILE.png": "also draw the paper's Figure 2 (r, r', theta, u against t) to "
+        "FILE.png (needs the [plot] extra)",
+    }
+    _add_command(
+        commands,
         "solve",
+        _solve_command,
+        {"problem": _problem_flags(), "solver": _solver_flags("output_points"), "output": output},
         help="solve one problem and print the result",
         description="Solve the optimal control problem; defaults are the paper's problem.",
         epilog="Vectors are 4 comma-separated numbers, e.g. --x0 -1.5,0.4,0.1,-0.2. "
         "Exit status: 0 converged, 1 not converged (the result is still printed; also "
         "when --max-time ran out), 2 invalid input, 130 interrupted (Ctrl-C).",
-        allow_abbrev=False,
     )
-    _add_problem_arguments(cmd)
-    _add_solver_arguments(cmd, output_points=True)
-    _add_flags(
-        cmd.add_argument_group("output"),
-        {
-            "--json": "print the result as a JSON document only",
-            "--output FILE": "also write the result with its trajectory to FILE "
-            f"({', '.join(OUTPUT_SUFFIXES)})",
-            "--plot FILE.png": "also draw the paper's Figure 2 (r, r', theta, u against t) to "
-            "FILE.png (needs the [plot] extra)",
-        },
-    )
-    cmd.set_defaults(handler=_solve_command)
 
 
 def _summary(solution: Solution, output: str | None, plot: str | None) -> str:
     z0 = ", ".join(f"{v:.13g}" for v in solution.z0)
-    rows = [
+    rows: list[tuple[str, str | None]] = [
         ("status", str(solution.status)),
         ("message", solution.message),
         ("z(0)", f"[{z0}]"),
@@ -385,23 +359,21 @@ def _summary(solution: Solution, output: str | None, plot: str | None) -> str:
             ("Ipopt status", str(solution.ipopt_status)),
         ]
     rows += [(name, f"{value:g}") for name, value in solution.limits.items()]
-    rows.append(("solve time", f"{solution.solve_time_s:.3g} s"))
-    if output is not None:
-        rows.append(("output", output))
-    if plot is not None:
-        rows.append(("plot", plot if solution.converged else "not drawn (no solution)"))
-    return _rows(rows, 20)
+    rows += [("solve time", f"{solution.solve_time_s:.3g} s"), ("output", output)]
+    if plot is not None and not solution.converged:
+        plot = "not drawn (no solution)"
+    return _rows([*rows, ("plot", plot)], 20)
 
 
 def _solve_command(args: argparse.Namespace) -> int:
-    with _exits():
+    with _exits(_INVALID, _SOLVER_ERROR):
         problem = _problem(args)
         _check_plot_path(args.plot)
         if args.output is not None:
             check_file_name("output", args.output, OUTPUT_SUFFIXES)
         solution = solve(problem, method=args.method, **_solver_options(args))
     if args.output is not None:
-        with _writing():
+        with _exits(_UNWRITABLE):
             write_output(solution, args.output)
     if args.plot is not None and solution.converged:
         from .plot import plot_solution
@@ -414,19 +386,38 @@ def _solve_command(args: argparse.Namespace) -> int:
     return _EXIT_CONVERGED if solution.converged else _EXIT_NOT_CONVERGED
 
 
-# -- compare ------------------------------------------------------------------------------
+# -- compare and animate ------------------------------------------------------------------
 
 #: Built-in controllers of ``compare --controller``.
 CONTROLLERS: Final = ("lqr", "tvlqr", "linear", "optimal-open-loop", "optimal-feedback")
 
 #: The ``--period`` flag of ``compare`` and ``animate``.
-_PERIOD_HELP: Final = "sampling period of optimal-feedback in seconds (default: 0.5)"
-_PERIOD: Final = {"type": _typed(float, "period", "must be a finite number > 0"), "default": 0.5}
+_PERIOD: Final = (
+    "sampling period of optimal-feedback in seconds (default: 0.5)",
+    {"type": _typed(float, "period", "must be a finite number > 0"), "default": 0.5},
+)
 
 
 def _add_compare_parser(commands: Any) -> None:
-    cmd = commands.add_parser(
+    controllers = {
+        "--controller NAME": (
+            f"one of {', '.join(CONTROLLERS)}, or MODULE:FUNCTION (a Python callable u = "
+            "f(t, x); MODULE may be a .py file); repeat for several",
+            {"action": "append", "required": True},
+        ),
+        "--gain K": "gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
+        "--period S": _PERIOD,
+    }
+    output = {
+        "--json": "print the report as JSON only",
+        "--output FILE": "also write the report to FILE (.csv summary or .json)",
+        "--plot FILE.png": "also draw each controller's trajectory over the optimum to FILE.png",
+    }
+    _add_command(
+        commands,
         "compare",
+        _compare_command,
+        {"problem": _problem_flags(), "controllers": controllers, "output": output},
         help="rate controllers against the optimum",
         description="Simulate each controller in closed loop on the nonlinear model and "
         "compare its cost with the optimum J* (shooting, collocation when limits are set). "
@@ -434,30 +425,32 @@ def _add_compare_parser(commands: Any) -> None:
         epilog="Exit status: 0 every controller ran (a diverged one is a result), 1 the "
         "optimum failed or a user controller raised (its traceback on stderr), 2 invalid "
         "input.",
-        allow_abbrev=False,
     )
-    _add_problem_arguments(cmd)
-    _add_flags(
-        cmd.add_argument_group("controllers"),
-        {
-            "--controller NAME": f"one of {', '.join(CONTROLLERS)}, or MODULE:FUNCTION (a "
-            "Python callable u = f(t, x); MODULE may be a .py file); repeat for several",
-            "--gain K": "gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
-            "--period S": _PERIOD_HELP,
-        },
-        controller={"action": "append", "required": True},
-        period=_PERIOD,
+
+
+def _add_animate_parser(commands: Any) -> None:
+    flags = {
+        "--controller NAME": (
+            "animate this controller's closed-loop run instead of the optimum (as in compare)",
+            {"action": "append"},
+        ),
+        "--gain K": "gain of --controller linear",
+        "--period S": _PERIOD,
+        "--output FILE": ("the animation, FILE.gif or FILE.mp4", {"required": True}),
+        "--fps N": (
+            "frames per second (30)",
+            {"type": _typed(int, "fps", f"must be an integer in [1, {MAX_FPS}]"), "default": 30},
+        ),
+    }
+    _add_command(
+        commands,
+        "animate",
+        _animate_command,
+        {"problem": _problem_flags(), None: flags},
+        help="draw the beam tilting and the ball rolling along a trajectory",
+        description="Animate the optimal trajectory (or one controller's closed-loop run with "
+        "--controller) as a GIF, or an MP4 when ffmpeg is installed.",
     )
-    _add_flags(
-        cmd.add_argument_group("output"),
-        {
-            "--json": "print the report as JSON only",
-            "--output FILE": "also write the report to FILE (.csv summary or .json)",
-            "--plot FILE.png": "also draw each controller's trajectory over the optimum to "
-            "FILE.png",
-        },
-    )
-    cmd.set_defaults(handler=_compare_command)
 
 
 def _gain(text: str | None) -> list[float]:
@@ -502,42 +495,31 @@ def _user_controller(spec: str) -> Callable[[float, Any], float]:
     return function  # type: ignore[no-any-return]
 
 
-def _controllers(args: argparse.Namespace, problem: Problem) -> dict[str, Any]:
-    """The controllers by name; ``optimal-open-loop`` is None until the optimum is known."""
+def _controllers(args: argparse.Namespace, problem: Problem) -> tuple[dict[str, Any], Solution]:
+    """The ``--controller`` choices by name, checked before the (slower) optimum, and the
+    optimum they are rated against (exit 1 if it failed)."""
     from . import controllers
 
     built_in: dict[str, Callable[[], Any]] = {
         "lqr": lambda: controllers.lqr(problem),
         "tvlqr": lambda: controllers.tvlqr(problem),
         "linear": lambda: controllers.linear(_gain(args.gain)),
-        "optimal-open-loop": lambda: None,
+        "optimal-open-loop": lambda: None,  # made from the optimum below
         "optimal-feedback": lambda: controllers.optimal_feedback(_period(args.period)),
     }
     chosen: dict[str, Any] = {}
-    for name in args.controller:
+    for name in args.controller or ():
         if name in chosen:
             raise _UsageError(f"controller {name!r} given twice")
         chosen[name] = built_in[name]() if name in built_in else _user_controller(name)
-    if args.gain is not None and "linear" not in chosen:
+    if chosen and args.gain is not None and "linear" not in chosen:  # animate: none chosen
         raise _UsageError("--gain applies to --controller linear only")
-    return chosen
-
-
-def _optimum(problem: Problem) -> Solution:
-    """The optimum the controllers are rated against (exit 1 if it failed)."""
     optimum = solve(problem, method=default_method(problem))
     if not optimum.converged:
         raise _Exit(_EXIT_NOT_CONVERGED, f"the optimum did not converge: {optimum.message}")
-    return optimum
-
-
-def _with_open_loop(chosen: dict[str, Any], optimum: Solution) -> dict[str, Any]:
-    """``chosen`` with ``optimal-open-loop``, if chosen, made from the optimum."""
     if "optimal-open-loop" in chosen:
-        from .controllers import optimal_open_loop
-
-        chosen["optimal-open-loop"] = optimal_open_loop(optimum)
-    return chosen
+        chosen["optimal-open-loop"] = controllers.optimal_open_loop(optimum)
+    return chosen, optimum
 
 
 def _number(value: float | None, spec: str = ".6g") -> str:
@@ -570,19 +552,16 @@ def _table(report: ComparisonReport) -> str:
 
 
 def _compare_command(args: argparse.Namespace) -> int:
-    with _exits():
+    with _exits(_INVALID, _SOLVER_ERROR):
         problem = _problem(args)
         if args.output is not None:
             check_file_name("output", args.output, (".csv", ".json"))
         _check_plot_path(args.plot)
-        # The controllers' names, gains and modules are checked before the (slower) optimum.
-        chosen = _controllers(args, problem)
-        optimum = _optimum(problem)
-    chosen = _with_open_loop(chosen, optimum)
-    with _controller_errors():
+        chosen, optimum = _controllers(args, problem)
+    with _exits(_RAISED):
         report = compare(problem, chosen, optimum=optimum)
     if args.output is not None:
-        with _writing():
+        with _exits(_UNWRITABLE):
             if args.output.lower().endswith(".csv"):
                 report.write_csv(args.output)
             else:
@@ -599,52 +578,21 @@ def _compare_command(args: argparse.Namespace) -> int:
     return _EXIT_CONVERGED
 
 
-# -- animate ------------------------------------------------------------------------------
-
-
-def _add_animate_parser(commands: Any) -> None:
-    cmd = commands.add_parser(
-        "animate",
-        help="draw the beam tilting and the ball rolling along a trajectory",
-        description="Animate the optimal trajectory (or one controller's closed-loop run with "
-        "--controller) as a GIF, or an MP4 when ffmpeg is installed.",
-        allow_abbrev=False,
-    )
-    _add_problem_arguments(cmd)
-    _add_flags(
-        cmd,
-        {
-            "--controller NAME": "animate this controller's closed-loop run instead of the "
-            "optimum (as in compare)",
-            "--gain K": "gain of --controller linear",
-            "--period S": _PERIOD_HELP,
-            "--output FILE": "the animation, FILE.gif or FILE.mp4",
-            "--fps N": "frames per second (30)",
-        },
-        controller={"action": "append"},
-        period=_PERIOD,
-        output={"required": True},
-        fps={"type": _integer("fps", f"must be an integer in [1, {MAX_FPS}]"), "default": 30},
-    )
-    cmd.set_defaults(handler=_animate_command)
-
-
 def _animate_command(args: argparse.Namespace) -> int:
-    with _exits():
+    with _exits(_INVALID, _SOLVER_ERROR):
         problem = _problem(args)
         _check_plot_path(args.output, (".gif", ".mp4"), name="output")
         if args.fps < 1 or args.fps > MAX_FPS:
             raise ValueError(f"fps must be an integer in [1, {MAX_FPS}], got {args.fps}")
         if args.controller is not None and len(args.controller) != 1:
             raise ValueError("animate takes at most one --controller")
-        chosen = _controllers(args, problem) if args.controller else {}
-        optimum = _optimum(problem)
+        chosen, optimum = _controllers(args, problem)
     from .plot import animate
 
     options = {"beam_half_length": problem.r_max, "fps": args.fps}
-    with _controller_errors(ValueError):
+    with _exits(_INVALID, _RAISED):
         if chosen:
-            run = compare(problem, _with_open_loop(chosen, optimum), optimum=optimum).runs[0]
+            run = compare(problem, chosen, optimum=optimum).runs[0]
             animate(run.t, run.x, args.output, **options)
         else:
             animate(optimum, path=args.output, **options)
@@ -658,8 +606,51 @@ def _animate_command(args: argparse.Namespace) -> int:
 def _add_sweep_parser(commands: Any) -> None:
     from .sweep import PARAMETERS, SUFFIXES
 
-    cmd = commands.add_parser(
+    grid = {
+        "--vary NAME=SPEC": (
+            "a varied parameter: NAME=START:STOP:COUNT (COUNT values, ends included) or "
+            f"NAME=V1,V2,...; NAME one of {', '.join(PARAMETERS)} (x0_1 is r(0), Q all four "
+            "weights); repeat for a grid",
+            {"action": "append", "required": True},
+        ),
+    }
+    at_least_1 = "must be an integer >= 1"
+    execution = {
+        "--workers N": (
+            "threads (default: the number of CPUs)",
+            {"type": _typed(int, "workers", at_least_1)},
+        ),
+        "--chunk-size N": (
+            "points per chunk, solved in a row with warm starts; the results depend on it "
+            "(default: 16)",
+            {"type": _typed(int, "chunk_size", at_least_1), "default": 16},
+        ),
+        "--cold": "no warm starts: every point solved from scratch",
+        "--dask ADDRESS": "run the chunks on the Dask scheduler at ADDRESS (e.g. "
+        "tcp://10.0.0.5:8786); needs the [dask] extra and ballbeam-cpp on every worker",
+        "--no-progress": "no progress bar",
+    }
+    output = {
+        "--output FILE": (
+            f"the table, one row per point ({', '.join(SUFFIXES)}; .parquet needs the "
+            "[parquet] extra)",
+            {"required": True},
+        ),
+        "--resume": "continue the table in --output, solving only the points it lacks",
+        "--plot FILE.png": "also draw J* over the grid: a line over one varied parameter, a "
+        "heat map over two",
+    }
+    _add_command(
+        commands,
         "sweep",
+        _sweep_command,
+        {
+            "grid": grid,
+            "problem": _problem_flags(),
+            "solver": _solver_flags(),
+            "execution": execution,
+            "output": output,
+        },
         help="solve over a grid of parameters and write one row per point",
         description="Solve the problem over the Cartesian grid of the --vary parameters "
         "(the others from the problem flags, defaults the paper's), with warm starts, in "
@@ -668,45 +659,7 @@ def _add_sweep_parser(commands: Any) -> None:
         epilog="Exit status: 0 every point converged, 1 some points failed (each is a row "
         "with its status and message), 2 invalid input, 130 interrupted (the rows done so "
         "far are saved).",
-        allow_abbrev=False,
     )
-    _add_flags(
-        cmd.add_argument_group("grid"),
-        {
-            "--vary NAME=SPEC": "a varied parameter: NAME=START:STOP:COUNT (COUNT values, ends "
-            f"included) or NAME=V1,V2,...; NAME one of {', '.join(PARAMETERS)} (x0_1 is r(0), "
-            "Q all four weights); repeat for a grid",
-        },
-        vary={"action": "append", "required": True},
-    )
-    _add_problem_arguments(cmd)
-    _add_solver_arguments(cmd, output_points=False)
-    _add_flags(
-        cmd.add_argument_group("execution"),
-        {
-            "--workers N": "threads (default: the number of CPUs)",
-            "--chunk-size N": "points per chunk, solved in a row with warm starts; the results "
-            "depend on it (default: 16)",
-            "--cold": "no warm starts: every point solved from scratch",
-            "--dask ADDRESS": "run the chunks on the Dask scheduler at ADDRESS (e.g. "
-            "tcp://10.0.0.5:8786); needs the [dask] extra and ballbeam-cpp on every worker",
-            "--no-progress": "no progress bar",
-        },
-        workers={"type": _integer("workers", "must be an integer >= 1")},
-        chunk_size={"type": _integer("chunk_size", "must be an integer >= 1"), "default": 16},
-    )
-    _add_flags(
-        cmd.add_argument_group("output"),
-        {
-            "--output FILE": f"the table, one row per point ({', '.join(SUFFIXES)}; .parquet "
-            "needs the [parquet] extra)",
-            "--resume": "continue the table in --output, solving only the points it lacks",
-            "--plot FILE.png": "also draw J* over the grid: a line over one varied parameter, a "
-            "heat map over two",
-        },
-        output={"required": True},
-    )
-    cmd.set_defaults(handler=_sweep_command)
 
 
 def _dask_client(address: str) -> Any:
@@ -746,9 +699,8 @@ def _sweep_command(args: argparse.Namespace) -> int:
 
     client = None
     try:
-        with _exits(TypeError):
-            base = _problem(args)
-            vary = _grid(args)
+        with _exits(_INVALID, (TypeError, _EXIT_USAGE, "error: {error}"), _SOLVER_ERROR):
+            base, vary = _problem(args), _grid(args)
             if args.dask is not None:
                 client = _dask_client(args.dask)
             started = time.perf_counter()
@@ -778,8 +730,7 @@ def _sweep_command(args: argparse.Namespace) -> int:
         from .plot import plot_sweep
 
         plot_sweep(result, args.plot)
-    starts = result["start"]
-    counts = (f"{np.count_nonzero(starts == kind)} {kind}" for kind in ("warm", "cold", "fallback"))
+    counts = (f"{np.count_nonzero(result['start'] == s)} {s}" for s in ("warm", "cold", "fallback"))
     rows = [
         ("points", f"{len(result)} ({' x '.join(map(str, result.shape))})"),
         ("converged", str(len(result) - result.failed)),
@@ -787,6 +738,7 @@ def _sweep_command(args: argparse.Namespace) -> int:
         ("starts", ", ".join(counts)),
         ("time", f"{elapsed:.3g} s"),
         ("output", args.output),
+        ("plot", args.plot),
     ]
-    print(_rows(rows + ([("plot", args.plot)] if args.plot is not None else []), 12))
+    print(_rows(rows, 12))
     return _EXIT_CONVERGED if result.failed == 0 else _EXIT_NOT_CONVERGED
