@@ -138,26 +138,27 @@ def _vector(name: str) -> Callable[[str], float | list[float]]:
     return _typed(numbers, name, f"{FIELD_RULES[name]} (comma-separated numbers)")
 
 
-#: Flags by ``"--name METAVAR"`` (a switch without a metavar): the help, or the help and more
-#: options of ``add_argument``.
-_Flags = dict[str, Any]
-
-
 def _add_command(
     commands: Any,
     name: str,
     handler: Callable[[argparse.Namespace], int],
-    groups: dict[str | None, _Flags],
+    groups: dict[str | None, Any],
+    extras: dict[str, dict[str, Any]] | None = None,
     **options: str,
 ) -> None:
-    """Add the command ``name`` with its flags by group title (None: no group)."""
+    """Add the command ``name``; ``groups`` by title (None: no group) is a function adding the
+    group's flags or ``{"--name METAVAR": help}`` (a switch without a metavar), ``extras``
+    more options of ``add_argument`` by the flag's name."""
     cmd = commands.add_parser(name, allow_abbrev=False, **options)
     for title, flags in groups.items():
         group = cmd if title is None else cmd.add_argument_group(title)
-        for spec, entry in flags.items():
+        if callable(flags):
+            flags(group)
+            continue
+        for spec, help_text in flags.items():
             flag, _, metavar = spec.partition(" ")
-            help_text, extra = entry if isinstance(entry, tuple) else (entry, {})
             kind = {"metavar": metavar} if metavar else {"action": "store_true"}
+            extra = (extras or {}).get(flag[2:].replace("-", "_"), {})
             group.add_argument(flag, help=help_text, **{**kind, **extra})
     cmd.set_defaults(handler=handler)
 
@@ -177,18 +178,18 @@ _PROBLEM_FLAGS: Final = (
 )
 
 
-def _problem_flags() -> _Flags:
+def _add_problem_arguments(group: Any) -> None:
     """The problem flags; their defaults are the paper's."""
-    paper, flags = Problem(), {}
+    paper = Problem()
     for name, help_text in _PROBLEM_FLAGS:
         default, vector = getattr(paper, name), name in ("x0", "xf", "Q")
         shown = ",".join(f"{v:g}" for v in default) if vector else repr(default)
-        convert = _vector(name) if vector else _typed(float, name, FIELD_RULES[name])
-        flags[f"--{name.replace('_', '-')} {'V' if vector else 'NUM'}"] = (
-            f"{help_text} (default: {'none' if default is None else shown})",
-            {"type": convert},
+        group.add_argument(
+            f"--{name.replace('_', '-')}",
+            type=_vector(name) if vector else _typed(float, name, FIELD_RULES[name]),
+            metavar="V" if vector else "NUM",
+            help=f"{help_text} (default: {'none' if default is None else shown})",
         )
-    return flags
 
 
 #: The solver flags: the options of :func:`solve` (help, ranges and defaults from the core's
@@ -197,32 +198,32 @@ _SOLVER_FLAGS: Final = ("tol", "max_iter", "max_time", "segments", "intervals", 
 _METAVARS: Final[dict[str, str]] = {"tol": "NUM", "max_time": "S", "mesh_tol": "TOL"}
 
 
-def _solver_flags(*names: str) -> _Flags:
-    """``--method``, the solver flags, those of ``names`` and the switches."""
-    flags: _Flags = {
-        "--method NAME": (
-            f"one of {', '.join(METHODS)} (default: shooting); only collocation models the "
-            "limits --umax, --theta-max, --r-max",
-            {"default": "shooting"},
-        )
-    }
+def _add_solver_arguments(group: Any, *names: str) -> None:
+    """``--method``, the solver flags, those of ``names`` and the solver's switches."""
+    group.add_argument(
+        "--method",
+        default="shooting",
+        metavar="NAME",
+        help=f"one of {', '.join(METHODS)} (default: shooting); only collocation models "
+        "the limits --umax, --theta-max, --r-max",
+    )
     for name in (*_SOLVER_FLAGS, *names):
         integer = option_kind(name) == "integer"
-        flags[f"--{name.replace('_', '-')} {'N' if integer else _METAVARS[name]}"] = (
-            option_help(name),
-            {
-                "type": _typed(int if integer else float, name, OPTION_RULES[name]),
-                "default": DEFAULT_TOL if name == "tol" else None,
-            },
+        group.add_argument(
+            f"--{name.replace('_', '-')}",
+            type=_typed(int if integer else float, name, OPTION_RULES[name]),
+            default=DEFAULT_TOL if name == "tol" else None,
+            metavar="N" if integer else _METAVARS[name],
+            help=option_help(name),
         )
-    return flags | {
-        "--no-continuation": (
-            f"do not {option_help('continuation')}",
-            {"dest": "continuation", "action": "store_false"},
-        ),
-        "--verbose": option_help("verbose")
-        + "; for collocation, Ipopt's iteration log (also on stderr)",
-    }
+    group.add_argument(
+        "--no-continuation",
+        dest="continuation",
+        action="store_false",
+        help=f"do not {option_help('continuation')}",
+    )
+    verbose = option_help("verbose") + "; for collocation, Ipopt's iteration log (also on stderr)"
+    group.add_argument("--verbose", action="store_true", help=verbose)
 
 
 def _problem(args: argparse.Namespace) -> Problem:
@@ -330,7 +331,11 @@ def _add_solve_parser(commands: Any) -> None:
         commands,
         "solve",
         _solve_command,
-        {"problem": _problem_flags(), "solver": _solver_flags("output_points"), "output": output},
+        {
+            "problem": _add_problem_arguments,
+            "solver": lambda group: _add_solver_arguments(group, "output_points"),
+            "output": output,
+        },
         help="solve one problem and print the result",
         description="Solve the optimal control problem; defaults are the paper's problem.",
         epilog="Vectors are 4 comma-separated numbers, e.g. --x0 -1.5,0.4,0.1,-0.2. "
@@ -391,22 +396,17 @@ def _solve_command(args: argparse.Namespace) -> int:
 #: Built-in controllers of ``compare --controller``.
 CONTROLLERS: Final = ("lqr", "tvlqr", "linear", "optimal-open-loop", "optimal-feedback")
 
-#: The ``--period`` flag of ``compare`` and ``animate``.
-_PERIOD: Final = (
-    "sampling period of optimal-feedback in seconds (default: 0.5)",
-    {"type": _typed(float, "period", "must be a finite number > 0"), "default": 0.5},
-)
+#: The ``--period`` flag of ``compare`` and ``animate``: its help and options.
+_PERIOD_HELP: Final = "sampling period of optimal-feedback in seconds (default: 0.5)"
+_PERIOD: Final = {"type": _typed(float, "period", "must be a finite number > 0"), "default": 0.5}
 
 
 def _add_compare_parser(commands: Any) -> None:
     controllers = {
-        "--controller NAME": (
-            f"one of {', '.join(CONTROLLERS)}, or MODULE:FUNCTION (a Python callable u = "
-            "f(t, x); MODULE may be a .py file); repeat for several",
-            {"action": "append", "required": True},
-        ),
+        "--controller NAME": f"one of {', '.join(CONTROLLERS)}, or MODULE:FUNCTION (a Python "
+        "callable u = f(t, x); MODULE may be a .py file); repeat for several",
         "--gain K": "gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
-        "--period S": _PERIOD,
+        "--period S": _PERIOD_HELP,
     }
     output = {
         "--json": "print the report as JSON only",
@@ -417,7 +417,8 @@ def _add_compare_parser(commands: Any) -> None:
         commands,
         "compare",
         _compare_command,
-        {"problem": _problem_flags(), "controllers": controllers, "output": output},
+        {"problem": _add_problem_arguments, "controllers": controllers, "output": output},
+        {"controller": {"action": "append", "required": True}, "period": _PERIOD},
         help="rate controllers against the optimum",
         description="Simulate each controller in closed loop on the nonlinear model and "
         "compare its cost with the optimum J* (shooting, collocation when limits are set). "
@@ -430,23 +431,25 @@ def _add_compare_parser(commands: Any) -> None:
 
 def _add_animate_parser(commands: Any) -> None:
     flags = {
-        "--controller NAME": (
-            "animate this controller's closed-loop run instead of the optimum (as in compare)",
-            {"action": "append"},
-        ),
+        "--controller NAME": "animate this controller's closed-loop run instead of the "
+        "optimum (as in compare)",
         "--gain K": "gain of --controller linear",
-        "--period S": _PERIOD,
-        "--output FILE": ("the animation, FILE.gif or FILE.mp4", {"required": True}),
-        "--fps N": (
-            "frames per second (30)",
-            {"type": _typed(int, "fps", f"must be an integer in [1, {MAX_FPS}]"), "default": 30},
-        ),
+        "--period S": _PERIOD_HELP,
+        "--output FILE": "the animation, FILE.gif or FILE.mp4",
+        "--fps N": "frames per second (30)",
     }
+    fps = _typed(int, "fps", f"must be an integer in [1, {MAX_FPS}]")
     _add_command(
         commands,
         "animate",
         _animate_command,
-        {"problem": _problem_flags(), None: flags},
+        {"problem": _add_problem_arguments, None: flags},
+        {
+            "controller": {"action": "append"},
+            "period": _PERIOD,
+            "output": {"required": True},
+            "fps": {"type": fps, "default": 30},
+        },
         help="draw the beam tilting and the ball rolling along a trajectory",
         description="Animate the optimal trajectory (or one controller's closed-loop run with "
         "--controller) as a GIF, or an MP4 when ffmpeg is installed.",
@@ -607,49 +610,43 @@ def _add_sweep_parser(commands: Any) -> None:
     from .sweep import PARAMETERS, SUFFIXES
 
     grid = {
-        "--vary NAME=SPEC": (
-            "a varied parameter: NAME=START:STOP:COUNT (COUNT values, ends included) or "
-            f"NAME=V1,V2,...; NAME one of {', '.join(PARAMETERS)} (x0_1 is r(0), Q all four "
-            "weights); repeat for a grid",
-            {"action": "append", "required": True},
-        ),
+        "--vary NAME=SPEC": "a varied parameter: NAME=START:STOP:COUNT (COUNT values, ends "
+        f"included) or NAME=V1,V2,...; NAME one of {', '.join(PARAMETERS)} (x0_1 is r(0), "
+        "Q all four weights); repeat for a grid",
     }
-    at_least_1 = "must be an integer >= 1"
     execution = {
-        "--workers N": (
-            "threads (default: the number of CPUs)",
-            {"type": _typed(int, "workers", at_least_1)},
-        ),
-        "--chunk-size N": (
-            "points per chunk, solved in a row with warm starts; the results depend on it "
-            "(default: 16)",
-            {"type": _typed(int, "chunk_size", at_least_1), "default": 16},
-        ),
+        "--workers N": "threads (default: the number of CPUs)",
+        "--chunk-size N": "points per chunk, solved in a row with warm starts; the results "
+        "depend on it (default: 16)",
         "--cold": "no warm starts: every point solved from scratch",
         "--dask ADDRESS": "run the chunks on the Dask scheduler at ADDRESS (e.g. "
         "tcp://10.0.0.5:8786); needs the [dask] extra and ballbeam-cpp on every worker",
         "--no-progress": "no progress bar",
     }
     output = {
-        "--output FILE": (
-            f"the table, one row per point ({', '.join(SUFFIXES)}; .parquet needs the "
-            "[parquet] extra)",
-            {"required": True},
-        ),
+        "--output FILE": f"the table, one row per point ({', '.join(SUFFIXES)}; .parquet "
+        "needs the [parquet] extra)",
         "--resume": "continue the table in --output, solving only the points it lacks",
         "--plot FILE.png": "also draw J* over the grid: a line over one varied parameter, a "
         "heat map over two",
     }
+    at_least_1 = "must be an integer >= 1"
     _add_command(
         commands,
         "sweep",
         _sweep_command,
         {
             "grid": grid,
-            "problem": _problem_flags(),
-            "solver": _solver_flags(),
+            "problem": _add_problem_arguments,
+            "solver": _add_solver_arguments,
             "execution": execution,
             "output": output,
+        },
+        {
+            "vary": {"action": "append", "required": True},
+            "workers": {"type": _typed(int, "workers", at_least_1)},
+            "chunk_size": {"type": _typed(int, "chunk_size", at_least_1), "default": 16},
+            "output": {"required": True},
         },
         help="solve over a grid of parameters and write one row per point",
         description="Solve the problem over the Cartesian grid of the --vary parameters "
