@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import numbers
 import textwrap
 from collections.abc import Callable
@@ -164,47 +163,12 @@ def _cancel_token(value: object) -> _core.CancelToken | None:
     raise _invalid("cancel", value)
 
 
-def _iterations(value: object, method: str) -> int:
-    """Validate ``max_iter``; ``None`` becomes the method's default."""
-    if value is None:
-        return _DEFAULT_MAX_ITER[method]
-    return int(_number("max_iter", value))
-
-
 def default_method(problem: Problem) -> str:
     """The method for a problem when none is asked for: shooting, unless the problem has
     limits that only collocation models (the core says which method models what)."""
     if problem.limits and not _core.models_limits("shooting"):
         return "collocation"
     return "shooting"
-
-
-def _core_options(struct: Callable[[], Any], **fields: Any) -> Any:
-    """A core options struct with ``fields`` set (those that are ``None`` keep the core's
-    default)."""
-    options = struct()
-    for name, value in fields.items():
-        if value is not None:
-            setattr(options, name, value)
-    return options
-
-
-@dataclasses.dataclass(frozen=True)
-class _Checked:
-    """The options of a solve, validated and in the core's form (0 meaning automatic)."""
-
-    tol: float
-    max_iter: int  # the method's default when None was asked for
-    segments: int
-    output_points: int
-    continuation: bool
-    intervals: int
-    mesh_tol: float
-    verbose: bool
-    max_time: float  # 0: no limit
-    cancel: _core.CancelToken | None
-    initial_nodes: npt.NDArray[np.float64] | None  # shooting's starting nodes, (segments, 8)
-    core: _core.Problem  # the problem in the core's form, built once for the check and solve
 
 
 def _initial_nodes(
@@ -262,63 +226,47 @@ def _describe(value: object) -> str:
     return type(value).__name__
 
 
-def _checked(
-    problem: object,
-    method: object,
-    tol: object,
-    *,
-    max_iter: object = None,
-    segments: object = None,
-    output_points: object = None,
-    continuation: object = True,
-    intervals: object = None,
-    mesh_tol: object = None,
-    verbose: object = False,
-    max_time: object = None,
-    cancel: object = None,
-    initial_guess: object = None,
-) -> _Checked:
+#: The keyword options of :func:`solve` in the order they are checked, with their defaults.
+_KEYWORDS: Final[dict[str, Any]] = {
+    **dict.fromkeys(("max_iter", "segments", "output_points")),
+    "continuation": True,
+    "verbose": False,
+    **dict.fromkeys(("intervals", "mesh_tol", "max_time", "cancel", "initial_guess")),
+}
+
+
+def _checked(problem: object, method: object, tol: object, **options: Any) -> dict[str, Any]:
     """Validate a solve's arguments as :func:`solve` does, without solving.
 
-    Raises
-    ------
-    TypeError
-        If ``problem`` is not a :class:`Problem`.
-    ValueError
-        If an option is invalid, or the problem has limits the method does not model.
+    Returns the options in the core's form (0 meaning automatic; ``max_iter`` the method's
+    default where None was asked for), with the core's problem as ``core`` and shooting's
+    starting nodes as ``initial_nodes``.
     """
     if not isinstance(problem, Problem):
         raise TypeError(f"problem must be a Problem or None, got {type(problem).__name__}")
     if not isinstance(method, str) or method not in METHODS:
         raise _invalid("method", method)
-    tolerance = float(_number("tol", tol))
-    iterations = _iterations(max_iter, method)
-    n_segments = int(_number("segments", segments))
-    n_points = int(_number("output_points", output_points))
-    _flag("continuation", continuation)
-    _flag("verbose", verbose)
-    n_intervals = int(_number("intervals", intervals))
-    refine = float(_number("mesh_tol", mesh_tol))
-    if refine and method != "collocation":
+    for name in options:
+        if name not in _KEYWORDS:
+            raise TypeError(f"solve() got an unexpected keyword argument {name!r}")
+    given = {**_KEYWORDS, **options}
+    values: dict[str, Any] = {"tol": float(_number("tol", tol))}
+    for name in ("max_iter", "segments", "output_points", "continuation", "verbose"):
+        if name == "max_iter" and given[name] is None:
+            values[name] = _DEFAULT_MAX_ITER[method]
+        else:
+            check = _flag if option_kind(name) == "flag" else _number
+            values[name] = check(name, given[name])
+    for name in ("intervals", "mesh_tol", "max_time"):
+        values[name] = _number(name, given[name])
+    if values["mesh_tol"] and method != "collocation":
         raise ValueError(f"mesh_tol applies to method 'collocation' only, got method {method!r}")
-    seconds = float(_number("max_time", max_time))
-    token = _cancel_token(cancel)
-    core = problem.to_core()
-    _core.require_modelled_limits(core, method)
-    return _Checked(
-        tolerance,
-        iterations,
-        n_segments,
-        n_points,
-        bool(continuation),
-        n_intervals,
-        refine,
-        bool(verbose),
-        seconds,
-        token,
-        _initial_nodes(initial_guess, problem, method, n_segments),
-        core,
-    )
+    values["cancel"] = _cancel_token(given["cancel"])
+    values["core"] = problem.to_core()
+    _core.require_modelled_limits(values["core"], method)
+    guess = given["initial_guess"]
+    values["initial_nodes"] = _initial_nodes(guess, problem, method, values["segments"])
+    return values
 
 
 def check_options(problem: Problem | None = None, method: str = "shooting", **options: Any) -> None:
@@ -445,44 +393,44 @@ solve.__doc__ = (solve.__doc__ or "").replace(
 )
 
 
-def _run(problem: Problem, method: str, checked: _Checked) -> Solution:
+#: The options each options struct of the core takes from :func:`solve`'s.
+_STRUCT_FIELDS: Final = {
+    "shooting": (
+        *("tol", "max_iter", "max_time", "cancel", "segments", "output_points"),
+        *("continuation", "verbose", "initial_nodes"),
+    ),
+    "collocation": ("tol", "max_iter", "max_time", "cancel", "intervals", "mesh_tol"),
+    "hybrid": ("intervals",),  # its coarse collocation's mesh; the rest are shooting's
+}
+
+#: The options a solution records (in :meth:`Solution.to_dict`), by method.
+_RECORDED: Final = {
+    "shooting": ("max_iter", "segments", "output_points", "continuation", "max_time"),
+    "collocation": ("max_iter", "intervals", "mesh_tol", "max_time"),
+    "hybrid": ("max_iter", "segments", "output_points", "continuation", "intervals", "max_time"),
+}
+
+
+def _struct(struct: Callable[[], Any], values: dict[str, Any], names: tuple[str, ...]) -> Any:
+    """A core options struct with the ``values`` of ``names`` set (None: the default)."""
+    options = struct()
+    for name in names:
+        if values[name] is not None:
+            setattr(options, name, values[name])
+    return options
+
+
+def _run(problem: Problem, method: str, values: dict[str, Any]) -> Solution:
     """The solve itself, from validated options."""
-    c = checked
-    common = {"tol": c.tol, "max_iter": c.max_iter, "max_time": c.max_time, "cancel": c.cancel}
-    ipopt_log = _IPOPT_VERBOSE_PRINT_LEVEL if c.verbose else 0
-    recorded: dict[str, int | float | bool | None] = {"max_iter": c.max_iter}
-    if method == "collocation":
-        shooting = _core.ShootingOptions()
-        collocation = _core_options(
-            _core.CollocationOptions,
-            **common,
-            intervals=c.intervals,
-            mesh_tol=c.mesh_tol,
-            print_level=ipopt_log,
-        )
-        recorded.update(intervals=c.intervals or None, mesh_tol=c.mesh_tol or None)
-    else:
-        nodes = c.initial_nodes
-        shooting = _core_options(
-            _core.ShootingOptions,
-            **common,
-            segments=c.segments,
-            output_points=c.output_points,
-            continuation=c.continuation,
-            verbose=c.verbose,
-            initial_nodes=nodes,
-        )
-        # The hybrid's coarse collocation: its mesh, and Ipopt's log with verbose.
-        collocation = _core_options(
-            _core.CollocationOptions, intervals=c.intervals, print_level=ipopt_log
-        )
-        recorded.update(
-            segments=(c.segments if nodes is None else nodes.shape[0]) or None,
-            output_points=c.output_points or None,
-            continuation=c.continuation,
-        )
-        if method == "hybrid":
-            recorded["intervals"] = c.intervals or None
-    recorded["max_time"] = c.max_time or None
-    result = _core.solve(c.core, method, shooting, collocation)
-    return Solution(result, problem, tol=c.tol, options=recorded)
+    shooting = _struct(_core.ShootingOptions, values, _STRUCT_FIELDS["shooting"])
+    coarse = "collocation" if method == "collocation" else "hybrid"
+    collocation = _struct(_core.CollocationOptions, values, _STRUCT_FIELDS[coarse])
+    collocation.print_level = _IPOPT_VERBOSE_PRINT_LEVEL if values["verbose"] else 0
+    if values["initial_nodes"] is not None:  # the segments are the nodes'
+        values = {**values, "segments": values["initial_nodes"].shape[0]}
+    recorded = {
+        name: values[name] if name in ("max_iter", "continuation") else values[name] or None
+        for name in _RECORDED[method]
+    }
+    result = _core.solve(values["core"], method, shooting, collocation)
+    return Solution(result, problem, tol=values["tol"], options=recorded)
