@@ -1,17 +1,13 @@
-"""Rate controllers against the optimum: :func:`compare` and its :class:`ComparisonReport`.
-
-Each controller is run in a closed-loop simulation of the nonlinear model (C++ core,
-CVODES, the problem's cost as a quadrature) from ``x0`` over ``[0, T]``, saturated at the
-problem's ``umax`` if set, and its cost ``J_c`` is set against the optimum ``J*``.
-"""
+"""Rate controllers against the optimum: :func:`compare` and its :class:`ComparisonReport`."""
 
 from __future__ import annotations
 
 import csv
 import math
 import os
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Final, Union
 
 import numpy as np
@@ -30,42 +26,30 @@ Array = npt.NDArray[np.float64]
 #: What :func:`compare` accepts as a controller.
 ControllerLike = Union[Controller, _core.Controller, Callable[[float, Array], float]]
 
-#: Columns of the summary CSV, one row per controller.
-CSV_COLUMNS: Final[tuple[str, ...]] = (
-    "name",
-    "status",
-    "cost",
-    "ratio",
-    "terminal_error",
-    "peak_u",
-    "peak_theta",
-    "peak_r",
-    "violations",
-    "diverged",
-    "diverged_at",
-)
+#: The peak each limit bounds.
+_PEAKS: Final[dict[str, str]] = {"umax": "peak_u", "theta_max": "peak_theta", "r_max": "peak_r"}
 
-# A limit counts as broken when the peak exceeds it by more than this relative margin:
-# saturation clamps u to umax exactly, so only rounding may put a peak at umax (1 + eps).
+#: Relative margin by which a peak must exceed a limit to break it (docs/design-compare.md).
 _LIMIT_RTOL: Final[float] = 1e-12
 
 
-def _json_float(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
+def _json(value: Any) -> Any:
+    """``value`` for JSON: non-finite floats as ``None``, tuples as lists."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    return list(value) if isinstance(value, tuple) else value
 
 
 @dataclass(frozen=True)
 class ControllerRun:
     """One controller's closed-loop run, rated against ``J*``.
 
-    ``cost`` is ``J_c`` over ``[0, t_end]`` (``t_end = T`` unless the run ended early);
-    ``ratio`` is ``J_c / J*``, infinite when the run ended early (the controller did not
-    complete the task). ``terminal_error`` is ``max_i |x_i(t_end) - xf_i|``; the peaks are
-    over the recorded trajectory (the output grid); ``violations`` names the limits of the
-    problem (``umax``, ``theta_max``, ``r_max``) that the peaks exceed. ``diverged`` is true
-    when the run ended before ``T`` for any reason (``status`` says which), and
-    ``diverged_at`` is then the time it ended (``None`` when it reached ``T``). ``x`` has
-    shape (4, n), as :attr:`Solution.x`.
+    ``cost`` is ``J_c`` over ``[0, t_end]`` (``t_end = T`` unless the run ended early), and
+    ``ratio`` is ``J_c / J*``, infinite when the run ended early. ``terminal_error`` is
+    ``max_i |x_i(t_end) - xf_i|``; the peaks are over the output grid; ``violations`` names
+    the limits (``umax``, ``theta_max``, ``r_max``) the peaks exceed. ``diverged`` is true
+    when the run ended before ``T`` for any reason (``status`` says which), at time
+    ``diverged_at`` (``None`` when it reached ``T``). ``x`` has shape (4, n).
     """
 
     name: str
@@ -86,23 +70,16 @@ class ControllerRun:
 
     def to_dict(self, trajectory: bool = False) -> dict[str, Any]:
         """JSON-ready summary; with ``trajectory``, also ``t``, ``x`` (4 lists) and ``u``."""
-        document: dict[str, Any] = {
-            "name": self.name,
-            "status": self.status,
-            "message": self.message,
-            "cost": _json_float(self.cost),
-            "ratio": _json_float(self.ratio),
-            "terminal_error": _json_float(self.terminal_error),
-            "peak_u": _json_float(self.peak_u),
-            "peak_theta": _json_float(self.peak_theta),
-            "peak_r": _json_float(self.peak_r),
-            "violations": list(self.violations),
-            "diverged": self.diverged,
-            "diverged_at": self.diverged_at,
-        }
+        document = {name: _json(getattr(self, name)) for name in _SUMMARY}
         if trajectory:
             document.update(t=json_list(self.t), x=json_list(self.x), u=json_list(self.u))
         return document
+
+
+#: The fields of a run's summary: all but the trajectory (``repr=False``).
+_SUMMARY: Final[tuple[str, ...]] = tuple(f.name for f in fields(ControllerRun) if f.repr)
+#: Columns of the summary CSV, one row per controller.
+CSV_COLUMNS: Final[tuple[str, ...]] = tuple(name for name in _SUMMARY if name != "message")
 
 
 @dataclass(frozen=True)
@@ -129,7 +106,7 @@ class ComparisonReport:
         and ``controllers`` (a list of :meth:`ControllerRun.to_dict`)."""
         return {
             "problem": self.problem.as_dict(),
-            "optimal_cost": _json_float(self.optimal_cost),
+            "optimal_cost": _json(self.optimal_cost),
             "method": self.optimum.method,
             "controllers": [run.to_dict(trajectory) for run in self.runs],
         }
@@ -138,38 +115,29 @@ class ComparisonReport:
         """Write the summary, one row per controller, columns :data:`CSV_COLUMNS`
         (``violations`` joined by ``;``, empty for none; missing numbers empty)."""
         with open(path, "w", newline="", encoding="utf-8") as stream:
-            writer = csv.writer(stream)
+            writer = csv.writer(stream)  # writes None as an empty field
             writer.writerow(CSV_COLUMNS)
             for run in self.runs:
-                row = run.to_dict()
-                row["violations"] = ";".join(run.violations)
-                writer.writerow(
-                    [
-                        ""
-                        if row[c] is None
-                        else (repr(row[c]) if isinstance(row[c], float) else row[c])
-                        for c in CSV_COLUMNS
-                    ]
-                )
-
-
-def _name_of(controller: object, index: int) -> str:
-    if isinstance(controller, Controller):
-        return controller.name
-    name = getattr(controller, "__name__", None)
-    return name if isinstance(name, str) and name != "<lambda>" else f"controller{index}"
+                row = {**run.to_dict(), "violations": ";".join(run.violations)}
+                writer.writerow([row[column] for column in CSV_COLUMNS])
 
 
 def _named(
     controllers: Mapping[str, ControllerLike] | Sequence[ControllerLike],
 ) -> list[tuple[str, Any]]:
+    """Name each controller: its key, its ``name`` or ``__name__``, or ``controller<i>``;
+    repeated names get ``#2``, ``#3``, ..."""
     if isinstance(controllers, Mapping):
         return [(str(name), controller) for name, controller in controllers.items()]
     named: list[tuple[str, Any]] = []
-    seen: dict[str, int] = {}
+    seen: Counter[str] = Counter()
     for index, controller in enumerate(controllers):
-        name = _name_of(controller, index)
-        seen[name] = seen.get(name, 0) + 1
+        name = getattr(controller, "__name__", None)
+        if isinstance(controller, Controller):
+            name = controller.name
+        elif not isinstance(name, str) or name == "<lambda>":
+            name = f"controller{index}"
+        seen[name] += 1
         named.append((name if seen[name] == 1 else f"{name}#{seen[name]}", controller))
     return named
 
@@ -186,24 +154,19 @@ def _simulate(problem: Problem, controller: object, options: _core.SimulationOpt
 
 
 def _rate(name: str, problem: Problem, result: Any, optimal_cost: float) -> ControllerRun:
-    peaks = {"umax": result.peak_u, "theta_max": result.peak_theta, "r_max": result.peak_r}
     violations = tuple(
         limit
         for limit in LIMITS
         if (value := getattr(problem, limit)) is not None
-        and peaks[limit] > value * (1.0 + _LIMIT_RTOL)
+        and getattr(result, _PEAKS[limit]) > value * (1.0 + _LIMIT_RTOL)
     )
-    cost = float(result.cost)
+    numbers = ("cost", "terminal_error", *_PEAKS.values())
     return ControllerRun(
         name=name,
         status=result.status.name,
         message=str(result.message),
-        cost=cost,
-        ratio=cost / optimal_cost if result.completed else math.inf,
-        terminal_error=float(result.terminal_error),
-        peak_u=float(result.peak_u),
-        peak_theta=float(result.peak_theta),
-        peak_r=float(result.peak_r),
+        **{number: float(getattr(result, number)) for number in numbers},
+        ratio=float(result.cost) / optimal_cost if result.completed else math.inf,
         violations=violations,
         diverged=not result.completed,
         diverged_at=None if result.completed else float(result.diverged_at),
@@ -220,18 +183,18 @@ def compare(
 ) -> ComparisonReport:
     """Run each controller in closed loop on ``problem`` and rate it against the optimum.
 
+    Each run is a simulation of the nonlinear model (CVODES, the cost as a quadrature) from
+    ``x0`` over ``[0, T]``, saturated at the problem's ``umax`` if set.
+
     Parameters
     ----------
     problem : Problem or None
-        The problem (``None``: the paper's). Every controller is saturated at its ``umax``.
+        The problem (``None``: the paper's).
     controllers : mapping of name to controller, or sequence of controllers
-        Each a :class:`ballbeam_cpp.controllers.Controller` (``lqr``, ``tvlqr``,
-        ``linear``, ``optimal_open_loop``, ``optimal_feedback``), a built-in
-        ``_core.Controller``, or a Python callable ``u = f(t, x)``. Unnamed controllers
-        take their ``name`` or ``__name__``.
+        Each a :class:`~ballbeam_cpp.controllers.Controller`, a ``_core.Controller`` or a
+        callable ``u = f(t, x)``; unnamed ones take their ``name`` or ``__name__``.
     optimum : Solution, optional
-        ``J*``; default ``solve(problem)`` (shooting, or collocation when the problem has
-        limits).
+        ``J*``; default ``solve(problem)`` (collocation if the problem has limits).
 
     Returns
     -------
@@ -246,8 +209,7 @@ def compare(
     Exception
         Whatever a Python controller raises, unchanged.
     """
-    if problem is None:
-        problem = Problem()
+    problem = Problem() if problem is None else problem
     if optimum is None:
         optimum = solve(problem, method=default_method(problem))
     if not optimum.converged:
