@@ -1,23 +1,9 @@
 """Controllers to rate against the optimum with :func:`ballbeam_cpp.compare`.
 
-Every controller here is a :class:`Controller`: it knows how to run itself in a closed-loop
-simulation of the nonlinear model (the C++ core's ``_core.simulate``, CVODES with the cost
-as a quadrature) on a given :class:`~ballbeam_cpp.Problem`. :func:`ballbeam_cpp.compare`
-also accepts any Python callable ``u = f(t, x)``.
-
-* :func:`lqr`: infinite-horizon LQR on the model linearised at ``xf``.
-* :func:`tvlqr`: finite-horizon, time-varying LQR (Riccati differential equation on [0, T]).
-* :func:`linear`: ``u = -K (x - xf)`` for a given gain.
-* :func:`optimal_open_loop`: a solution's optimal ``u(t)`` replayed open loop.
-* :func:`optimal_feedback`: receding-horizon re-solving of the optimal problem.
-
-The linearisation of paper eq. (1) at an equilibrium ``xf`` (``xf2 = xf4 = 0`` and
-``sin xf3 = 0``; the ball at rest anywhere on a level beam) is ``x' = A (x - xf) + B u`` with
-``A = [[0, 1, 0, 0], [0, 0, -alpha beta cos xf3, 0], [0, 0, 0, 1], [0, 0, 0, 0]]`` and
-``B = e4`` (the C++ core's ``linearise_at_target``); ``Q = diag(problem.Q)`` and
-``R = problem.R`` are the problem's weights.
-
-SciPy is needed by :func:`lqr` and :func:`tvlqr` (imported when they are called).
+Each is a :class:`Controller`, run in a closed-loop simulation of the nonlinear model (the
+core's ``_core.simulate``) on a :class:`~ballbeam_cpp.Problem`; ``compare`` also accepts any
+callable ``u = f(t, x)``. ``Q = diag(problem.Q)`` and ``R = problem.R`` are the problem's
+weights. :func:`lqr` and :func:`tvlqr` need SciPy. Design notes: docs/design-compare.md.
 """
 
 from __future__ import annotations
@@ -53,14 +39,12 @@ __all__ = [
 #: Terminal weight S = w I of :func:`tvlqr`, standing in for the fixed final state.
 DEFAULT_TERMINAL_WEIGHT: Final[float] = 1.0e4
 
-#: :func:`optimal_feedback` stops re-solving this close to T (seconds) and holds the last
-#: solution: a fixed-final-state problem over a vanishing horizon needs controls that grow
-#: like 1/T^2 and is ill-conditioned.
+#: :func:`optimal_feedback` holds its last solution, not re-solving, this close to T (seconds).
 HOLD_WINDOW: Final[float] = 0.1
 
 Array = npt.NDArray[np.float64]
 
-#: Points per second of the tables of replayed controls (cubic Hermite, error O(h^4)).
+#: Points per second of the tables of replayed controls.
 _TABLE_DENSITY: Final[float] = 200.0
 
 
@@ -76,8 +60,7 @@ def simulation_options(problem: Problem, **changes: Any) -> _core.SimulationOpti
 class Controller:
     """A control law that can run in a closed-loop simulation of a problem.
 
-    Subclasses implement :meth:`law` (the core controller or Python callable for a problem)
-    or, for controllers that are not a single law, :meth:`run`.
+    Subclasses implement :meth:`law` or, for controllers that are not a single law, :meth:`run`.
     """
 
     #: Default name in a comparison.
@@ -145,7 +128,10 @@ class OpenLoop(Controller):
 
 
 def linearisation(problem: Problem) -> tuple[Array, Array]:
-    """Return ``(A, B)`` of the model linearised at ``problem.xf``.
+    """Return ``(A, B)`` of the model linearised at ``problem.xf``: ``x' = A (x - xf) + B u``.
+
+    ``A = [[0, 1, 0, 0], [0, 0, -alpha beta cos xf3, 0], [0, 0, 0, 1], [0, 0, 0, 0]]`` and
+    ``B = e4``, shape (4, 1) (the core's ``linearise_at_target``).
 
     Raises
     ------
@@ -163,15 +149,18 @@ def linearisation(problem: Problem) -> tuple[Array, Array]:
 
 
 def lqr(problem: Problem) -> Feedback:
-    """Infinite-horizon LQR on the model linearised at ``xf``, with the problem's Q and R.
+    """Infinite-horizon LQR on the model linearised at ``xf``: ``u = -K (x - xf)``.
 
     Returns
     -------
     Feedback
-        ``u = -K (x - xf)`` with ``K = R^-1 B' P``; ``.K`` (4,) and ``.P`` (4, 4), the
-        stabilising solution of ``A'P + PA - P B R^-1 B' P + Q = 0``
-        (:func:`scipy.linalg.solve_continuous_are`). On the linear model the cost from
-        ``x0`` over an infinite horizon is ``(x0 - xf)' P (x0 - xf)``.
+        ``K = R^-1 B' P`` (4,) and ``P`` (4, 4), the stabilising solution of
+        ``A'P + PA - P B R^-1 B' P + Q = 0`` (:func:`scipy.linalg.solve_continuous_are`).
+
+    Raises
+    ------
+    ValueError
+        If ``xf`` is not an equilibrium.
     """
     from scipy.linalg import solve_continuous_are
 
@@ -189,28 +178,26 @@ def tvlqr(
 ) -> TimeVaryingFeedback:
     """Finite-horizon, time-varying LQR on the model linearised at ``xf``.
 
-    The Riccati differential equation ``-P' = A'P + PA - P B R^-1 B' P + Q`` is integrated
-    backwards from ``P(T) = S`` (:func:`scipy.integrate.solve_ivp`, Radau), and the gains
-    are ``K(t) = R^-1 B' P(t)``.
-
-    The optimal problem fixes the final state, ``x(T) = xf``; LQR cannot impose it exactly,
-    so it is approximated by a large terminal penalty ``(x(T) - xf)' S (x(T) - xf)`` with
-    ``S = terminal_weight * I`` (default 1e4: the terminal error then comes out small next
-    to ``|x0 - xf|`` while the gains near ``T``, of order ``sqrt(S/R)``, stay moderate).
-    The penalty is not part of the reported cost ``J_c``, which is the running cost only,
-    as for every controller.
+    ``u = -K(t) (x - xf)`` with ``K(t) = R^-1 B' P(t)`` and ``-P' = A'P + PA - P B R^-1 B' P + Q``
+    integrated backwards from ``P(T) = S = terminal_weight * I`` (a penalty standing in for
+    ``x(T) = xf``; not part of the reported cost) by :func:`scipy.integrate.solve_ivp`, Radau.
 
     Parameters
     ----------
     n : int, optional
-        Points of the uniform gain grid, >= 2; default that of an automatic output grid,
-        ``ceil(50 T) + 1`` in [201, 20001] (``_core.automatic_output_points``). The
-        integrator's own step times are added to it, so the fast variation of ``P`` near
-        ``T`` is resolved.
+        Points of the uniform gain grid, >= 2, to which the integrator's steps are added;
+        default ``_core.automatic_output_points(T)``.
     terminal_weight : float
         ``w`` in ``S = w I``, > 0.
     rtol : float
         Relative tolerance of the Riccati integration (absolute: ``rtol * max(1, w)``).
+
+    Raises
+    ------
+    ValueError
+        If an argument is out of range or ``xf`` is not an equilibrium.
+    RuntimeError
+        If the Riccati integration fails.
     """
     from scipy.integrate import solve_ivp
 
@@ -220,35 +207,26 @@ def tvlqr(
     if points < 2:
         raise ValueError(f"n must be an integer >= 2, got {n!r}")
     A, B = linearisation(problem)
-    Q = np.diag(problem.Q)
-    R = problem.R
-    horizon = problem.T
+    Q, R, horizon = np.diag(problem.Q), problem.R, problem.T
 
     def backwards(_tau: float, p: Array) -> Array:
-        # tau = T - t:  dP/dtau = A'P + PA - P B R^-1 B' P + Q.
+        """``dP/dtau`` in ``tau = T - t``."""
         P = p.reshape(4, 4)
         PB = P @ B
-        rate: Array = (A.T @ P + P @ A - (PB @ PB.T) / R + Q).ravel()
-        return rate
+        return (A.T @ P + P @ A - (PB @ PB.T) / R + Q).ravel()
 
-    solution = solve_ivp(
-        backwards,
-        (0.0, horizon),
-        (terminal_weight * np.eye(4)).ravel(),
-        method="Radau",
-        rtol=rtol,
-        atol=rtol * max(1.0, terminal_weight),
-        dense_output=True,
+    S = (terminal_weight * np.eye(4)).ravel()
+    atol = rtol * max(1.0, terminal_weight)
+    riccati = solve_ivp(
+        backwards, (0.0, horizon), S, "Radau", rtol=rtol, atol=atol, dense_output=True
     )
-    if not solution.success:
-        raise RuntimeError(f"Riccati integration failed: {solution.message}")
-    tau = np.union1d(_core.uniform_grid(horizon, points), solution.t)
-    P = solution.sol(tau).T.reshape(-1, 4, 4)
+    if not riccati.success:
+        raise RuntimeError(f"Riccati integration failed: {riccati.message}")
+    tau = np.union1d(_core.uniform_grid(horizon, points), riccati.t)
+    P = riccati.sol(tau).T.reshape(-1, 4, 4)[::-1]
     P = 0.5 * (P + np.transpose(P, (0, 2, 1)))
-    t = horizon - tau[::-1]
-    P = P[::-1]
     K = P[:, 3, :] / R  # R^-1 B' P with B = e4
-    return TimeVaryingFeedback(t, K, P=P, name="tvlqr")
+    return TimeVaryingFeedback(horizon - tau[::-1], K, P=P, name="tvlqr")
 
 
 def linear(K: npt.ArrayLike) -> Feedback:
@@ -256,34 +234,29 @@ def linear(K: npt.ArrayLike) -> Feedback:
     return Feedback(K, name="linear")
 
 
-def _replay_table(solution: Solution, start: float, stop: float) -> tuple[Array, Array, Array]:
-    """``(tau, u, du/dt)`` of ``solution``'s control on ``[start, stop]``, tau = t - start.
+def _replay(solution: Solution, start: float, stop: float) -> OpenLoop:
+    """``solution``'s control on ``[start, stop]`` as an open loop in ``tau = t - start``.
 
-    For shooting and hybrid solutions ``u = -lambda4 / (2R)`` and
-    ``du/dt = -lambda4' / (2R)``, ``lambda4'`` from the Hamiltonian system
-    (``_core.hamiltonian_rhs``) on the dense output: a C^1 cubic Hermite replay.
+    Collocation (which may saturate): its control on the mesh, linearly interpolated.
+    Otherwise ``u = -lambda4 / (2R)`` and ``du/dt = -lambda4' / (2R)`` (``lambda4'`` from
+    ``_core.hamiltonian_rhs``) on the dense output, a C^1 cubic Hermite replay.
     """
+    if solution.method == "collocation":
+        return OpenLoop(solution.t - start, np.array(solution.u))
     problem = solution.problem
-    count = max(3, math.ceil(_TABLE_DENSITY * (stop - start)) + 1)
-    t = np.linspace(start, stop, count)
+    t = np.linspace(start, stop, max(3, math.ceil(_TABLE_DENSITY * (stop - start)) + 1))
     z = solution(t)
-    u = -z[7] / (2.0 * problem.R)
     dudt = -np.asarray(_core.hamiltonian_rhs(problem.to_core(), z.T), dtype=np.float64)[:, 7]
-    return t - start, u, dudt / (2.0 * problem.R)
+    return OpenLoop(t - start, -z[7] / (2.0 * problem.R), dudt / (2.0 * problem.R))
 
 
 def optimal_open_loop(solution: Solution) -> OpenLoop:
-    """The optimal control of ``solution`` replayed open loop.
+    """The optimal control ``u(t)`` of ``solution`` replayed open loop.
 
-    Shooting and hybrid solutions are replayed by cubic Hermite interpolation of
-    ``u = -lambda4 / (2R)`` and its derivative (see ``_replay_table``); a collocation
-    solution (which may be saturated, so ``u`` need not be ``-lambda4 / (2R)``) by linear
-    interpolation of its control on the mesh.
+    Shooting and hybrid solutions by cubic Hermite interpolation of ``u = -lambda4 / (2R)``
+    and its derivative; a collocation solution by linear interpolation of its control.
     """
-    if solution.method == "collocation":
-        return OpenLoop(np.array(solution.t), np.array(solution.u))
-    t, u, dudt = _replay_table(solution, 0.0, solution.problem.T)
-    return OpenLoop(t, u, dudt)
+    return _replay(solution, 0.0, solution.problem.T)
 
 
 class RecedingHorizon(Controller):
@@ -301,17 +274,24 @@ class RecedingHorizon(Controller):
         self.failed_solves = 0
 
     def _solve(self, problem: Problem) -> Solution:
+        self.solves += 1
         if self._solver is not None:
-            return self._solver(problem)
-        from .solve import solve
+            solution = self._solver(problem)
+        else:
+            from .solve import solve
 
-        return solve(problem, method="collocation" if problem.limits else "shooting")
+            solution = solve(problem, method="collocation" if problem.limits else "shooting")
+        if not solution.converged:
+            self.failed_solves += 1
+        return solution
 
     def run(
         self, problem: Problem, options: _core.SimulationOptions | None = None
     ) -> _core.SimulationResult | _SampledResult:
-        """Simulate sample by sample: each sampling interval is a simulation of its own,
-        from the state reached, under the open-loop replay of the current solution."""
+        """Simulate each sampling interval on its own, from the state reached, under the
+        open-loop replay of the current solution."""
+        if options is None:
+            options = simulation_options(problem)
         horizon = problem.T
         samples = [k * self.period for k in range(math.floor(horizon / self.period) + 1)]
         if horizon - samples[-1] > 1e-12 * horizon:
@@ -321,82 +301,54 @@ class RecedingHorizon(Controller):
         self.solves = self.failed_solves = 0
         held: Solution | None = None
         held_at = 0.0
-        result = _SampledResult()
+        parts: list[_core.SimulationResult] = []
         x = np.array(problem.x0)
         for start, stop in zip(samples[:-1], samples[1:]):
             if held is None or horizon - start > HOLD_WINDOW:
                 candidate = self._solve(problem.replace(x0=x, T=horizon - start))
-                self.solves += 1
                 if candidate.converged:
                     held, held_at = candidate, start
-                else:
-                    self.failed_solves += 1
-                    if held is None:
-                        raise RuntimeError(
-                            f"optimal-feedback: the first solve failed: {candidate.message}"
-                        )
-            assert held is not None
-            piece = problem.replace(x0=x, T=stop - start)
-            if held.method == "collocation":
-                local = held.t - (start - held_at)
-                law = _core.open_loop(local, np.array(held.u))
-            else:
-                tau, u, dudt = _replay_table(held, start - held_at, stop - held_at)
-                law = _core.open_loop_cubic(tau, u, dudt)
-            if options is None:
-                piece_options = simulation_options(problem)
-            else:
-                piece_options = options
-            part = _core.simulate(piece.to_core(), law, piece_options)
-            result.append(start, part)
-            if not part.completed:
+                elif held is None:
+                    raise RuntimeError(
+                        f"optimal-feedback: the first solve failed: {candidate.message}"
+                    )
+            law = _replay(held, start - held_at, stop - held_at).law(problem)
+            parts.append(
+                _core.simulate(problem.replace(x0=x, T=stop - start).to_core(), law, options)
+            )
+            if not parts[-1].completed:
                 break
-            x = np.array(part.x[-1])
-        result.finish(problem)
-        return result
+            x = np.array(parts[-1].x[-1])
+        return _SampledResult(problem, samples, parts)
 
 
 class _SampledResult:
-    """Pieces of simulations stitched into one result with the fields of SimulationResult."""
+    """Simulations of consecutive intervals stitched into one, with SimulationResult's fields."""
 
-    def __init__(self) -> None:
-        self.status = _core.SimulationStatus.completed
-        self.diverged_at = math.nan
-        self.message = "reached T"
-        self.cost = 0.0
-        self.terminal_error = math.nan
-        self.peak_u = self.peak_theta = self.peak_r = 0.0
-        self.steps = 0
-        self._t: list[Array] = []
-        self._x: list[Array] = []
-        self._u: list[Array] = []
-
-    def append(self, start: float, part: _core.SimulationResult) -> None:
-        skip = 1 if self._t else 0  # the first point repeats the last of the previous piece
-        self._t.append(start + np.asarray(part.t)[skip:])
-        self._x.append(np.asarray(part.x)[skip:])
-        self._u.append(np.asarray(part.u)[skip:])
-        self.cost += part.cost
-        self.steps += part.steps
-        if not part.completed:
-            self.status = part.status
-            self.diverged_at = start + part.diverged_at
-            self.message = part.message
-
-    @property
-    def completed(self) -> bool:
-        """Whether every piece reached its end: status == SimulationStatus.completed."""
-        return self.status == _core.SimulationStatus.completed
-
-    def finish(self, problem: Problem) -> None:
-        self.t = np.concatenate(self._t)
-        self.x = np.concatenate(self._x)
-        self.u = np.concatenate(self._u)
+    def __init__(
+        self, problem: Problem, starts: list[float], parts: list[_core.SimulationResult]
+    ) -> None:
+        # Each part's first point repeats the last point of the part before.
+        skip = [0] + [1] * (len(parts) - 1)
+        self.t = np.concatenate([s + np.asarray(p.t)[k:] for s, p, k in zip(starts, parts, skip)])
+        self.x = np.concatenate([np.asarray(p.x)[k:] for p, k in zip(parts, skip)])
+        self.u = np.concatenate([np.asarray(p.u)[k:] for p, k in zip(parts, skip)])
+        self.cost = float(sum(p.cost for p in parts))
+        self.steps = sum(p.steps for p in parts)
+        last = parts[-1]  # only the last part can have ended early
+        self.status = last.status
+        self.message = "reached T" if last.completed else last.message
+        self.diverged_at = math.nan if last.completed else starts[len(parts) - 1] + last.diverged_at
         finite_u = self.u[np.isfinite(self.u)]
         self.peak_u = float(np.max(np.abs(finite_u))) if finite_u.size else 0.0
         self.peak_theta = float(np.max(np.abs(self.x[:, 2])))
         self.peak_r = float(np.max(np.abs(self.x[:, 0])))
         self.terminal_error = float(np.max(np.abs(self.x[-1] - problem.xf)))
+
+    @property
+    def completed(self) -> bool:
+        """Whether every part reached its end: status == SimulationStatus.completed."""
+        return self.status == _core.SimulationStatus.completed
 
 
 def optimal_feedback(
@@ -404,14 +356,10 @@ def optimal_feedback(
 ) -> RecedingHorizon:
     """Receding-horizon (shrinking to T) optimal feedback.
 
-    At each sampling instant ``t_k = k * period`` the optimal problem is re-solved from the
-    state reached, over the remaining horizon ``[t_k, T]`` (same ``xf``, weights and
-    limits), and its optimal control is applied open loop until ``t_{k+1}``. Within the last
-    ``HOLD_WINDOW`` = 0.1 s before ``T`` (and after a re-solve that does not converge) the
-    last solution is held instead of re-solving.
-
-    The run is exact sample-and-hold: each interval is its own CVODES simulation from the
-    state reached, so the switch of control at ``t_k`` is never smoothed over.
+    At each ``t_k = k * period`` the optimal problem is re-solved from the state reached over
+    ``[t_k, T]`` and its control applied open loop until ``t_{k+1}``, each interval its own
+    simulation. Within :data:`HOLD_WINDOW` of ``T``, and after a re-solve that fails, the
+    last solution is held.
 
     Parameters
     ----------
@@ -420,5 +368,15 @@ def optimal_feedback(
     solver : callable, optional
         ``Solution = solver(problem)``; default :func:`ballbeam_cpp.solve` (shooting, or
         collocation when the problem has limits).
+
+    Returns
+    -------
+    RecedingHorizon
+        The controller; its ``run`` raises RuntimeError if the first solve fails.
+
+    Raises
+    ------
+    ValueError
+        If ``period`` is not a finite number > 0.
     """
     return RecedingHorizon(period, solver)
