@@ -1,17 +1,9 @@
-"""Figures and animation of ball-and-beam trajectories (the optional extra ``ballbeam-cpp[plot]``).
+"""Figures and animation of ball-and-beam trajectories (the extra ``ballbeam-cpp[plot]``).
 
-* :func:`plot_solution` draws the paper's Figure 2 (Palmer & Feng 1999, Section 4): ball
-  position ``r = x1``, ball velocity ``r' = x2``, beam angle ``theta = x3`` and control ``u``
-  against time, four stacked panels.
-* :func:`plot_comparison` draws the same panels with the optimum and each controller's
-  closed-loop trajectory overlaid.
-* :func:`animate` draws the beam tilting about its pivot and the ball rolling along it.
-* :func:`plot_sweep` draws the optimal cost over a sweep's grid (a line or a heat map).
-
-matplotlib is imported only when one of these functions is called, so ``import ballbeam_cpp``
-(and ``import ballbeam_cpp.plot``) never needs it. Figures are drawn on matplotlib's Agg
-canvas directly (no ``pyplot``, no global backend switch), so plotting works headless and
-leaves an interactive session's backend alone.
+:func:`plot_solution` draws the paper's Figure 2 (Palmer & Feng 1999, Section 4): ``r``,
+``r'``, ``theta`` and ``u`` against time; :func:`plot_comparison` overlays controllers' runs
+on it; :func:`animate` draws the beam and the ball; :func:`plot_sweep` draws ``J*`` over a
+sweep. matplotlib is imported only when they are called (docs/design-compare.md).
 """
 
 from __future__ import annotations
@@ -30,7 +22,6 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from .problem import Problem
     from .solution import Solution
     from .sweep import SweepResult
 
@@ -60,6 +51,7 @@ ANIMATION_SIZE_IN: Final[tuple[float, float]] = (6.4, 3.6)
 MAX_FRAMES: Final[int] = 150
 
 PathLike = Union[str, "os.PathLike[str]"]
+_Vector = npt.NDArray[np.float64]
 
 #: The four panels: (y-axis label, how the series is named in :class:`PlotData`).
 _PANELS: Final[tuple[tuple[str, str], ...]] = (
@@ -74,24 +66,18 @@ _ANIMATION_SUFFIXES: Final[tuple[str, ...]] = (".gif", ".mp4")
 class Run(Protocol):
     """A trajectory to overlay on the optimum, such as a controller's closed-loop run.
 
-    Any object with these attributes will do.
+    Any object will do with a ``name`` (the legend's label), times ``t`` (n,), states
+    ``x = [r, r', theta, theta']`` (4, n) and controls ``u`` (n,).
     """
 
     @property
-    def name(self) -> str:
-        """Label for the legend."""
-
+    def name(self) -> str: ...
     @property
-    def t(self) -> npt.NDArray[np.float64]:
-        """Times, shape (n,)."""
-
+    def t(self) -> _Vector: ...
     @property
-    def x(self) -> npt.NDArray[np.float64]:
-        """States ``[r, r', theta, theta']`` at those times, shape (4, n)."""
-
+    def x(self) -> _Vector: ...
     @property
-    def u(self) -> npt.NDArray[np.float64]:
-        """Controls at those times, shape (n,)."""
+    def u(self) -> _Vector: ...
 
 
 @dataclass(frozen=True)
@@ -138,18 +124,12 @@ class AnimationData:
     beam_half_length: float
 
 
-# -- matplotlib, lazily -----------------------------------------------------------------------
-
-
 def _figure(
     size_in: tuple[float, float], *, layout: Literal["constrained"] | None = "constrained"
 ) -> Figure:
-    """A figure on its own Agg canvas: no pyplot state, independent of the session's backend.
-
-    Needs matplotlib and Pillow (for the GIF writer); if they are missing, says how to install
-    them."""
+    """A figure on its own Agg canvas (no pyplot); says how to install what is missing."""
     try:
-        import PIL  # noqa: F401
+        import PIL  # noqa: F401  (the GIF writer's)
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as error:
@@ -163,10 +143,11 @@ def _figure(
     return figure
 
 
-# -- data checks ------------------------------------------------------------------------------
-
-
-_Vector = npt.NDArray[np.float64]
+def _save(figure: Figure, path: PathLike) -> None:
+    target = Path(path)
+    if target.suffix.lower() != ".png":
+        raise ValueError(f"figures are written as PNG: path must end in .png, got {str(path)!r}")
+    figure.savefig(target, dpi=FIGURE_DPI, format="png")
 
 
 def _trajectory(
@@ -191,33 +172,13 @@ def _trajectory(
     return times, states, controls
 
 
-def _title(heading: str, solution: Solution) -> str:
-    """A default title: ``heading``, the problem (T, x0, and xf unless 0) and the cost J*."""
-    problem = solution.problem
-    x0 = ", ".join(f"{v:g}" for v in problem.x0)
-    text = f"{heading}: T = {problem.T:g} s, $x_0$ = ({x0})"
-    if np.any(problem.xf != 0.0):
-        text += ", $x_f$ = (" + ", ".join(f"{v:g}" for v in problem.xf) + ")"
-    return f"{text}, $J^*$ = {solution.cost:.6g}"
-
-
 # -- the four panels --------------------------------------------------------------------------
-
-
-def _panels(figure: Figure) -> list[Axes]:
-    axes = list(figure.subplots(len(_PANELS), 1, sharex=True, squeeze=False)[:, 0])
-    for ax, (ylabel, _) in zip(axes, _PANELS):
-        ax.set_ylabel(ylabel)
-        ax.grid(True, linewidth=0.5, alpha=0.5)
-    axes[-1].set_xlabel("time $t$ [s]")
-    return axes
 
 
 def _draw(
     axes: Sequence[Axes], label: str, t: _Vector, x: _Vector, u: _Vector, **style: Any
 ) -> PlotData:
-    series = (x[0], x[1], x[2], u)
-    lines = [ax.plot(t, y, label=label, **style)[0] for ax, y in zip(axes, series)]
+    lines = [ax.plot(t, y, label=label, **style)[0] for ax, y in zip(axes, (*x[:3], u))]
     # Read the data back from the lines themselves, so a caller checks what was drawn.
     drawn = {
         name: np.asarray(line.get_ydata(), dtype=np.float64)
@@ -226,44 +187,50 @@ def _draw(
     return PlotData(label=label, t=np.asarray(lines[0].get_xdata(), dtype=np.float64), **drawn)
 
 
-def _draw_limits(axes: Sequence[Axes], problem: Problem) -> None:
-    """Dotted lines at the problem's limits on r, theta and u, where they are set."""
-    for panel, name in ((0, "r_max"), (2, "theta_max"), (3, "umax")):
-        if (limit := getattr(problem, name)) is not None:
-            for level in (-limit, limit):
-                axes[panel].axhline(level, color="0.4", linestyle=":", linewidth=1.0)
-
-
-def _save(figure: Figure, path: PathLike) -> None:
-    target = Path(path)
-    if target.suffix.lower() != ".png":
-        raise ValueError(f"figures are written as PNG: path must end in .png, got {str(path)!r}")
-    figure.savefig(target, dpi=FIGURE_DPI, format="png")
-
-
-_Checked = tuple[str, _Vector, _Vector, _Vector]
-
-
 def _figure_2(
-    problem: Problem,
-    optimum: _Checked,
-    runs: list[_Checked] | None,
+    optimum: Solution,
+    what: str,
+    runs: Iterable[Run] | None,
     path: PathLike,
     title: str,
     **style: Any,
 ) -> list[PlotData]:
-    """Draw the four panels, the checked optimum (black, in ``style``) and ``runs`` over it,
-    with a legend unless ``runs`` is None, and the limits of ``problem``; save to ``path``."""
+    """Check ``runs`` and the optimum (``what`` in messages), draw them on the four panels
+    (the optimum black, in ``style``; a legend unless ``runs`` is None) with the problem's
+    limits dotted, and save to ``path``."""
+    checked = [
+        (str(run.name), *_trajectory(f"run {run.name!r}", run.t, run.x, run.u))
+        for run in runs or ()
+    ]
+    best = _trajectory(what, optimum.t, optimum.x, optimum.u)
     figure = _figure(FIGURE_SIZE_IN)
-    axes = _panels(figure)
-    drawn = [_draw(axes, *optimum, color="black", **style)]
-    drawn += [_draw(axes, *run, linewidth=1.2, zorder=3) for run in runs or ()]
-    _draw_limits(axes, problem)
+    axes = list(figure.subplots(len(_PANELS), 1, sharex=True, squeeze=False)[:, 0])
+    for ax, (ylabel, _) in zip(axes, _PANELS):
+        ax.set_ylabel(ylabel)
+        ax.grid(True, linewidth=0.5, alpha=0.5)
+    axes[-1].set_xlabel("time $t$ [s]")
+    drawn = [_draw(axes, "optimum", *best, color="black", **style)]
+    drawn += [_draw(axes, *run, linewidth=1.2, zorder=3) for run in checked]
+    problem = optimum.problem
+    for panel, name in ((0, "r_max"), (2, "theta_max"), (3, "umax")):
+        if (limit := getattr(problem, name)) is not None:
+            for level in (-limit, limit):
+                axes[panel].axhline(level, color="0.4", linestyle=":", linewidth=1.0)
     if runs is not None:
         axes[0].legend(loc="best", fontsize="small")
     figure.suptitle(title)
     _save(figure, path)
     return drawn
+
+
+def _title(heading: str, solution: Solution) -> str:
+    """A default title: ``heading``, the problem (T, x0, and xf unless 0) and the cost J*."""
+    problem = solution.problem
+    x0 = ", ".join(f"{v:g}" for v in problem.x0)
+    text = f"{heading}: T = {problem.T:g} s, $x_0$ = ({x0})"
+    if np.any(problem.xf != 0.0):
+        text += ", $x_f$ = (" + ", ".join(f"{v:g}" for v in problem.xf) + ")"
+    return f"{text}, $J^*$ = {solution.cost:.6g}"
 
 
 def plot_solution(solution: Solution, path: PathLike, *, title: str | None = None) -> PlotData:
@@ -278,16 +245,15 @@ def plot_solution(solution: Solution, path: PathLike, *, title: str | None = Non
     solution : Solution
         The solution to draw.
     path : str or os.PathLike
-        File to write, ending in ``.png``; :data:`FIGURE_SIZE_IN` at :data:`FIGURE_DPI`
-        (800 x 1000 pixels).
+        File to write, ending in ``.png``; :data:`FIGURE_SIZE_IN` at :data:`FIGURE_DPI`.
     title : str, optional
         Figure title; by default the problem (``T``, ``x0``) and the cost ``J*``.
 
     Returns
     -------
     PlotData
-        The drawn data, read back from the figure: ``t`` is ``solution.t``, ``r``,
-        ``r_dot`` and ``theta`` are ``solution.x[0:3]`` and ``u`` is ``solution.u``.
+        The drawn data, read back from the figure: ``solution.t``, ``solution.x[0:3]`` and
+        ``solution.u``.
 
     Raises
     ------
@@ -296,26 +262,24 @@ def plot_solution(solution: Solution, path: PathLike, *, title: str | None = Non
     ValueError
         If ``path`` does not end in ``.png`` or the solution has no trajectory.
     """
-    optimum = ("optimum", *_trajectory("solution", solution.t, solution.x, solution.u))
     if title is None:
         title = _title("Optimal ball-and-beam trajectory", solution)
-    return _figure_2(solution.problem, optimum, None, path, title, linewidth=1.5)[0]
+    return _figure_2(solution, "solution", None, path, title, linewidth=1.5)[0]
 
 
 def plot_comparison(
     optimum: Solution, runs: Iterable[Run], path: PathLike, *, title: str | None = None
 ) -> list[PlotData]:
-    """Draw the four panels of :func:`plot_solution` with controllers' runs overlaid.
+    """Draw the panels of :func:`plot_solution` with controllers' runs over the optimum.
 
     Parameters
     ----------
     optimum : Solution
         The optimal solution, drawn solid black and labelled ``"optimum"``.
     runs : iterable of Run
-        Trajectories to overlay (e.g. closed-loop simulations): objects with ``name``,
-        ``t`` (n,), ``x`` (4, n) and ``u`` (n,); each labelled by its ``name``.
+        Trajectories to overlay (e.g. closed-loop simulations), labelled by their ``name``.
     path : str or os.PathLike
-        File to write, ending in ``.png``; 800 x 1000 pixels.
+        File to write, ending in ``.png``.
     title : str, optional
         Figure title; by default the problem and ``J*``.
 
@@ -331,27 +295,33 @@ def plot_comparison(
     ValueError
         If ``path`` does not end in ``.png`` or a trajectory has inconsistent shapes.
     """
-    checked: list[_Checked] = [
-        (str(run.name), *_trajectory(f"run {run.name!r}", run.t, run.x, run.u)) for run in runs
-    ]
-    optimum_checked = ("optimum", *_trajectory("optimum", optimum.t, optimum.x, optimum.u))
     if title is None:
         title = _title("Controllers against the optimum", optimum)
     # The optimum is drawn thick and underneath, so a run that tracks it stays visible.
-    return _figure_2(
-        optimum.problem, optimum_checked, checked, path, title, linewidth=2.5, zorder=2
-    )
+    return _figure_2(optimum, "optimum", runs, path, title, linewidth=2.5, zorder=2)
 
 
 # -- animation --------------------------------------------------------------------------------
 
 
 def _animation_writer(path: Path, fps: int) -> Any:
+    """ffmpeg's writer for an MP4; for a GIF, Pillow's, quantising each frame to 64 colours as
+    it is grabbed (docs/design-compare.md)."""
     import matplotlib
     from matplotlib import animation
+    from PIL import Image
+
+    class PaletteGifWriter(animation.PillowWriter):
+        def grab_frame(self, **savefig_kwargs: Any) -> None:
+            super().grab_frame(**savefig_kwargs)
+            frames = getattr(self, "_frames", None)  # left alone if Pillow keeps them elsewhere
+            if isinstance(frames, list) and frames and isinstance(frames[-1], Image.Image):
+                frames[-1] = (
+                    frames[-1].convert("RGB").quantize(colors=64, method=Image.Quantize.FASTOCTREE)
+                )
 
     if path.suffix.lower() == ".gif":
-        return _gif_writer(animation.PillowWriter)(fps=fps)
+        return PaletteGifWriter(fps=fps)
     if not animation.FFMpegWriter.isAvailable():
         ffmpeg = str(matplotlib.rcParams["animation.ffmpeg_path"])
         raise ValueError(
@@ -361,58 +331,37 @@ def _animation_writer(path: Path, fps: int) -> Any:
     return animation.FFMpegWriter(fps=fps)
 
 
-def _gif_writer(base: type) -> type:
-    """matplotlib's PillowWriter, quantising each frame to a 64-colour palette as it is grabbed.
-
-    Left to itself, Pillow quantises every RGBA frame when the GIF is saved, which is most of
-    an animation's run time (about 18 ms of 40 ms a frame at 640 x 360); the fast octree
-    quantiser on the RGB frame takes about 2 ms and these flat drawings need few colours.
-    Should a future PillowWriter keep its frames elsewhere, it is used unchanged.
-    """
-    from PIL import Image
-
-    class PaletteGifWriter(base):  # type: ignore[misc]
-        def grab_frame(self, **savefig_kwargs: Any) -> None:
-            super().grab_frame(**savefig_kwargs)
-            frames = getattr(self, "_frames", None)
-            if isinstance(frames, list) and frames and isinstance(frames[-1], Image.Image):
-                frames[-1] = (
-                    frames[-1].convert("RGB").quantize(colors=64, method=Image.Quantize.FASTOCTREE)
-                )
-
-    return PaletteGifWriter
-
-
 def _frames(
-    source: Any, x: npt.ArrayLike | None, duration: float | None, fps: int
-) -> tuple[_Vector, _Vector]:
-    """Resample a trajectory at uniformly spaced frame times."""
-    if x is None:
-        if not (hasattr(source, "t") and hasattr(source, "x")):
-            raise TypeError(
-                "animate needs times and states: animate(t, x, path), or a Solution or a run "
-                "(with .t and .x) as the first argument and no x"
-            )
-        t, states, _ = _trajectory("trajectory", source.t, source.x)
-    else:
-        t, states, _ = _trajectory("trajectory", source, x)
+    source: Any, x: npt.ArrayLike | None, fps: int, duration: float | None, half: float | None
+) -> AnimationData:
+    """Check the arguments of :func:`animate` and resample at uniformly spaced frame times."""
+    if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not 1 <= fps <= MAX_FPS:
+        raise ValueError(f"fps must be an integer in [1, {MAX_FPS}], got {fps!r}")
+    if x is None and not (hasattr(source, "t") and hasattr(source, "x")):
+        raise TypeError(
+            "animate needs times and states: animate(t, x, path), or a Solution or a run "
+            "(with .t and .x) as the first argument and no x"
+        )
+    t, states, _ = _trajectory("trajectory", *((source.t, source.x) if x is None else (source, x)))
     if not np.all(np.isfinite(t)) or not np.all(np.isfinite(states)):
         raise ValueError("animate: t and x must be finite")
-    span = float(t[-1] - t[0])
     if duration is None:
-        count = min(MAX_FRAMES, max(2, round(span * fps) + 1))
-    else:
-        if not (math.isfinite(duration) and duration > 0.0):
-            raise ValueError(f"duration must be a finite number > 0, got {duration!r}")
+        count = min(MAX_FRAMES, max(2, round(float(t[-1] - t[0]) * fps) + 1))
+    elif math.isfinite(duration) and duration > 0.0:
         count = max(2, round(duration * fps))
+    else:
+        raise ValueError(f"duration must be a finite number > 0, got {duration!r}")
     times = np.linspace(t[0], t[-1], count)
     times[-1] = t[-1]  # exactly the last time, within the dense output's domain
-    if x is None and callable(source):
-        # A Solution: its dense output (state part of z = [x, lambda]).
+    if x is None and callable(source):  # a Solution: the state part of its dense output
         frames = np.asarray(source(times), dtype=np.float64)[:4]
     else:
         frames = np.vstack([np.interp(times, t, row) for row in states])
-    return times, frames
+    if half is None:
+        half = 1.1 * float(np.max(np.abs(frames[0]))) or 1.0
+    elif not (math.isfinite(half) and half > 0.0):
+        raise ValueError(f"beam_half_length must be a finite number > 0, got {half!r}")
+    return AnimationData(t=times, x=frames, fps=int(fps), beam_half_length=float(half))
 
 
 def animate(
@@ -424,31 +373,26 @@ def animate(
     fps: int = 30,
     duration: float | None = None,
 ) -> AnimationData:
-    """Animate the beam tilting and the ball rolling along a trajectory.
-
-    The beam is a line through its pivot at angle ``theta = x3`` (a positive angle raises
-    the end at positive ``r``); the ball is a disc resting on it at distance ``r = x1``
-    from the pivot. Each frame shows its time.
+    """Animate the beam tilting (``theta = x3``) and the ball rolling along it (``r = x1``).
 
     Parameters
     ----------
     t : array_like of shape (n,), or Solution, or Run
-        Times of the trajectory; or a :class:`~ballbeam_cpp.Solution` (resampled through
-        its dense output) or any object with ``t`` and ``x`` (resampled by linear
-        interpolation), with ``x`` omitted.
+        Times of the trajectory; or, with ``x`` omitted, a :class:`~ballbeam_cpp.Solution`
+        (resampled through its dense output) or any object with ``t`` and ``x`` (resampled
+        by linear interpolation).
     x : array_like, shape (4, n), optional
-        States at the times ``t``; omitted when ``t`` is a solution or a run.
+        States at the times ``t``.
     path : str or os.PathLike
-        File to write: ``.gif`` (Pillow) or ``.mp4`` (needs ffmpeg). Frames are
-        :data:`ANIMATION_SIZE_IN` at :data:`FIGURE_DPI` (640 x 360 pixels).
+        File to write: ``.gif`` or ``.mp4`` (needs ffmpeg), frames of
+        :data:`ANIMATION_SIZE_IN` at :data:`FIGURE_DPI`.
     beam_half_length : float, optional
         Half the drawn beam's length; by default 1.1 times the largest ``|r|``.
     fps : int, default 30
-        Frames per second.
+        Frames per second, in [1, 100].
     duration : float, optional
-        Length of the animation in seconds (``round(duration * fps)`` frames, at least 2).
-        By default the trajectory plays in real time, but with at most :data:`MAX_FRAMES`
-        frames (played faster than real time when the trajectory is longer).
+        Length in seconds (``round(duration * fps)`` frames, at least 2); by default real
+        time, but at most :data:`MAX_FRAMES` frames.
 
     Returns
     -------
@@ -471,17 +415,7 @@ def animate(
             f"cannot write an animation to {str(path)!r}: the suffix must be .gif or .mp4 "
             f"(.mp4 needs ffmpeg), got {target.suffix or 'none'!r}"
         )
-    if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not 1 <= fps <= MAX_FPS:
-        raise ValueError(f"fps must be an integer in [1, {MAX_FPS}], got {fps!r}")
-    fps = int(fps)
-    times, frames = _frames(t, x, duration, fps)
-    if beam_half_length is None:
-        beam_half_length = 1.1 * float(np.max(np.abs(frames[0])))
-        if beam_half_length == 0.0:
-            beam_half_length = 1.0
-    elif not (math.isfinite(beam_half_length) and beam_half_length > 0.0):
-        raise ValueError(f"beam_half_length must be a finite number > 0, got {beam_half_length!r}")
-    data = AnimationData(t=times, x=frames, fps=fps, beam_half_length=float(beam_half_length))
+    data = _frames(t, x, fps, duration, beam_half_length)
     _draw_frames(target, data)
     return data
 
@@ -513,10 +447,9 @@ def _draw_frames(target: Path, data: AnimationData) -> None:
 
     with writer.saving(figure, str(target), dpi=FIGURE_DPI):
         for time, (r, _, theta, _) in zip(times, frames.T):
-            along = np.array((math.cos(theta), math.sin(theta)))
-            normal = np.array((-math.sin(theta), math.cos(theta)))
-            beam.set_data([-half * along[0], half * along[0]], [-half * along[1], half * along[1]])
-            ball.center = tuple(r * along + radius * normal)
+            cos, sin = math.cos(theta), math.sin(theta)
+            beam.set_data([-half * cos, half * cos], [-half * sin, half * sin])
+            ball.center = (r * cos - radius * sin, r * sin + radius * cos)
             clock.set_text(f"t = {time:.{decimals}f} s   r = {r:+.3f} m   theta = {theta:+.3f} rad")
             writer.grab_frame()
 
@@ -525,8 +458,6 @@ def _draw_frames(target: Path, data: AnimationData) -> None:
 
 #: Size of a sweep figure in inches (at :data:`FIGURE_DPI`): 800 x 600 pixels.
 SWEEP_SIZE_IN: Final[tuple[float, float]] = (8.0, 6.0)
-
-
 #: Axis labels of the sweep parameters that have a physical name.
 _SWEEP_LABELS: Final[dict[str, str]] = {
     "T": "horizon $T$ [s]",
@@ -571,10 +502,10 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
     figure = _figure(SWEEP_SIZE_IN)
     axes = figure.add_subplot()
     labels = [_SWEEP_LABELS.get(name, name) for name in names]
+    axes.set_xlabel(labels[-1])
+    axes.set_ylabel("optimal cost $J^*$" if len(names) == 1 else labels[0])
     if len(names) == 1:
         axes.plot(result.axes[names[0]], cost, marker=".", color="C0")
-        axes.set_xlabel(labels[0])
-        axes.set_ylabel("optimal cost $J^*$")
         axes.grid(True, alpha=0.3)
     else:
         from matplotlib import colormaps
@@ -583,8 +514,6 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
         x, y = result.axes[names[1]], result.axes[names[0]]
         mesh = axes.pcolormesh(x, y, np.ma.masked_invalid(cost), shading="nearest", cmap=colours)
         figure.colorbar(mesh, ax=axes, label="optimal cost $J^*$")
-        axes.set_xlabel(labels[1])
-        axes.set_ylabel(labels[0])
     failures = f" ({failed} failed)" if failed else ""
     axes.set_title(f"$J^*$ over {len(result)} points{failures}")
     _save(figure, path)
