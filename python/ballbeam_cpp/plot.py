@@ -439,8 +439,7 @@ def _draw_frames(target: Path, data: AnimationData) -> None:
     (beam,) = ax.plot([], [], color="0.2", linewidth=4.0, solid_capstyle="round", zorder=2)
     ball = Circle((0.0, 0.0), radius, color="tab:red", zorder=3)
     ax.add_patch(ball)
-    # Enough decimals that consecutive frames' labels differ, so no two frames are identical
-    # (a GIF writer may merge identical frames, and each frame should say when it is).
+    # Enough decimals that consecutive frames' clocks differ (docs/design-compare.md).
     step = float(times[1] - times[0])
     decimals = max(2, math.ceil(-math.log10(step)) + 1) if step < 1.0 else 2
     clock = ax.text(0.02, 0.95, "", transform=ax.transAxes, va="top", family="monospace")
