@@ -125,8 +125,7 @@ class ComparisonReport:
 def _named(
     controllers: Mapping[str, ControllerLike] | Sequence[ControllerLike],
 ) -> list[tuple[str, Any]]:
-    """Name each controller: its key, its ``name`` or ``__name__``, or ``controller<i>``;
-    repeated names get ``#2``, ``#3``, ..."""
+    """Each controller's key, name or __name__, else controller<i>; repeats get #2, #3, ..."""
     if isinstance(controllers, Mapping):
         return [(str(name), controller) for name, controller in controllers.items()]
     named: list[tuple[str, Any]] = []

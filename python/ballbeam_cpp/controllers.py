@@ -235,12 +235,7 @@ def linear(K: npt.ArrayLike) -> Feedback:
 
 
 def _replay(solution: Solution, start: float, stop: float) -> OpenLoop:
-    """``solution``'s control on ``[start, stop]`` as an open loop in ``tau = t - start``.
-
-    Collocation (which may saturate): its control on the mesh, linearly interpolated.
-    Otherwise ``u = -lambda4 / (2R)`` and ``du/dt = -lambda4' / (2R)`` (``lambda4'`` from
-    ``_core.hamiltonian_rhs``) on the dense output, a C^1 cubic Hermite replay.
-    """
+    """``solution``'s control on [start, stop], open loop in tau = t - start (see docs)."""
     if solution.method == "collocation":
         return OpenLoop(solution.t - start, np.array(solution.u))
     problem = solution.problem

@@ -195,9 +195,7 @@ def _figure_2(
     title: str,
     **style: Any,
 ) -> list[PlotData]:
-    """Check ``runs`` and the optimum (``what`` in messages), draw them on the four panels
-    (the optimum black, in ``style``; a legend unless ``runs`` is None) with the problem's
-    limits dotted, and save to ``path``."""
+    """Check and draw the optimum (black, in ``style``), ``runs`` and the limits; save."""
     checked = [
         (str(run.name), *_trajectory(f"run {run.name!r}", run.t, run.x, run.u))
         for run in runs or ()
@@ -305,8 +303,7 @@ def plot_comparison(
 
 
 def _animation_writer(path: Path, fps: int) -> Any:
-    """ffmpeg's writer for an MP4; for a GIF, Pillow's, quantising each frame to 64 colours as
-    it is grabbed (docs/design-compare.md)."""
+    """ffmpeg's writer, or for a GIF Pillow's, quantising frames as they are grabbed."""
     import matplotlib
     from matplotlib import animation
     from PIL import Image
