@@ -273,9 +273,9 @@ class RecedingHorizon(Controller):
         if self._solver is not None:
             solution = self._solver(problem)
         else:
-            from .solve import solve
+            from .solve import default_method, solve
 
-            solution = solve(problem, method="collocation" if problem.limits else "shooting")
+            solution = solve(problem, method=default_method(problem))
         if not solution.converged:
             self.failed_solves += 1
         return solution
