@@ -51,21 +51,38 @@ auto side_field(std::optional<Side> Result::*side, Get get) {
 void bind_sides(py::class_<Result>& cls) {
   const auto shooting = [](auto get) { return side_field(&Result::shooting, get); };
   const auto collocation = [](auto get) { return side_field(&Result::collocation, get); };
+  const auto none_for = [](const char* doc, const char* method) {
+    return std::string(doc) + "; ``None`` for " + method + ".";
+  };
+  static const std::string for_collocation[] = {
+      none_for("Shooting segments", "collocation"),
+      none_for("Shooting node times, shape (segments + 1,)", "collocation"),
+      none_for("z at the first ``segments`` nodes, shape (segments, 8)", "collocation"),
+      none_for("Largest boundary-condition or segment-matching residual", "collocation"),
+      none_for("Homotopy steps in ``x0`` taken (0: Newton converged from the initial guess)",
+               "collocation")};
+  static const std::string for_shooting[] = {
+      none_for("Collocation mesh intervals", "shooting"),
+      none_for("Largest collocation defect or boundary residual", "shooting"),
+      none_for("Ipopt iterations, over all meshes", "shooting"),
+      none_for("Ipopt's return status name (e.g. ``\"Solve_Succeeded\"``)", "shooting"),
+      none_for("Re-solves done by mesh refinement", "shooting"),
+      none_for("Largest per-interval error estimate of the final mesh", "shooting")};
   cls.def_property_readonly(
          "shooting", [](const Result& r) { return r.shooting; },
-         "The Newton solve (a ShootingResult without its trajectory) or None.")
+         "The Newton solve (a ShootingResult without its trajectory) or ``None``.")
       .def_property_readonly(
           "collocation", [](const Result& r) { return r.collocation; },
-          "The collocation solve (a CollocationResult) or None.")
+          "The collocation solve (a CollocationResult) or ``None``.")
       .def_property_readonly("segments", shooting([](const Solution& s) { return s.segments(); }),
-                             "Shooting segments; None for collocation.")
+                             for_collocation[0].c_str())
       .def_property_readonly(
           "node_times",
           [](const py::object& self) -> py::object {
             const Result& r = of(self);
             return r.shooting ? py::object(view(self, r.shooting->node_times)) : py::none();
           },
-          "Shooting node times, shape (segments + 1,); None for collocation.")
+          for_collocation[1].c_str())
       .def_property_readonly(
           "nodes",
           [](const py::object& self) -> py::object {
@@ -75,35 +92,35 @@ void bind_sides(py::class_<Result>& cls) {
             const auto n = static_cast<py::ssize_t>(nodes.size());
             return view(self, nodes.empty() ? nullptr : nodes.front().data(), {n, 8}, {8, 1});
           },
-          "z at the first segments nodes, shape (segments, 8); None for collocation.")
-      .def_property_readonly(
-          "boundary_residual", shooting([](const Solution& s) { return s.boundary_residual; }),
-          "Largest boundary-condition or segment-matching residual; None for collocation.")
+          for_collocation[2].c_str())
+      .def_property_readonly("boundary_residual",
+                             shooting([](const Solution& s) { return s.boundary_residual; }),
+                             for_collocation[3].c_str())
       .def_property_readonly("continuation_steps",
                              shooting([](const Solution& s) { return s.continuation_steps; }),
-                             "Homotopy steps in x0 taken; None for collocation.")
+                             for_collocation[4].c_str())
       .def_property_readonly("intervals",
                              collocation([](const CollocationResult& c) { return c.intervals; }),
-                             "Collocation mesh intervals; None for shooting.")
+                             for_shooting[0].c_str())
       .def_property_readonly("max_defect",
                              collocation([](const CollocationResult& c) { return c.max_defect; }),
-                             "Largest collocation defect or boundary residual; None for shooting.")
+                             for_shooting[1].c_str())
       .def_property_readonly("ipopt_iterations", collocation([](const CollocationResult& c) {
                                return c.ipopt_iterations;
                              }),
-                             "Ipopt iterations, all meshes; None for shooting.")
-      .def_property_readonly(
-          "ipopt_status",
-          collocation([](const CollocationResult& c) { return c.ipopt_status_name; }),
-          "Ipopt's return status name (e.g. 'Solve_Succeeded'); None for shooting.")
+                             for_shooting[2].c_str())
+      .def_property_readonly("ipopt_status", collocation([](const CollocationResult& c) {
+                               return c.ipopt_status_name;
+                             }),
+                             for_shooting[3].c_str())
       .def_property_readonly("mesh_iterations", collocation([](const CollocationResult& c) {
                                return c.mesh_iterations;
                              }),
-                             "Re-solves done by mesh refinement; None for shooting.")
-      .def_property_readonly(
-          "error_estimate",
-          collocation([](const CollocationResult& c) { return c.error_estimate; }),
-          "Largest per-interval error estimate of the final mesh; None for shooting.");
+                             for_shooting[4].c_str())
+      .def_property_readonly("error_estimate", collocation([](const CollocationResult& c) {
+                               return c.error_estimate;
+                             }),
+                             for_shooting[5].c_str());
 }
 
 void bind_result_class(py::module_& m) {
@@ -116,23 +133,29 @@ collocation, collocation-side ones (``intervals``, ``max_defect``, ``ipopt_itera
 ``ipopt_status``, ``mesh_iterations``, ``error_estimate``) None for shooting; the hybrid has
 both (its collocation is the coarse solve that seeded shooting).
 )doc");
-  cls.def_property_readonly("method",
-                            [](const Result& r) { return std::string(method_name(r.method)); })
-      .def_readonly("status", &Result::status)
-      .def_readonly("message", &Result::message)
-      .def_property_readonly("converged", &Result::converged)
-      .def_readonly("problem", &Result::problem)
-      .def_readonly("cost", &Result::cost, "J; NaN when the solve did not converge.")
+  cls.def_property_readonly(
+         "method", [](const Result& r) { return std::string(method_name(r.method)); },
+         "Name of the method used: ``\"shooting\"``, ``\"collocation\"`` or ``\"hybrid\"``.")
+      .def_readonly("status", &Result::status, "Outcome of the solve.")
+      .def_readonly("message", &Result::message, "The solver's description of the outcome.")
+      .def_property_readonly("converged", &Result::converged,
+                             "Whether the solver met its tolerance.")
+      .def_readonly("problem", &Result::problem, "The problem that was solved.")
+      .def_readonly("cost", &Result::cost, "The cost ``J*``; NaN when the solve did not converge.")
       .def_readonly("hamiltonian_spread", &Result::hamiltonian_spread,
-                    "max |H(t) - H(0)| over the output grid.")
-      .def_readonly("solve_time_s", &Result::solve_time_s)
+                    "Largest ``|H(t) - H(0)|`` on the output grid.")
+      .def_readonly("solve_time_s", &Result::solve_time_s,
+                    "Wall-clock time of the solve in seconds.")
       .def_property_readonly("iterations", &Result::iterations,
-                             "Newton iterations (shooting, hybrid) or Ipopt's (collocation).")
+                             "Newton iterations (shooting, the hybrid's polish) or Ipopt's "
+                             "(collocation).")
       .def_property_readonly(
           "z0", [](const py::object& s) { return view(s, of(s).z0.data(), {8}, {1}); },
-          "[x(0), lambda(0)], shape (8,).")
+          "State and costate at ``t = 0``, ``[x(0), lambda(0)]``, shape (8,).")
       .def_property_readonly(
-          "t", [](const py::object& s) { return view(s, of(s).t); }, "Output grid, shape (n,).")
+          "t", [](const py::object& s) { return view(s, of(s).t); },
+          "Output grid from 0 to ``T``, shape (n,): CVODES's (shooting, hybrid) or the mesh "
+          "(collocation).")
       .def_property_readonly(
           "z",
           [](const py::object& s) {
@@ -146,13 +169,16 @@ both (its collocation is the coarse solve that seeded shooting).
           "State on the grid, shape (4, n).")
       .def_property_readonly(
           "costate", [](const py::object& s) { return half(s, of(s).z, 4); },
-          "Costate on the grid, shape (4, n).")
+          "Costate on the grid, shape (4, n): from the shooting nodes' integration, or "
+          "collocation's multiplier-based estimate (fourth order in the mesh width).")
       .def_property_readonly(
           "u", [](const py::object& s) { return view(s, of(s).u); },
-          "The control on the grid, shape (n,).")
+          "Optimal control on the grid, shape (n,): ``-costate[3] / (2 R)`` (shooting, "
+          "hybrid) or the transcription's control, which respects ``umax`` (collocation).")
       .def_property_readonly(
           "hamiltonian", [](const py::object& s) { return view(s, of(s).hamiltonian); },
-          "H = L + lambda^T f on the grid at the control u, shape (n,).")
+          "Hamiltonian ``L + lambda^T f`` on the grid at ``u``, shape (n,); constant along an "
+          "exact optimal trajectory.")
       .def_property_readonly(
           "stats",
           [](const Result& r) {
@@ -162,8 +188,8 @@ both (its collocation is the coarse solve that seeded shooting).
             d["error_estimate"] = r.collocation->error_estimate;
             return d;
           },
-          "Integrator counters (shooting, hybrid) or the mesh refinement's "
-          "mesh_iterations and error_estimate (collocation); a new dict.");
+          "Integrator counters (``steps``, ``rhs_evals``, ...) for shooting and the hybrid, "
+          "``mesh_iterations`` and ``error_estimate`` for collocation; a new dict.");
   bind_sides(cls);
   cls.def(
          "evaluate",

@@ -657,119 +657,137 @@ class Result:
     @property
     def boundary_residual(self) -> typing.Any:
         """
-        Largest boundary-condition or segment-matching residual; None for collocation.
+        Largest boundary-condition or segment-matching residual; ``None`` for collocation.
         """
     @property
     def collocation(self) -> CollocationResult | None:
         """
-        The collocation solve (a CollocationResult) or None.
+        The collocation solve (a CollocationResult) or ``None``.
         """
     @property
     def continuation_steps(self) -> typing.Any:
         """
-        Homotopy steps in x0 taken; None for collocation.
+        Homotopy steps in ``x0`` taken (0: Newton converged from the initial guess); ``None`` for collocation.
         """
     @property
-    def converged(self) -> bool: ...
+    def converged(self) -> bool:
+        """
+        Whether the solver met its tolerance.
+        """
     @property
     def cost(self) -> float:
         """
-        J; NaN when the solve did not converge.
+        The cost ``J*``; NaN when the solve did not converge.
         """
     @property
     def costate(self) -> numpy.ndarray:
         """
-        Costate on the grid, shape (4, n).
+        Costate on the grid, shape (4, n): from the shooting nodes' integration, or collocation's multiplier-based estimate (fourth order in the mesh width).
         """
     @property
     def error_estimate(self) -> typing.Any:
         """
-        Largest per-interval error estimate of the final mesh; None for shooting.
+        Largest per-interval error estimate of the final mesh; ``None`` for shooting.
         """
     @property
     def hamiltonian(self) -> numpy.ndarray:
         """
-        H = L + lambda^T f on the grid at the control u, shape (n,).
+        Hamiltonian ``L + lambda^T f`` on the grid at ``u``, shape (n,); constant along an exact optimal trajectory.
         """
     @property
     def hamiltonian_spread(self) -> float:
         """
-        max |H(t) - H(0)| over the output grid.
+        Largest ``|H(t) - H(0)|`` on the output grid.
         """
     @property
     def intervals(self) -> typing.Any:
         """
-        Collocation mesh intervals; None for shooting.
+        Collocation mesh intervals; ``None`` for shooting.
         """
     @property
     def ipopt_iterations(self) -> typing.Any:
         """
-        Ipopt iterations, all meshes; None for shooting.
+        Ipopt iterations, over all meshes; ``None`` for shooting.
         """
     @property
     def ipopt_status(self) -> typing.Any:
         """
-        Ipopt's return status name (e.g. 'Solve_Succeeded'); None for shooting.
+        Ipopt's return status name (e.g. ``"Solve_Succeeded"``); ``None`` for shooting.
         """
     @property
     def iterations(self) -> int:
         """
-        Newton iterations (shooting, hybrid) or Ipopt's (collocation).
+        Newton iterations (shooting, the hybrid's polish) or Ipopt's (collocation).
         """
     @property
     def max_defect(self) -> typing.Any:
         """
-        Largest collocation defect or boundary residual; None for shooting.
+        Largest collocation defect or boundary residual; ``None`` for shooting.
         """
     @property
     def mesh_iterations(self) -> typing.Any:
         """
-        Re-solves done by mesh refinement; None for shooting.
+        Re-solves done by mesh refinement; ``None`` for shooting.
         """
     @property
-    def message(self) -> str: ...
+    def message(self) -> str:
+        """
+        The solver's description of the outcome.
+        """
     @property
-    def method(self) -> str: ...
+    def method(self) -> str:
+        """
+        Name of the method used: ``"shooting"``, ``"collocation"`` or ``"hybrid"``.
+        """
     @property
     def node_times(self) -> typing.Any:
         """
-        Shooting node times, shape (segments + 1,); None for collocation.
+        Shooting node times, shape (segments + 1,); ``None`` for collocation.
         """
     @property
     def nodes(self) -> typing.Any:
         """
-        z at the first segments nodes, shape (segments, 8); None for collocation.
+        z at the first ``segments`` nodes, shape (segments, 8); ``None`` for collocation.
         """
     @property
-    def problem(self) -> Problem: ...
+    def problem(self) -> Problem:
+        """
+        The problem that was solved.
+        """
     @property
     def segments(self) -> typing.Any:
         """
-        Shooting segments; None for collocation.
+        Shooting segments; ``None`` for collocation.
         """
     @property
     def shooting(self) -> ShootingResult | None:
         """
-        The Newton solve (a ShootingResult without its trajectory) or None.
+        The Newton solve (a ShootingResult without its trajectory) or ``None``.
         """
     @property
-    def solve_time_s(self) -> float: ...
+    def solve_time_s(self) -> float:
+        """
+        Wall-clock time of the solve in seconds.
+        """
     @property
     def stats(self) -> dict:
         """
-        Integrator counters (shooting, hybrid) or the mesh refinement's mesh_iterations and error_estimate (collocation); a new dict.
+        Integrator counters (``steps``, ``rhs_evals``, ...) for shooting and the hybrid, ``mesh_iterations`` and ``error_estimate`` for collocation; a new dict.
         """
     @property
-    def status(self) -> Status: ...
+    def status(self) -> Status:
+        """
+        Outcome of the solve.
+        """
     @property
     def t(self) -> numpy.ndarray:
         """
-        Output grid, shape (n,).
+        Output grid from 0 to ``T``, shape (n,): CVODES's (shooting, hybrid) or the mesh (collocation).
         """
     @property
     def u(self) -> numpy.ndarray:
         """
-        The control on the grid, shape (n,).
+        Optimal control on the grid, shape (n,): ``-costate[3] / (2 R)`` (shooting, hybrid) or the transcription's control, which respects ``umax`` (collocation).
         """
     @property
     def x(self) -> numpy.ndarray:
@@ -784,7 +802,7 @@ class Result:
     @property
     def z0(self) -> numpy.ndarray:
         """
-        [x(0), lambda(0)], shape (8,).
+        State and costate at ``t = 0``, ``[x(0), lambda(0)]``, shape (8,).
         """
 
 class SimulationStatus:

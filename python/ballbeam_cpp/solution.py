@@ -117,15 +117,16 @@ _T = TypeVar("_T")
 
 
 class _Field(Generic[_T]):
-    """A read-only property with docstring ``doc``, returning the core result's attribute of
-    the same name (or ``source``, a dotted path from the solution)."""
+    """A read-only property returning the core result's attribute of the same name, with its
+    docstring (or ``source``, a dotted path from the solution, documented by ``doc``)."""
 
-    def __init__(self, doc: str, source: str | None = None) -> None:
+    def __init__(self, doc: str | None = None, source: str | None = None) -> None:
         self.doc = doc
         self.source = source
 
     def __set_name__(self, owner: type, name: str) -> None:
-        field = property(operator.attrgetter(self.source or f"_result.{name}"), doc=self.doc)
+        doc = self.doc or getattr(_core.Result, name).__doc__
+        field = property(operator.attrgetter(self.source or f"_result.{name}"), doc=doc)
         if hasattr(field, "__set_name__"):  # Python >= 3.10: names the property in errors
             field.__set_name__(owner, name)
         setattr(owner, name, field)
@@ -207,9 +208,7 @@ class Solution:
 
     # -- what was solved ------------------------------------------------------------------
     problem: _Field[Problem] = _Field("The problem that was solved.", "_problem")
-    method: _Field[str] = _Field(
-        """Name of the method used (``"shooting"``, ``"collocation"`` or ``"hybrid"``)."""
-    )
+    method: _Field[str] = _Field()
     tol: _Field[float] = _Field("Tolerance the solve was asked for.", "_tol")
     start: _Field[str | None] = _Field(
         """How :func:`ballbeam_cpp.solve_many` obtained this solution: ``"warm"`` (shooting
@@ -240,64 +239,40 @@ class Solution:
             self._result, self._problem, tol=self._tol, options=self._options, start=start
         )
 
-    # -- outcome and answer ---------------------------------------------------------------
-    converged: _Field[bool] = _Field("Whether the solver met its tolerance.")
-    message: _Field[str] = _Field("The solver's description of the outcome.")
+    # -- the core result's fields, documented there ---------------------------------------
+    converged: _Field[bool] = _Field()
+    message: _Field[str] = _Field()
 
     @property
     def status(self) -> Status:
         """Outcome of the solve; a :class:`Status`, which is also a ``str``."""
         return Status(self._result.status.name)
 
-    z0: _Field[_Array] = _Field("State and costate at ``t = 0``, ``[x(0), lambda(0)]``, (8,).")
+    z0: _Field[_Array] = _Field()
 
     @property
     def costate0(self) -> _Array:
         """Costate at ``t = 0``, ``z0[4:]``, shape (4,); the gradient of ``J*`` in ``x0``."""
         return self._result.z0[4:]
 
-    cost: _Field[float] = _Field("Optimal cost ``J*``.")
-
-    # -- trajectory -----------------------------------------------------------------------
-    t: _Field[_Array] = _Field("Output grid, shape (n,), from 0 to ``T``.")
-    x: _Field[_Array] = _Field("State on the grid, shape (4, n).")
-    costate: _Field[_Array] = _Field("Costate on the grid, shape (4, n).")
-    u: _Field[_Array] = _Field(
-        """Optimal control on the grid, shape (n,): ``-costate[3] / (2 R)`` for shooting,
-        the transcription's control for collocation."""
-    )
-    hamiltonian: _Field[_Array] = _Field(
-        "Hamiltonian ``L + lambda^T f`` on the grid at ``u``, shape (n,); constant along an "
-        "exact optimal trajectory."
-    )
-
-    # -- diagnostics ----------------------------------------------------------------------
-    hamiltonian_spread: _Field[float] = _Field("Largest ``|H(t) - H(0)|`` on the output grid.")
-    iterations: _Field[int] = _Field("Newton iterations (shooting, hybrid) or Ipopt's.")
-    solve_time_s: _Field[float] = _Field("Wall-clock time of the solve in seconds.")
-    stats: _Field[dict[str, int | float]] = _Field(
-        """Integrator counters (``steps``, ``rhs_evals``, ...) for shooting and the hybrid,
-        ``mesh_iterations`` and ``error_estimate`` for collocation; a new dict."""
-    )
-    boundary_residual: _Field[float | None] = _Field(
-        "Largest boundary-condition or segment-matching residual; ``None`` for collocation."
-    )
-    continuation_steps: _Field[int | None] = _Field(
-        "Homotopy steps in ``x0`` taken (0: Newton converged from the initial guess); "
-        "``None`` for collocation."
-    )
-    segments: _Field[int | None] = _Field("Shooting segments; ``None`` for collocation.")
-    node_times: _Field[_Array | None] = _Field(
-        "Shooting node times, shape (segments + 1,); ``None`` for collocation."
-    )
-    intervals: _Field[int | None] = _Field("Collocation mesh intervals; ``None`` for shooting.")
-    max_defect: _Field[float | None] = _Field(
-        "Largest collocation defect or boundary residual; ``None`` for shooting."
-    )
-    ipopt_iterations: _Field[int | None] = _Field("Ipopt iterations; ``None`` for shooting.")
-    ipopt_status: _Field[str | None] = _Field(
-        """Ipopt's return status name (e.g. ``"Solve_Succeeded"``); ``None`` for shooting."""
-    )
+    cost: _Field[float] = _Field()
+    t: _Field[_Array] = _Field()
+    x: _Field[_Array] = _Field()
+    costate: _Field[_Array] = _Field()
+    u: _Field[_Array] = _Field()
+    hamiltonian: _Field[_Array] = _Field()
+    hamiltonian_spread: _Field[float] = _Field()
+    iterations: _Field[int] = _Field()
+    solve_time_s: _Field[float] = _Field()
+    stats: _Field[dict[str, int | float]] = _Field()
+    boundary_residual: _Field[float | None] = _Field()
+    continuation_steps: _Field[int | None] = _Field()
+    segments: _Field[int | None] = _Field()
+    node_times: _Field[_Array | None] = _Field()
+    intervals: _Field[int | None] = _Field()
+    max_defect: _Field[float | None] = _Field()
+    ipopt_iterations: _Field[int | None] = _Field()
+    ipopt_status: _Field[str | None] = _Field()
 
     # -- dense output ---------------------------------------------------------------------
     def __call__(self, t: npt.ArrayLike) -> _Array:
