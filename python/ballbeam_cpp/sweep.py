@@ -1,25 +1,16 @@
 """Parameter sweeps: :func:`run_sweep` and ``ballbeam-cpp sweep``.
 
-A sweep solves the problem on the Cartesian grid of a few varied parameters (the others
-fixed), with :func:`ballbeam_cpp.solve_many`'s warm starts and chunks, and writes one row per
-point to a table (CSV, NPZ or Parquet) *as the chunks finish*:
-
-* CSV: rows are appended to the file itself and flushed chunk by chunk;
-* NPZ and Parquet cannot be appended to, so finished rows go to a journal next to the
-  output (``<output>.journal.csv``, flushed chunk by chunk) and the output is rewritten
-  atomically (a temporary file renamed over it) every few seconds and at the end, when
-  the journal is removed.
-
-So an interrupted or crashed sweep leaves a valid table with what was done (for NPZ and
-Parquet: the last snapshot, with the rest in the journal), and ``resume=True`` reads both
-back and solves only the chunks that are not complete. A chunk's results depend on nothing
-but its own points (its first point is solved cold), so a resumed sweep writes exactly the
-rows an uninterrupted one would have (all but the ``solve_time_s`` column).
+A sweep solves the problem on the Cartesian grid of a few varied parameters (the others fixed)
+with :func:`ballbeam_cpp.solve_many`'s warm starts and chunks, and writes one row per point to
+a CSV, NPZ or Parquet table as the chunks finish, so that an interrupted sweep keeps its rows
+and can be resumed (docs/design-sweep.md).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import importlib.util
 import io
 import itertools
 import math
@@ -54,8 +45,7 @@ SUFFIXES: Final[tuple[str, ...]] = (".csv", ".npz", ".parquet")
 #: Largest grid a sweep accepts (its table is held in memory).
 MAX_POINTS: Final[int] = 10_000_000
 
-#: Fewest seconds between two snapshots of an NPZ or Parquet table; a snapshot is also
-#: never taken sooner than 10 times the last one took, so rewriting stays a small share.
+#: Fewest seconds between two snapshots of an NPZ or Parquet table (docs/design-sweep.md).
 _SNAPSHOT_INTERVAL_S: Final[float] = 2.0
 
 _PROBLEM_COLUMNS: Final = ("T", "alpha", "beta", *_ENTRIES, "R", *_LIMITS)
@@ -78,11 +68,20 @@ COLUMNS: Final[tuple[tuple[str, str], ...]] = (
     ("solve_time_s", "float"),
     ("message", "str"),
 )
-_KINDS: Final[dict[str, str]] = dict(COLUMNS)
 _NAMES: Final[tuple[str, ...]] = tuple(name for name, _ in COLUMNS)
+
+#: Each column kind's numpy type and the parser of its CSV text.
+_TYPES: Final[dict[str, tuple[type, Callable[[str], Any]]]] = {
+    "int": (np.int64, int),
+    "float": (np.float64, float),
+    "bool": (np.bool_, "True".__eq__),
+    "str": (np.str_, str),
+}
 
 #: Columns that must agree between a table and the sweep that resumes it.
 _IDENTITY: Final[tuple[str, ...]] = ("index", *_PROBLEM_COLUMNS, "method", "tol")
+
+_VARIED_KEY: Final = "ballbeam_cpp.varied"
 
 Row = dict[str, Any]
 
@@ -90,67 +89,79 @@ Row = dict[str, Any]
 # -- the grid -----------------------------------------------------------------------------
 
 
-def _vary_error(text: str, why: str) -> ValueError:
-    return ValueError(f"vary {text!r}: {why}")
-
-
 def parse_vary(text: str) -> tuple[str, tuple[float, ...]]:
-    """Parse ``NAME=START:STOP:COUNT`` (``COUNT`` evenly spaced values, both ends included)
-    or ``NAME=V1,V2,...`` (a list) into ``(NAME, values)``.
+    """Parse a ``--vary`` value.
+
+    Parameters
+    ----------
+    text : str
+        ``NAME=START:STOP:COUNT`` (``COUNT`` evenly spaced values, both ends included) or
+        ``NAME=V1,V2,...``, with ``NAME`` one of :data:`PARAMETERS`.
+
+    Returns
+    -------
+    tuple
+        ``(NAME, values)``, the values a tuple of float.
 
     Raises
     ------
     ValueError
-        If the name is not one of :data:`PARAMETERS` or the values are malformed.
+        If the name is unknown or the values are malformed.
     """
+
+    def error(why: str) -> ValueError:
+        return ValueError(f"vary {text!r}: {why}")
+
     name, equals, spec = text.partition("=")
     name = name.strip()
     if not equals or not name:
-        raise _vary_error(text, "use NAME=START:STOP:COUNT or NAME=V1,V2,...")
+        raise error("use NAME=START:STOP:COUNT or NAME=V1,V2,...")
     if name not in PARAMETERS:
-        raise _vary_error(text, f"unknown parameter {name!r}; one of {', '.join(PARAMETERS)}")
-    if ":" in spec:
-        parts = spec.split(":")
-        if len(parts) != 3:
-            raise _vary_error(text, "a range is START:STOP:COUNT")
+        raise error(f"unknown parameter {name!r}; one of {', '.join(PARAMETERS)}")
+    if ":" not in spec:
         try:
-            start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+            values = tuple(float(item) for item in spec.split(","))
         except ValueError:
-            why = "a range is START:STOP:COUNT with numbers and an integer COUNT"
-            raise _vary_error(text, why) from None
-        if not (math.isfinite(start) and math.isfinite(stop)):
-            raise _vary_error(text, "START and STOP must be finite")
-        if count < 1:
-            raise _vary_error(text, f"COUNT must be >= 1, got {count}")
-        if count == 1 and start != stop:
-            raise _vary_error(text, "COUNT 1 needs START == STOP")
-        return name, tuple(float(v) for v in np.linspace(start, stop, count))
+            raise error("values must be numbers separated by commas") from None
+        if not all(map(math.isfinite, values)):
+            raise error("values must be finite")
+        if len(set(values)) != len(values):
+            raise error("values must not repeat")
+        return name, values
+    parts = spec.split(":")
+    if len(parts) != 3:
+        raise error("a range is START:STOP:COUNT")
     try:
-        values = tuple(float(item) for item in spec.split(","))
+        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
     except ValueError:
-        raise _vary_error(text, "values must be numbers separated by commas") from None
-    if not all(math.isfinite(v) for v in values):
-        raise _vary_error(text, "values must be finite")
-    if len(set(values)) != len(values):
-        raise _vary_error(text, "values must not repeat")
-    return name, values
+        raise error("a range is START:STOP:COUNT with numbers and an integer COUNT") from None
+    if not (math.isfinite(start) and math.isfinite(stop)):
+        raise error("START and STOP must be finite")
+    if count < 1:
+        raise error(f"COUNT must be >= 1, got {count}")
+    if count == 1 and start != stop:
+        raise error("COUNT 1 needs START == STOP")
+    return name, tuple(np.linspace(start, stop, count).tolist())
 
 
-def _axes(vary: Mapping[str, Sequence[float]]) -> list[tuple[str, tuple[float, ...]]]:
-    axes: list[tuple[str, tuple[float, ...]]] = []
+def _axes(vary: Mapping[str, Sequence[float]]) -> dict[str, tuple[float, ...]]:
+    """The checked values of each varied parameter."""
+    axes: dict[str, tuple[float, ...]] = {}
     for name, values in vary.items():
         if name not in PARAMETERS:
             raise ValueError(f"vary: unknown parameter {name!r}; one of {', '.join(PARAMETERS)}")
-        numbers = tuple(float(v) for v in values)
-        if not numbers:
+        axes[name] = tuple(float(v) for v in values)
+        if not axes[name]:
             raise ValueError(f"vary: {name} needs at least one value")
-        if not all(math.isfinite(v) for v in numbers):
+        if not all(map(math.isfinite, axes[name])):
             raise ValueError(f"vary: the values of {name} must be finite")
-        axes.append((name, numbers))
     if not axes:
         raise ValueError("vary: give at least one parameter to vary")
-    if "Q" in vary and any(f"Q_{i}" in vary for i in range(1, 5)):
+    if "Q" in axes and any(f"Q_{i}" in axes for i in range(1, 5)):
         raise ValueError("vary: Q (all four weights) and Q_i cannot both vary")
+    size = math.prod(map(len, axes.values()))
+    if size > MAX_POINTS:
+        raise ValueError(f"vary: the grid has {size} points, more than {MAX_POINTS}")
     return axes
 
 
@@ -184,21 +195,6 @@ def _problem_values(problem: Problem) -> dict[str, float]:
     return values
 
 
-def _by_index(rows: Iterable[Row]) -> dict[int, Row]:
-    return {int(row["index"]): row for row in rows}
-
-
-def _ordered(rows: Iterable[Row]) -> list[Row]:
-    """``rows`` in grid order."""
-    return sorted(rows, key=lambda row: int(row["index"]))
-
-
-def _csv_records(rows: Iterable[Row]) -> Iterator[list[str]]:
-    # A float's repr is the shortest text that reads back as the same double.
-    for row in rows:
-        yield [repr(v) if isinstance(v, float) else str(v) for v in map(row.__getitem__, _NAMES)]
-
-
 #: Columns holding the solution's attribute of the same name.
 _SOLUTION_COLUMNS: Final = (
     *("method", "tol", "converged", "cost", "iterations", "segments", "boundary_residual"),
@@ -214,30 +210,20 @@ def _row(index: int, solution: Solution) -> Row:
     return row
 
 
-def _same_value(a: Any, b: Any) -> bool:
-    if isinstance(a, float) and isinstance(b, float):
-        return a == b or (math.isnan(a) and math.isnan(b))
-    return bool(a == b)
-
-
-_PARSERS: Final[dict[str, Callable[[str], Any]]] = {
-    "float": float,
-    "int": int,
-    "bool": "True".__eq__,
-    "str": str,
-}
-
-
-def _from_text(name: str, text: str) -> Any:
-    kind = _KINDS[name]
-    if kind == "bool" and text not in ("True", "False"):
-        raise ValueError(f"column {name}: {text!r} is not True or False")
-    return _PARSERS[kind](text)
+def _csv_text(rows: Iterable[Row], header: bool = False) -> str:
+    """The CSV lines of ``rows``, after the header line if ``header``."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    if header:
+        writer.writerow(_NAMES)
+    # A float's repr is the shortest text that reads back as the same double.
+    for row in rows:
+        writer.writerow(repr(v) if isinstance(v, float) else str(v) for v in map(row.get, _NAMES))
+    return buffer.getvalue()
 
 
 def _read_csv(path: Path, repair: bool) -> list[Row]:
-    """Rows of a CSV table; a last line cut short by a crash is dropped (and removed from
-    the file when ``repair``)."""
+    """Rows of a CSV table but a last line cut short by a crash (removed if ``repair``)."""
     data = path.read_bytes()
     if data and not data.endswith(b"\n"):
         data = data[: data.rfind(b"\n") + 1]
@@ -246,144 +232,125 @@ def _read_csv(path: Path, repair: bool) -> list[Row]:
                 file.truncate(len(data))
     reader = csv.reader(io.StringIO(data.decode("utf-8"), newline=""))
     header = next(reader, None)
-    if header is None:
-        return []
-    if tuple(header) != _NAMES:
+    if header is not None and tuple(header) != _NAMES:
         raise ValueError(f"{path} is not a ballbeam-cpp sweep table (unexpected columns)")
     rows = []
     for fields in reader:
         if len(fields) != len(_NAMES):
             raise ValueError(f"{path}, line {reader.line_num}: expected {len(_NAMES)} fields")
-        rows.append({name: _from_text(name, text) for name, text in zip(_NAMES, fields)})
+        row = {}
+        for (name, kind), text in zip(COLUMNS, fields):
+            if kind == "bool" and text not in ("True", "False"):
+                raise ValueError(f"column {name}: {text!r} is not True or False")
+            row[name] = _TYPES[kind][1](text)
+        rows.append(row)
     return rows
 
 
-def _columns(rows: Sequence[Row]) -> dict[str, npt.NDArray[Any]]:
-    dtypes = {"int": np.int64, "float": np.float64, "bool": np.bool_, "str": np.str_}
+def _columns(rows: dict[int, Row]) -> dict[str, npt.NDArray[Any]]:
+    """The table of ``rows`` (by index) by column, in grid order."""
+    ordered = [rows[index] for index in sorted(rows)]
     return {
-        name: np.array([row[name] for row in rows], dtype=dtypes[kind]) for name, kind in COLUMNS
+        name: np.array([row[name] for row in ordered], dtype=_TYPES[kind][0])
+        for name, kind in COLUMNS
     }
 
 
-def _rows_of(columns: Mapping[str, npt.NDArray[Any]]) -> list[Row]:
+def _rows_of(columns: Mapping[str, Any]) -> list[Row]:
     missing = [name for name in _NAMES if name not in columns]
     if missing:
         raise ValueError(f"not a ballbeam-cpp sweep table (missing {', '.join(missing)})")
-    size = len(columns["index"])
-    lists = {name: np.asarray(columns[name]).tolist() for name in _NAMES}
-    return [{name: lists[name][i] for name in _NAMES} for i in range(size)]
-
-
-def _write_snapshot(path: Path, rows: Iterable[Row], varied: Sequence[str]) -> None:
-    """Write the whole table to ``path`` in grid order, atomically (a temporary file renamed
-    over it)."""
-    ordered = _ordered(rows)
-    temporary = path.with_name(f".{path.name}.tmp")
-    if path.suffix.lower() == ".csv":
-        with temporary.open("w", newline="", encoding="utf-8") as file:
-            writer = csv.writer(file, lineterminator="\n")
-            writer.writerow(_NAMES)
-            writer.writerows(_csv_records(ordered))
-        os.replace(temporary, path)
-        return
-    columns = _columns(ordered)
-    if path.suffix.lower() == ".npz":
-        with temporary.open("wb") as file:
-            arrays: dict[str, Any] = {"varied": np.array(list(varied), dtype=np.str_), **columns}
-            np.savez(file, **arrays)
-    else:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        table = pa.table(columns, metadata={"ballbeam_cpp.varied": ",".join(varied)})
-        pq.write_table(table, temporary)
-    os.replace(temporary, path)
-
-
-def _read_table(path: Path, repair: bool) -> tuple[list[Row], tuple[str, ...]]:
-    suffix = path.suffix.lower()
-    if suffix == ".csv":
-        return _read_csv(path, repair), ()
-    if suffix == ".npz":
-        with np.load(path, allow_pickle=False) as data:
-            columns = {name: data[name] for name in data.files}
-        varied = tuple(str(v) for v in columns.pop("varied", np.array([], dtype=np.str_)))
-        return _rows_of(columns), varied
-    import pyarrow.parquet as pq
-
-    table = pq.read_table(path)
-    metadata = table.schema.metadata or {}
-    text = metadata.get(b"ballbeam_cpp.varied", b"").decode()
-    columns = {name: table.column(name).to_numpy() for name in table.column_names}
-    return _rows_of(columns), tuple(name for name in text.split(",") if name)
+    lists = (np.asarray(columns[name]).tolist() for name in _NAMES)
+    return [dict(zip(_NAMES, values)) for values in zip(*lists)]
 
 
 def _journal(path: Path) -> Path:
-    return path.with_name(f"{path.name}.journal.csv")
+    """Where rows are appended: a CSV table itself, an NPZ or Parquet table's journal."""
+    return path if path.suffix.lower() == ".csv" else path.with_name(f"{path.name}.journal.csv")
 
 
-def _check_suffix(path: Path) -> None:
-    if check_file_name("output", path, SUFFIXES, folder=False) == ".parquet":
-        try:
-            import pyarrow  # noqa: F401
-        except ImportError:
-            raise ValueError(
-                'Parquet output needs pyarrow: pip install "ballbeam-cpp[parquet]"'
-            ) from None
+def _recorded(path: Path, repair: bool) -> tuple[dict[int, Row], tuple[str, ...]]:
+    """The rows by index at ``path`` and its journal (which has the last word), and the axes."""
+    rows: list[Row] = []
+    varied: Iterable[str] = ()
+    suffix = path.suffix.lower()
+    if path.exists() and suffix == ".npz":
+        with np.load(path, allow_pickle=False) as data:
+            columns = {name: data[name] for name in data.files}
+        rows, varied = _rows_of(columns), columns.get("varied", np.array([])).tolist()
+    elif path.exists() and suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        table = pq.read_table(path)
+        text = (table.schema.metadata or {}).get(_VARIED_KEY.encode(), b"").decode()
+        columns = {name: table.column(name).to_numpy() for name in table.column_names}
+        rows, varied = _rows_of(columns), filter(None, text.split(","))
+    if _journal(path).exists():
+        rows += _read_csv(_journal(path), repair)
+    return {int(row["index"]): row for row in rows}, tuple(varied)
+
+
+def _checked_path(output: str | os.PathLike[str], folder: bool) -> Path:
+    """``output`` as a path, its suffix (and with ``folder``, its folder) checked."""
+    suffix = check_file_name("output", output, SUFFIXES, folder=folder)
+    if suffix == ".parquet" and importlib.util.find_spec("pyarrow") is None:
+        raise ValueError('Parquet output needs pyarrow: pip install "ballbeam-cpp[parquet]"')
+    return Path(output)
 
 
 class _Table:
-    """The sweep's output: rows recorded so far, on disk as they come (appended to the CSV
-    table, or to the journal of an NPZ or Parquet table, and flushed batch by batch)."""
+    """The sweep's rows so far, appended to :func:`_journal` batch by batch as they come."""
 
-    def __init__(self, path: Path, varied: Sequence[str], rows: Sequence[Row]) -> None:
+    def __init__(self, path: Path, varied: Sequence[str], rows: dict[int, Row]) -> None:
         self.path = path
         self.varied = tuple(varied)
-        self.rows = _by_index(rows)
-        self.snapshot = path.suffix.lower() != ".csv"
-        appended = _journal(path) if self.snapshot else path
-        fresh = not appended.exists() or appended.stat().st_size == 0
-        self.journal = appended.open("a", newline="", encoding="utf-8")
+        self.rows = rows
+        self.snapshot = _journal(path) != path
+        fresh = not _journal(path).exists() or _journal(path).stat().st_size == 0
+        self.journal = _journal(path).open("a", newline="", encoding="utf-8")
         if fresh:
-            csv.writer(self.journal, lineterminator="\n").writerow(_NAMES)
+            self.journal.write(_csv_text((), header=True))
             self.journal.flush()
-        self.dirty = False
-        self.last_snapshot = time.monotonic()
-        self.snapshot_cost = 0.0
+        self.next_snapshot = time.monotonic() + _SNAPSHOT_INTERVAL_S
 
     def add(self, rows: Sequence[Row]) -> None:
         # One write call per batch of rows, so a crash can cut at most the last line short
         # (which reading drops).
-        buffer = io.StringIO()
-        csv.writer(buffer, lineterminator="\n").writerows(_csv_records(rows))
-        self.journal.write(buffer.getvalue())
+        self.journal.write(_csv_text(rows))
         self.journal.flush()
-        for row in rows:
-            self.rows[int(row["index"])] = row
-        self.dirty = True
-        if self.snapshot:
-            elapsed = time.monotonic() - self.last_snapshot
-            if elapsed >= max(_SNAPSHOT_INTERVAL_S, 10.0 * self.snapshot_cost):
-                self.write_snapshot()
+        self.rows.update((row["index"], row) for row in rows)
+        if self.snapshot and time.monotonic() >= self.next_snapshot:
+            self.write_snapshot()
 
     def write_snapshot(self) -> None:
+        """Write the whole table in grid order, atomically (a temporary file renamed over it)."""
         started = time.monotonic()
-        _write_snapshot(self.path, self.rows.values(), self.varied)
-        self.last_snapshot = time.monotonic()
-        self.snapshot_cost = self.last_snapshot - started
-        self.dirty = False
+        temporary = self.path.with_name(f".{self.path.name}.tmp")
+        suffix = self.path.suffix.lower()
+        if suffix == ".csv":
+            with temporary.open("w", newline="", encoding="utf-8") as file:
+                file.write(_csv_text(map(self.rows.__getitem__, sorted(self.rows)), header=True))
+        elif suffix == ".npz":
+            with temporary.open("wb") as file:
+                arrays: dict[str, Any] = _columns(self.rows)
+                np.savez(file, varied=np.array(self.varied, dtype=np.str_), **arrays)
+        else:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            metadata = {_VARIED_KEY: ",".join(self.varied)}
+            pq.write_table(pa.table(_columns(self.rows), metadata=metadata), temporary)
+        os.replace(temporary, self.path)
+        finished = time.monotonic()
+        self.next_snapshot = finished + max(_SNAPSHOT_INTERVAL_S, 10.0 * (finished - started))
 
     def close(self, complete: bool) -> None:
+        """Close the journal, write the table (a CSV one once complete, in grid order)."""
         self.journal.close()
-        if self.snapshot:
-            if self.dirty or not self.path.exists():
-                self.write_snapshot()
-            if complete:
-                _journal(self.path).unlink(missing_ok=True)
-        elif complete:
-            # The rows were appended as chunks finished; a complete table is put in grid
-            # order (atomically, so that it is never half rewritten).
-            _write_snapshot(self.path, self.rows.values(), ())
+        if complete or self.snapshot:
+            self.write_snapshot()
+        if complete and self.snapshot:
+            _journal(self.path).unlink(missing_ok=True)
 
 
 # -- results ------------------------------------------------------------------------------
@@ -422,7 +389,8 @@ class SweepResult:
         return int(self.columns["index"].size)
 
     def __getitem__(self, name: str) -> npt.NDArray[Any]:
-        return _column(self.columns, name)
+        """A column by name; ``"Q"`` (all four weights varied at once) is the ``Q_1`` column."""
+        return self.columns["Q_1" if name == "Q" else name]
 
     @property
     def failed(self) -> int:
@@ -434,66 +402,41 @@ class SweepResult:
         complete = np.array_equal(self.columns["index"], np.arange(len(self)))
         if not self.axes or not complete or len(self) != math.prod(self.shape):
             raise ValueError("grid() needs the table of a complete sweep with known axes")
-        return _column(self.columns, name).reshape(self.shape)
-
-
-def _column(columns: Mapping[str, npt.NDArray[Any]], name: str) -> npt.NDArray[Any]:
-    """A column by name; ``"Q"`` (all four weights varied at once) is the ``Q_1`` column."""
-    return columns["Q_1" if name == "Q" else name]
-
-
-def _axes_of(columns: Mapping[str, npt.NDArray[Any]], varied: Sequence[str]) -> dict[str, Any]:
-    """The axes of a complete grid table: each varied column's values in order of first
-    appearance (the table is sorted by index, C order)."""
-    axes = {}
-    for name in varied:
-        column = np.asarray(_column(columns, name))
-        _, first = np.unique(column, return_index=True)
-        axes[name] = column[np.sort(first)]
-    return axes
+        return self[name].reshape(self.shape)
 
 
 def read_sweep(path: str | os.PathLike[str]) -> SweepResult:
-    """Read a sweep table written by :func:`run_sweep` (CSV, NPZ or Parquet).
+    """Read a sweep table written by :func:`run_sweep`.
 
-    For NPZ and Parquet, rows still only in the journal of an interrupted sweep are
-    included, and the varied parameters are known (stored with the table); for CSV,
-    :attr:`SweepResult.axes` is empty.
+    Parameters
+    ----------
+    path : str or path-like
+        The table (``.csv``, ``.npz`` or ``.parquet``).
+
+    Returns
+    -------
+    SweepResult
+        The table in grid order, with the rows still only in the journal of an interrupted
+        NPZ or Parquet sweep. Its axes are known for NPZ and Parquet, empty for CSV.
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no table at ``path``.
+    ValueError
+        If ``path`` is not the name or the file of a sweep table.
     """
-    target = Path(path)
-    _check_suffix(target)
+    target = _checked_path(path, folder=False)
     rows, varied = _recorded(target, repair=False)
     if not target.exists() and not rows:
         raise FileNotFoundError(f"no sweep table at {target}")
-    columns = _columns(_ordered(rows))
-    return SweepResult(columns, _axes_of(columns, varied))
-
-
-def _check_resumable(rows: Sequence[Row], planned: Sequence[Row], path: Path) -> None:
-    for row in rows:
-        index = int(row["index"])
-        if not 0 <= index < len(planned):
-            raise ValueError(f"{path} has point {index}, beyond this sweep's {len(planned)}")
-        for name in _IDENTITY:
-            if not _same_value(row[name], planned[index][name]):
-                raise ValueError(
-                    f"{path} was written by another sweep: point {index} has {name}="
-                    f"{row[name]!r}, this sweep {planned[index][name]!r} (same --vary, "
-                    "problem and solver flags are needed to resume)"
-                )
-
-
-def _recorded(path: Path, repair: bool) -> tuple[list[Row], tuple[str, ...]]:
-    """The rows of the table at ``path`` and, for NPZ and Parquet, of its journal (which has
-    the last word on a point), and the varied parameters stored with the table; a CSV's last
-    line cut short by a crash is dropped (and removed from the file when ``repair``)."""
-    rows, varied = _read_table(path, repair) if path.exists() else ([], ())
-    journal = _journal(path)
-    if path.suffix.lower() != ".csv" and journal.exists():
-        known = _by_index(rows)
-        known.update(_by_index(_read_csv(journal, repair)))
-        rows = list(known.values())
-    return rows, varied
+    result = SweepResult(_columns(rows), {})
+    # A complete grid table, sorted by index in C order, has each axis's values in order of
+    # their first appearance.
+    for name in varied:
+        _, first = np.unique(result[name], return_index=True)
+        result.axes[name] = result[name][np.sort(first)]
+    return result
 
 
 def run_sweep(
@@ -522,14 +465,14 @@ def run_sweep(
         Cartesian product, in C order (the last parameter fastest).
     output : path
         The table, ``.csv``, ``.npz`` or ``.parquet`` (the last needs the ``[parquet]``
-        extra); written as the chunks finish (see the module notes). It must not exist
-        unless ``resume``.
+        extra); it must not exist unless ``resume``. Rows are written as the chunks finish:
+        appended to a CSV table; for NPZ and Parquet, to ``<output>.journal.csv``, with the
+        table rewritten atomically every few seconds and at the end.
     method, tol, workers, warm_start, chunk_size, client, **solve_options
         As in :func:`ballbeam_cpp.solve_many`.
     resume : bool, default False
-        Continue the table at ``output``: its rows are kept and only the chunks with
-        missing points are solved. The table must come from the same grid, problem and
-        ``method``/``tol``.
+        Continue the table at ``output`` (from the same grid, problem and ``method``/``tol``):
+        only the chunks with missing points are solved, giving the uninterrupted sweep's rows.
     progress : bool, default True
         Show a progress bar on stderr.
 
@@ -550,52 +493,51 @@ def run_sweep(
     if not isinstance(base, Problem):
         raise TypeError(f"base must be a Problem, got {type(base).__name__}")
     axes = _axes(vary)
-    target = _new_output(output, math.prod(len(values) for _, values in axes), resume)
+    target = _checked_path(output, folder=True)
+    if not resume and (target.exists() or _journal(target).exists()):
+        raise ValueError(
+            f"output {str(target)!r} exists: resume it (resume=True, --resume) or remove it"
+        )
     threads = worker_count(workers)
     dask_client = checked_client(client)
-    names = [name for name, _ in axes]
-    problems = [
-        _point(base, dict(zip(names, values)))
-        for values in itertools.product(*(values for _, values in axes))
-    ]
+    grid = itertools.product(*axes.values())
+    problems = [_point(base, dict(zip(axes, values))) for values in grid]
     batch = Batch(problems, method, tol, warm_start, chunk_size, dict(solve_options))
-    planned = [
-        {"index": i, **_problem_values(p), "method": method, "tol": batch.tol}
-        for i, p in enumerate(problems)
-    ]
-    recorded = list(_by_index(_recorded(target, repair=True)[0]).values()) if resume else []
-    _check_resumable(recorded, planned, target)
-    table = _Table(target, names, recorded)
+    table = _Table(target, list(axes), _resumed(target, batch) if resume else {})
     complete = False
     try:
         _solve_into(table, batch, threads, dask_client, progress)
         complete = True
     finally:
         table.close(complete)
-    return SweepResult(_columns(_ordered(table.rows.values())), dict(axes))
+    return SweepResult(_columns(table.rows), axes)
 
 
-def _new_output(output: str | os.PathLike[str], size: int, resume: bool) -> Path:
-    """The checked path of the table of a sweep of ``size`` points."""
-    if size > MAX_POINTS:
-        raise ValueError(f"vary: the grid has {size} points, more than {MAX_POINTS}")
-    target = Path(output)
-    _check_suffix(target)
-    if not target.parent.is_dir():
-        raise ValueError(f"output folder {str(target.parent)!r} does not exist")
-    has_journal = target.suffix.lower() != ".csv" and _journal(target).exists()
-    if not resume and (target.exists() or has_journal):
-        raise ValueError(
-            f"output {str(target)!r} exists: resume it (resume=True, --resume) or remove it"
-        )
-    return target
+def _resumed(path: Path, batch: Batch) -> dict[int, Row]:
+    """The rows recorded at ``path`` (repaired), checked to come from the sweep of ``batch``."""
+    rows = _recorded(path, repair=True)[0]
+    for index, row in rows.items():
+        if not 0 <= index < len(batch.problems):
+            raise ValueError(f"{path} has point {index}, beyond this sweep's {len(batch.problems)}")
+        planned: Row = {"index": index, **_problem_values(batch.problems[index])}
+        planned.update(method=batch.method, tol=batch.tol)
+        for name in _IDENTITY:
+            recorded, wanted = row[name], planned[name]
+            # NaN (an unset limit) is the one value not equal to itself.
+            if recorded != wanted and not (recorded != recorded and wanted != wanted):
+                raise ValueError(
+                    f"{path} was written by another sweep: point {index} has {name}="
+                    f"{row[name]!r}, this sweep {planned[name]!r} (same --vary, "
+                    "problem and solver flags are needed to resume)"
+                )
+    return rows
 
 
 def _solve_into(table: _Table, batch: Batch, workers: int, client: Any, progress: bool) -> None:
     """Solve the chunks of ``batch`` with points missing from ``table`` and add their rows."""
     done = set(table.rows)
-    todo = [chunk for chunk in batch.chunks if not all(i in done for i in chunk)]
-    failed = sum(1 for row in table.rows.values() if not row["converged"])
+    todo = [chunk for chunk in batch.chunks if not done.issuperset(chunk)]
+    failed = sum(not row["converged"] for row in table.rows.values())
     with progress_bar(len(batch.problems), len(done), progress, "sweep") as bar:
         if failed:
             bar.set_postfix(failed=failed)
@@ -604,7 +546,7 @@ def _solve_into(table: _Table, batch: Batch, workers: int, client: Any, progress
             rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in done]
             table.add(rows)
             done.update(chunk)
-            new_failures = sum(1 for row in rows if not row["converged"])
+            new_failures = sum(not row["converged"] for row in rows)
             if new_failures:
                 failed += new_failures
                 bar.set_postfix(failed=failed)
@@ -615,8 +557,5 @@ def _stream(
     batch: Batch, chunks: Sequence[list[int]], workers: int, client: Any
 ) -> Iterator[tuple[list[int], list[Solution]]]:
     """The chunks' results as they finish (a seam the interruption tests cut into)."""
-    stream = batch.stream(chunks, workers, client)
-    try:
+    with contextlib.closing(batch.stream(chunks, workers, client)) as stream:
         yield from stream
-    finally:
-        stream.close()
