@@ -100,8 +100,8 @@ def parse_vary(text: str) -> tuple[str, tuple[float, ...]]:
 
     Returns
     -------
-    tuple
-        ``(NAME, values)``, the values a tuple of float.
+    tuple of (str, tuple of float)
+        ``NAME`` and its values.
 
     Raises
     ------
@@ -276,26 +276,30 @@ def _recorded(path: Path, repair: bool) -> tuple[dict[int, Row], tuple[str, ...]
     suffix = path.suffix.lower()
     if path.exists() and suffix == ".npz":
         with np.load(path, allow_pickle=False) as data:
-            columns = {name: data[name] for name in data.files}
+            columns = dict(data)
         rows, varied = _rows_of(columns), columns.get("varied", np.array([])).tolist()
     elif path.exists() and suffix == ".parquet":
         import pyarrow.parquet as pq
 
         table = pq.read_table(path)
         text = (table.schema.metadata or {}).get(_VARIED_KEY.encode(), b"").decode()
-        columns = {name: table.column(name).to_numpy() for name in table.column_names}
-        rows, varied = _rows_of(columns), filter(None, text.split(","))
+        rows, varied = _rows_of(table.to_pydict()), filter(None, text.split(","))
     if _journal(path).exists():
         rows += _read_csv(_journal(path), repair)
     return {int(row["index"]): row for row in rows}, tuple(varied)
 
 
-def _checked_path(output: str | os.PathLike[str], folder: bool) -> Path:
-    """``output`` as a path, its suffix (and with ``folder``, its folder) checked."""
-    suffix = check_file_name("output", output, SUFFIXES, folder=folder)
+def _checked_path(output: str | os.PathLike[str], resume: bool | None = None) -> Path:
+    """``output`` as a path, checked for reading a table or (``resume`` given) writing one."""
+    path = Path(output)
+    suffix = check_file_name("output", path, SUFFIXES, folder=resume is not None)
     if suffix == ".parquet" and importlib.util.find_spec("pyarrow") is None:
         raise ValueError('Parquet output needs pyarrow: pip install "ballbeam-cpp[parquet]"')
-    return Path(output)
+    if resume is False and (path.exists() or _journal(path).exists()):
+        raise ValueError(
+            f"output {str(path)!r} exists: resume it (resume=True, --resume) or remove it"
+        )
+    return path
 
 
 class _Table:
@@ -417,7 +421,8 @@ def read_sweep(path: str | os.PathLike[str]) -> SweepResult:
     -------
     SweepResult
         The table in grid order, with the rows still only in the journal of an interrupted
-        NPZ or Parquet sweep. Its axes are known for NPZ and Parquet, empty for CSV.
+        NPZ or Parquet sweep. Its axes (empty for CSV) are each varied column's values in
+        order of first appearance.
 
     Raises
     ------
@@ -426,13 +431,11 @@ def read_sweep(path: str | os.PathLike[str]) -> SweepResult:
     ValueError
         If ``path`` is not the name or the file of a sweep table.
     """
-    target = _checked_path(path, folder=False)
+    target = _checked_path(path)
     rows, varied = _recorded(target, repair=False)
     if not target.exists() and not rows:
         raise FileNotFoundError(f"no sweep table at {target}")
     result = SweepResult(_columns(rows), {})
-    # A complete grid table, sorted by index in C order, has each axis's values in order of
-    # their first appearance.
     for name in varied:
         _, first = np.unique(result[name], return_index=True)
         result.axes[name] = result[name][np.sort(first)]
@@ -465,22 +468,20 @@ def run_sweep(
         Cartesian product, in C order (the last parameter fastest).
     output : path
         The table, ``.csv``, ``.npz`` or ``.parquet`` (the last needs the ``[parquet]``
-        extra); it must not exist unless ``resume``. Rows are written as the chunks finish:
-        appended to a CSV table; for NPZ and Parquet, to ``<output>.journal.csv``, with the
-        table rewritten atomically every few seconds and at the end.
+        extra), which must not exist unless ``resume``. Rows are written as the chunks
+        finish (for NPZ and Parquet, to ``<output>.journal.csv`` until the end).
     method, tol, workers, warm_start, chunk_size, client, **solve_options
         As in :func:`ballbeam_cpp.solve_many`.
     resume : bool, default False
-        Continue the table at ``output`` (from the same grid, problem and ``method``/``tol``):
-        only the chunks with missing points are solved, giving the uninterrupted sweep's rows.
+        Continue the table at ``output`` (of the same grid, problem, ``method`` and ``tol``),
+        solving only the chunks with missing points: the rows are an uninterrupted sweep's.
     progress : bool, default True
         Show a progress bar on stderr.
 
     Returns
     -------
     SweepResult
-        The whole table, in grid order. Points that failed are rows with their status and
-        message (``converged`` false, NaN numbers), never an exception.
+        The table in grid order (a point that failed is a row with its status and message).
 
     Raises
     ------
@@ -493,23 +494,14 @@ def run_sweep(
     if not isinstance(base, Problem):
         raise TypeError(f"base must be a Problem, got {type(base).__name__}")
     axes = _axes(vary)
-    target = _checked_path(output, folder=True)
-    if not resume and (target.exists() or _journal(target).exists()):
-        raise ValueError(
-            f"output {str(target)!r} exists: resume it (resume=True, --resume) or remove it"
-        )
+    target = _checked_path(output, bool(resume))
     threads = worker_count(workers)
     dask_client = checked_client(client)
     grid = itertools.product(*axes.values())
     problems = [_point(base, dict(zip(axes, values))) for values in grid]
     batch = Batch(problems, method, tol, warm_start, chunk_size, dict(solve_options))
     table = _Table(target, list(axes), _resumed(target, batch) if resume else {})
-    complete = False
-    try:
-        _solve_into(table, batch, threads, dask_client, progress)
-        complete = True
-    finally:
-        table.close(complete)
+    _solve_into(table, batch, threads, dask_client, progress)
     return SweepResult(_columns(table.rows), axes)
 
 
@@ -534,23 +526,28 @@ def _resumed(path: Path, batch: Batch) -> dict[int, Row]:
 
 
 def _solve_into(table: _Table, batch: Batch, workers: int, client: Any, progress: bool) -> None:
-    """Solve the chunks of ``batch`` with points missing from ``table`` and add their rows."""
+    """Solve the chunks of ``batch`` with points missing from ``table``, add their rows and
+    close ``table``."""
     done = set(table.rows)
     todo = [chunk for chunk in batch.chunks if not done.issuperset(chunk)]
     failed = sum(not row["converged"] for row in table.rows.values())
-    with progress_bar(len(batch.problems), len(done), progress, "sweep") as bar:
-        if failed:
-            bar.set_postfix(failed=failed)
-        for chunk, solutions in _stream(batch, todo, workers, client):
-            # A chunk re-solved on resume reproduces its recorded rows: keep those.
-            rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in done]
-            table.add(rows)
-            done.update(chunk)
-            new_failures = sum(not row["converged"] for row in rows)
-            if new_failures:
-                failed += new_failures
+    complete = False
+    try:
+        with progress_bar(len(batch.problems), len(done), progress, "sweep") as bar:
+            if failed:
                 bar.set_postfix(failed=failed)
-            bar.update(len(rows))
+            for chunk, solutions in _stream(batch, todo, workers, client):
+                # A chunk re-solved on resume reproduces its recorded rows: keep those.
+                rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in done]
+                table.add(rows)
+                done.update(chunk)
+                failed += sum(not row["converged"] for row in rows)
+                if failed:
+                    bar.set_postfix(failed=failed)
+                bar.update(len(rows))
+        complete = True
+    finally:
+        table.close(complete)
 
 
 def _stream(
