@@ -218,7 +218,8 @@ def _csv_text(rows: Iterable[Row], header: bool = False) -> str:
         writer.writerow(_NAMES)
     # A float's repr is the shortest text that reads back as the same double.
     for row in rows:
-        writer.writerow(repr(v) if isinstance(v, float) else str(v) for v in map(row.get, _NAMES))
+        values = map(row.__getitem__, _NAMES)
+        writer.writerow(repr(v) if isinstance(v, float) else str(v) for v in values)
     return buffer.getvalue()
 
 
@@ -309,9 +310,10 @@ class _Table:
         self.path = path
         self.varied = tuple(varied)
         self.rows = rows
-        self.snapshot = _journal(path) != path
-        fresh = not _journal(path).exists() or _journal(path).stat().st_size == 0
-        self.journal = _journal(path).open("a", newline="", encoding="utf-8")
+        journal = _journal(path)
+        self.snapshot = journal != path
+        fresh = not journal.exists() or journal.stat().st_size == 0
+        self.journal = journal.open("a", newline="", encoding="utf-8")
         if fresh:
             self.journal.write(_csv_text((), header=True))
             self.journal.flush()
