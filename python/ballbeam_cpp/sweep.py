@@ -521,15 +521,14 @@ def _resumed(path: Path, batch: Batch) -> dict[int, Row]:
             if recorded != wanted and not (recorded != recorded and wanted != wanted):
                 raise ValueError(
                     f"{path} was written by another sweep: point {index} has {name}="
-                    f"{row[name]!r}, this sweep {planned[name]!r} (same --vary, "
+                    f"{recorded!r}, this sweep {wanted!r} (same --vary, "
                     "problem and solver flags are needed to resume)"
                 )
     return rows
 
 
 def _solve_into(table: _Table, batch: Batch, workers: int, client: Any, progress: bool) -> None:
-    """Solve the chunks of ``batch`` with points missing from ``table``, add their rows and
-    close ``table``."""
+    """Solve the chunks of ``batch`` that ``table`` lacks, add their rows, close ``table``."""
     done = set(table.rows)
     todo = [chunk for chunk in batch.chunks if not done.issuperset(chunk)]
     failed = sum(not row["converged"] for row in table.rows.values())
