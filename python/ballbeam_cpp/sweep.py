@@ -2,8 +2,9 @@
 
 A sweep solves the problem on the Cartesian grid of a few varied parameters (the others fixed)
 with :func:`ballbeam_cpp.solve_many`'s warm starts and chunks, and writes one row per point to
-a CSV, NPZ or Parquet table as the chunks finish, so that an interrupted sweep keeps its rows
-and can be resumed (docs/design-sweep.md).
+a CSV, NPZ or Parquet table as the chunks finish (an NPZ or Parquet table's newest rows wait in
+``<output>.journal.csv``), so that an interrupted sweep keeps its rows and can be resumed
+(docs/design-sweep.md).
 """
 
 from __future__ import annotations
@@ -469,14 +470,12 @@ def run_sweep(
         Values of each varied parameter (names in :data:`PARAMETERS`); the grid is their
         Cartesian product, in C order (the last parameter fastest).
     output : path
-        The table, ``.csv``, ``.npz`` or ``.parquet`` (the last needs the ``[parquet]``
-        extra), which must not exist unless ``resume``. Rows are written as the chunks
-        finish (for NPZ and Parquet, to ``<output>.journal.csv`` until the end).
+        The table, ``.csv``, ``.npz`` or ``.parquet`` (with the ``[parquet]`` extra), written
+        as the chunks finish; it must not exist unless ``resume``.
     method, tol, workers, warm_start, chunk_size, client, **solve_options
         As in :func:`ballbeam_cpp.solve_many`.
     resume : bool, default False
-        Continue the table at ``output`` (of the same grid, problem, ``method`` and ``tol``),
-        solving only the chunks with missing points: the rows are an uninterrupted sweep's.
+        Continue the table at ``output`` of the same sweep, solving only its missing points.
     progress : bool, default True
         Show a progress bar on stderr.
 
@@ -487,6 +486,8 @@ def run_sweep(
 
     Raises
     ------
+    TypeError
+        If ``base`` is not a Problem.
     ValueError
         If a varied value, an option or ``output`` is invalid, or ``output`` exists without
         ``resume`` (or holds another sweep's table).
@@ -499,8 +500,7 @@ def run_sweep(
     target = _checked_path(output, bool(resume))
     threads = worker_count(workers)
     dask_client = checked_client(client)
-    grid = itertools.product(*axes.values())
-    problems = [_point(base, dict(zip(axes, values))) for values in grid]
+    problems = [_point(base, dict(zip(axes, v))) for v in itertools.product(*axes.values())]
     batch = Batch(problems, method, tol, warm_start, chunk_size, dict(solve_options))
     table = _Table(target, list(axes), _resumed(target, batch) if resume else {})
     _solve_into(table, batch, threads, dask_client, progress)
