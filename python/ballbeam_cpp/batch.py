@@ -295,6 +295,7 @@ class Batch:
             )
         for problem in self.problems:
             check_options(problem, method, tol=self.tol, **options)
+        self.method = method
         self.settings: _Settings = (method, self.tol, bool(warm_start), dict(options))
         order = _solve_order(self.problems)
         self.chunks = [order[i : i + size] for i in range(0, len(order), size)]

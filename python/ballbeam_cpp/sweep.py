@@ -65,11 +65,14 @@ COLUMNS: Final[tuple[tuple[str, str], ...]] = (
     ("iterations", "int"),
     ("segments", "int"),
     ("boundary_residual", "float"),
+    ("intervals", "int"),
+    ("max_defect", "float"),
     ("hamiltonian_spread", "float"),
     ("solve_time_s", "float"),
     ("message", "str"),
 )
 _NAMES: Final[tuple[str, ...]] = tuple(name for name, _ in COLUMNS)
+_KIND: Final[dict[str, str]] = dict(COLUMNS)
 
 #: Each column kind's numpy type and the parser of its CSV text.
 _TYPES: Final[dict[str, tuple[type, Callable[[str], Any]]]] = {
@@ -199,19 +202,18 @@ def _problem_values(problem: Problem) -> dict[str, float]:
 #: Columns holding the solution's attribute of the same name.
 _SOLUTION_COLUMNS: Final = (
     *("method", "tol", "converged", "cost", "iterations", "segments", "boundary_residual"),
-    *("hamiltonian_spread", "solve_time_s", "message"),
+    *("intervals", "max_defect", "hamiltonian_spread", "solve_time_s", "message"),
 )
 
-
-def _or_nan(value: float | None) -> float:
-    return math.nan if value is None else value
+#: What a column holds for a method without that diagnostic (e.g. collocation's segments).
+_ABSENT: Final = {"int": 0, "float": math.nan}
 
 
 def _row(index: int, solution: Solution) -> Row:
     row: Row = {"index": index, **_problem_values(solution.problem)}
-    row.update((name, getattr(solution, name)) for name in _SOLUTION_COLUMNS)
-    # A method without segments or a boundary residual (collocation) has 0 and NaN there.
-    row.update(segments=row["segments"] or 0, boundary_residual=_or_nan(row["boundary_residual"]))
+    for name in _SOLUTION_COLUMNS:
+        value = getattr(solution, name)
+        row[name] = _ABSENT[_KIND[name]] if value is None else value
     row.update(status=str(solution.status), start=solution.start or "")
     row.update((f"z0_{i}", float(value)) for i, value in enumerate(solution.z0, start=1))
     return row
