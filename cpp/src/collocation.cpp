@@ -803,8 +803,8 @@ std::vector<Vec8> CollocationResult::evaluate(const Problem& problem,
 }
 
 CollocationResult solve_collocation(const Problem& problem, const CollocationOptions& options) {
-  StopCondition stop = stop_condition_of(options);
-  return solve_collocation(problem, options, stop);
+  return with_stop_of(
+      options, [&](StopCondition& stop) { return solve_collocation(problem, options, stop); });
 }
 
 CollocationResult solve_collocation(const Problem& problem, const CollocationOptions& options,

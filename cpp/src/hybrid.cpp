@@ -19,7 +19,6 @@ constexpr double kCoarseIntervalsPerSecond = 20.0;
 /// Finer shooting meshes tried from the collocation's guess, each kRefinement times the last.
 constexpr int kFinerMeshes = 2;
 constexpr int kRefinement = 4;
-constexpr int kMaxHybridSegments = 2000;
 
 /// The shooting meshes to try, coarsest first: the given one, or the automatic one and
 /// kFinerMeshes refinements of it by kRefinement (the costates of this problem can be so
@@ -29,7 +28,7 @@ std::vector<int> shooting_meshes(const Problem& problem, const ShootingOptions& 
   const int segments = shooting.segments > 0 ? shooting.segments : automatic_segments(problem);
   std::vector<int> meshes = {segments};
   if (shooting.segments == 0) {
-    for (int i = 0, m = segments * kRefinement; i < kFinerMeshes && m <= kMaxHybridSegments;
+    for (int i = 0, m = segments * kRefinement; i < kFinerMeshes && m <= kMaxRefinedSegments;
          ++i, m *= kRefinement) {
       meshes.push_back(m);
     }

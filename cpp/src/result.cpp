@@ -26,17 +26,24 @@ double spread_of(const std::vector<double>& hamiltonian) {
   return spread;
 }
 
-/// The common fields from the Newton solve, whose trajectory moves into the result.
-Result from_shooting(Method method, Solution shooting) {
+/// The fields every method's result has under the same name.
+template <class Solved>
+Result common(Method method, const Solved& solved, const Problem& problem) {
   Result r;
   r.method = method;
-  r.status = shooting.status;
-  r.message = shooting.message;
-  r.problem = shooting.problem;
-  r.z0 = shooting.z0;
-  r.cost = shooting.cost;
+  r.status = solved.status;
+  r.message = solved.message;
+  r.problem = problem;
+  r.z0 = solved.z0;
+  r.cost = solved.cost;
+  r.solve_time_s = solved.solve_time_s;
+  return r;
+}
+
+/// The result of the Newton solve, whose trajectory moves into it.
+Result from_shooting(Method method, Solution shooting) {
+  Result r = common(method, shooting, shooting.problem);
   r.hamiltonian_spread = shooting.hamiltonian_spread;
-  r.solve_time_s = shooting.solve_time_s;
   r.t = std::move(shooting.t);
   r.z = std::move(shooting.z);
   r.hamiltonian = std::move(shooting.hamiltonian);
@@ -60,14 +67,7 @@ Result make_result(Solution shooting) {
 }
 
 Result make_result(CollocationResult collocation, const Problem& problem) {
-  Result r;
-  r.method = Method::Collocation;
-  r.status = collocation.status;
-  r.message = collocation.message;
-  r.problem = problem;
-  r.z0 = collocation.z0;
-  r.cost = collocation.cost;
-  r.solve_time_s = collocation.solve_time_s;
+  Result r = common(Method::Collocation, collocation, problem);
   r.t = collocation.t;
   r.u = collocation.u;
   const std::size_t n = std::min({r.t.size(), collocation.x.size(), collocation.lambda.size()});

@@ -32,9 +32,8 @@ constexpr double kGrowthPerSegment = 3.0;
 /// alpha x1 x4^2 can grow faster than the linearisation at the target predicts.
 constexpr double kMaxSegmentLength = 1.5;
 /// The automatic mesh is refined at most kMeshAttempts - 1 times, and to at most
-/// kMaxRefinedSegments segments, before continuation is tried.
+/// kMaxRefinedSegments segments (shooting.hpp), before continuation is tried.
 constexpr int kMeshAttempts = 5;
-constexpr int kMaxRefinedSegments = 2000;
 constexpr int kMaxContinuationSegments = 1000;
 /// Newton iterations allowed per continuation step: a step that needs more is better halved.
 constexpr int kContinuationNewtonIterations = 30;
@@ -952,8 +951,8 @@ void explain_failure(Solution& sol) {
 }  // namespace
 
 Solution solve_shooting(const Problem& problem, const ShootingOptions& options) {
-  StopCondition stop = stop_condition_of(options);
-  return solve_shooting(problem, options, stop);
+  return with_stop_of(options,
+                      [&](StopCondition& stop) { return solve_shooting(problem, options, stop); });
 }
 
 Solution solve_shooting(const Problem& problem, const ShootingOptions& options,

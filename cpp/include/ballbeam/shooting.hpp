@@ -86,6 +86,10 @@ struct ShootingOptions {
   void validate() const;
 };
 
+/// Most segments a solve refines its own mesh to: shooting's mesh ladder, and the finer meshes
+/// the hybrid tries from its collocation's guess.
+inline constexpr int kMaxRefinedSegments = 2000;
+
 /// The segment count chosen automatically for a problem (see kGrowthPerSegment).
 int automatic_segments(const Problem& problem);
 

@@ -104,6 +104,14 @@ StopCondition stop_condition_of(const Options& options) {
   return StopCondition(options.max_time, options.cancel, options.interrupted);
 }
 
+/// `solve(stop)` under the stop condition of `options`: the solvers' overloads without a
+/// StopCondition argument.
+template <class Options, class Solve>
+auto with_stop_of(const Options& options, Solve&& solve) {
+  StopCondition stop = stop_condition_of(options);
+  return solve(stop);
+}
+
 }  // namespace ballbeam
 
 #endif  // BALLBEAM_STOP_HPP
