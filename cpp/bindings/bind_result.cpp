@@ -123,6 +123,39 @@ void bind_sides(py::class_<Result>& cls) {
                              for_shooting[5].c_str());
 }
 
+void bind_trajectory(py::class_<Result>& cls) {
+  cls.def_property_readonly(
+         "z0", [](const py::object& s) { return view(s, of(s).z0.data(), {8}, {1}); },
+         "State and costate at ``t = 0``, ``[x(0), lambda(0)]``, shape (8,).")
+      .def_property_readonly(
+          "t", [](const py::object& s) { return view(s, of(s).t); },
+          "Output grid from 0 to ``T``, shape (n,): CVODES's (shooting, hybrid) or the mesh "
+          "(collocation).")
+      .def_property_readonly(
+          "z",
+          [](const py::object& s) {
+            const std::vector<Vec8>& z = of(s).z;
+            const auto n = static_cast<py::ssize_t>(z.size());
+            return view(s, z.empty() ? nullptr : z.front().data(), {n, 8}, {8, 1});
+          },
+          "State and costate on the grid, shape (n, 8).")
+      .def_property_readonly(
+          "x", [](const py::object& s) { return half(s, of(s).z, 0); },
+          "State on the grid, shape (4, n).")
+      .def_property_readonly(
+          "costate", [](const py::object& s) { return half(s, of(s).z, 4); },
+          "Costate on the grid, shape (4, n): from the shooting nodes' integration, or "
+          "collocation's multiplier-based estimate (fourth order in the mesh width).")
+      .def_property_readonly(
+          "u", [](const py::object& s) { return view(s, of(s).u); },
+          "Optimal control on the grid, shape (n,): ``-costate[3] / (2 R)`` (shooting, "
+          "hybrid) or the transcription's control, which respects ``umax`` (collocation).")
+      .def_property_readonly(
+          "hamiltonian", [](const py::object& s) { return view(s, of(s).hamiltonian); },
+          "Hamiltonian ``L + lambda^T f`` on the grid at ``u``, shape (n,); constant along an "
+          "exact optimal trajectory.");
+}
+
 void bind_result_class(py::module_& m) {
   py::class_<Result> cls(m, "Result", R"doc(
 The result of a solve by any method (see result.hpp); picklable, every field restored exactly.
@@ -150,36 +183,6 @@ both (its collocation is the coarse solve that seeded shooting).
                              "Newton iterations (shooting, the hybrid's polish) or Ipopt's "
                              "(collocation).")
       .def_property_readonly(
-          "z0", [](const py::object& s) { return view(s, of(s).z0.data(), {8}, {1}); },
-          "State and costate at ``t = 0``, ``[x(0), lambda(0)]``, shape (8,).")
-      .def_property_readonly(
-          "t", [](const py::object& s) { return view(s, of(s).t); },
-          "Output grid from 0 to ``T``, shape (n,): CVODES's (shooting, hybrid) or the mesh "
-          "(collocation).")
-      .def_property_readonly(
-          "z",
-          [](const py::object& s) {
-            const std::vector<Vec8>& z = of(s).z;
-            const auto n = static_cast<py::ssize_t>(z.size());
-            return view(s, z.empty() ? nullptr : z.front().data(), {n, 8}, {8, 1});
-          },
-          "State and costate on the grid, shape (n, 8).")
-      .def_property_readonly(
-          "x", [](const py::object& s) { return half(s, of(s).z, 0); },
-          "State on the grid, shape (4, n).")
-      .def_property_readonly(
-          "costate", [](const py::object& s) { return half(s, of(s).z, 4); },
-          "Costate on the grid, shape (4, n): from the shooting nodes' integration, or "
-          "collocation's multiplier-based estimate (fourth order in the mesh width).")
-      .def_property_readonly(
-          "u", [](const py::object& s) { return view(s, of(s).u); },
-          "Optimal control on the grid, shape (n,): ``-costate[3] / (2 R)`` (shooting, "
-          "hybrid) or the transcription's control, which respects ``umax`` (collocation).")
-      .def_property_readonly(
-          "hamiltonian", [](const py::object& s) { return view(s, of(s).hamiltonian); },
-          "Hamiltonian ``L + lambda^T f`` on the grid at ``u``, shape (n,); constant along an "
-          "exact optimal trajectory.")
-      .def_property_readonly(
           "stats",
           [](const Result& r) {
             if (r.shooting) return stats_dict(r.shooting->stats);
@@ -190,6 +193,7 @@ both (its collocation is the coarse solve that seeded shooting).
           },
           "Integrator counters (``steps``, ``rhs_evals``, ...) for shooting and the hybrid, "
           "``mesh_iterations`` and ``error_estimate`` for collocation; a new dict.");
+  bind_trajectory(cls);
   bind_sides(cls);
   cls.def(
          "evaluate",
