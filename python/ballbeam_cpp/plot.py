@@ -1,9 +1,9 @@
 """Figures and animation of ball-and-beam trajectories (the extra ``ballbeam-cpp[plot]``).
 
-:func:`plot_solution` draws the paper's Figure 2 (Palmer & Feng 1999, Section 4): ``r``,
-``r'``, ``theta`` and ``u`` against time; :func:`plot_comparison` overlays controllers' runs
-on it; :func:`animate` draws the beam and the ball; :func:`plot_sweep` draws ``J*`` over a
-sweep. matplotlib is imported only when they are called (docs/design-compare.md).
+:func:`plot_solution` draws the paper's Figure 2 (Palmer & Feng 1999, Section 4), which
+:func:`plot_comparison` overlays with controllers' runs; :func:`animate` draws the beam and
+the ball; :func:`plot_sweep` draws ``J*`` over a sweep. matplotlib is imported only when
+they are called (docs/design-compare.md).
 """
 
 from __future__ import annotations
@@ -53,14 +53,13 @@ MAX_FRAMES: Final[int] = 150
 PathLike = Union[str, "os.PathLike[str]"]
 _Vector = npt.NDArray[np.float64]
 
-#: The four panels: (y-axis label, how the series is named in :class:`PlotData`).
-_PANELS: Final[tuple[tuple[str, str], ...]] = (
-    ("ball position $r$ [m]", "r"),
-    ("ball velocity $\\dot r$ [m/s]", "r_dot"),
-    ("beam angle $\\theta$ [rad]", "theta"),
-    ("control $u$ [rad/s$^2$]", "u"),
+#: The four panels: y-axis label, the series' name in :class:`PlotData`, the limit marked.
+_PANELS: Final[tuple[tuple[str, str, str | None], ...]] = (
+    ("ball position $r$ [m]", "r", "r_max"),
+    ("ball velocity $\\dot r$ [m/s]", "r_dot", None),
+    ("beam angle $\\theta$ [rad]", "theta", "theta_max"),
+    ("control $u$ [rad/s$^2$]", "u", "umax"),
 )
-_ANIMATION_SUFFIXES: Final[tuple[str, ...]] = (".gif", ".mp4")
 
 
 class Run(Protocol):
@@ -182,17 +181,17 @@ def _draw(
     # Read the data back from the lines themselves, so a caller checks what was drawn.
     drawn = {
         name: np.asarray(line.get_ydata(), dtype=np.float64)
-        for (_, name), line in zip(_PANELS, lines)
+        for (_, name, _), line in zip(_PANELS, lines)
     }
     return PlotData(label=label, t=np.asarray(lines[0].get_xdata(), dtype=np.float64), **drawn)
 
 
 def _figure_2(
     optimum: Solution,
-    what: str,
     runs: Iterable[Run] | None,
     path: PathLike,
-    title: str,
+    title: str | None,
+    heading: str,
     **style: Any,
 ) -> list[PlotData]:
     """Check and draw the optimum (black, in ``style``), ``runs`` and the limits; save."""
@@ -200,35 +199,30 @@ def _figure_2(
         (str(run.name), *_trajectory(f"run {run.name!r}", run.t, run.x, run.u))
         for run in runs or ()
     ]
-    best = _trajectory(what, optimum.t, optimum.x, optimum.u)
+    best = _trajectory("solution" if runs is None else "optimum", optimum.t, optimum.x, optimum.u)
+    problem = optimum.problem
+    if title is None:  # heading, T, x0, xf unless 0 and J*
+        x0 = ", ".join(f"{v:g}" for v in problem.x0)
+        title = f"{heading}: T = {problem.T:g} s, $x_0$ = ({x0})"
+        if np.any(problem.xf != 0.0):
+            title += ", $x_f$ = (" + ", ".join(f"{v:g}" for v in problem.xf) + ")"
+        title += f", $J^*$ = {optimum.cost:.6g}"
     figure = _figure(FIGURE_SIZE_IN)
     axes = list(figure.subplots(len(_PANELS), 1, sharex=True, squeeze=False)[:, 0])
-    for ax, (ylabel, _) in zip(axes, _PANELS):
+    for ax, (ylabel, _, limit) in zip(axes, _PANELS):
         ax.set_ylabel(ylabel)
         ax.grid(True, linewidth=0.5, alpha=0.5)
+        if limit is not None and (level := getattr(problem, limit)) is not None:
+            for y in (-level, level):  # over the optimum, under the runs
+                ax.axhline(y, color="0.4", linestyle=":", linewidth=1.0, zorder=2.5)
     axes[-1].set_xlabel("time $t$ [s]")
     drawn = [_draw(axes, "optimum", *best, color="black", **style)]
     drawn += [_draw(axes, *run, linewidth=1.2, zorder=3) for run in checked]
-    problem = optimum.problem
-    for panel, name in ((0, "r_max"), (2, "theta_max"), (3, "umax")):
-        if (limit := getattr(problem, name)) is not None:
-            for level in (-limit, limit):
-                axes[panel].axhline(level, color="0.4", linestyle=":", linewidth=1.0)
     if runs is not None:
         axes[0].legend(loc="best", fontsize="small")
     figure.suptitle(title)
     _save(figure, path)
     return drawn
-
-
-def _title(heading: str, solution: Solution) -> str:
-    """A default title: ``heading``, the problem (T, x0, and xf unless 0) and the cost J*."""
-    problem = solution.problem
-    x0 = ", ".join(f"{v:g}" for v in problem.x0)
-    text = f"{heading}: T = {problem.T:g} s, $x_0$ = ({x0})"
-    if np.any(problem.xf != 0.0):
-        text += ", $x_f$ = (" + ", ".join(f"{v:g}" for v in problem.xf) + ")"
-    return f"{text}, $J^*$ = {solution.cost:.6g}"
 
 
 def plot_solution(solution: Solution, path: PathLike, *, title: str | None = None) -> PlotData:
@@ -260,9 +254,8 @@ def plot_solution(solution: Solution, path: PathLike, *, title: str | None = Non
     ValueError
         If ``path`` does not end in ``.png`` or the solution has no trajectory.
     """
-    if title is None:
-        title = _title("Optimal ball-and-beam trajectory", solution)
-    return _figure_2(solution, "solution", None, path, title, linewidth=1.5)[0]
+    heading = "Optimal ball-and-beam trajectory"
+    return _figure_2(solution, None, path, title, heading, linewidth=1.5)[0]
 
 
 def plot_comparison(
@@ -276,10 +269,8 @@ def plot_comparison(
         The optimal solution, drawn solid black and labelled ``"optimum"``.
     runs : iterable of Run
         Trajectories to overlay (e.g. closed-loop simulations), labelled by their ``name``.
-    path : str or os.PathLike
-        File to write, ending in ``.png``.
-    title : str, optional
-        Figure title; by default the problem and ``J*``.
+    path, title
+        As for :func:`plot_solution`.
 
     Returns
     -------
@@ -293,10 +284,9 @@ def plot_comparison(
     ValueError
         If ``path`` does not end in ``.png`` or a trajectory has inconsistent shapes.
     """
-    if title is None:
-        title = _title("Controllers against the optimum", optimum)
     # The optimum is drawn thick and underneath, so a run that tracks it stays visible.
-    return _figure_2(optimum, "optimum", runs, path, title, linewidth=2.5, zorder=2)
+    heading = "Controllers against the optimum"
+    return _figure_2(optimum, runs, path, title, heading, linewidth=2.5, zorder=2)
 
 
 # -- animation --------------------------------------------------------------------------------
@@ -407,7 +397,7 @@ def animate(
     if path is None:
         raise TypeError("animate() missing the output path")
     target = Path(path)
-    if target.suffix.lower() not in _ANIMATION_SUFFIXES:
+    if target.suffix.lower() not in (".gif", ".mp4"):
         raise ValueError(
             f"cannot write an animation to {str(path)!r}: the suffix must be .gif or .mp4 "
             f"(.mp4 needs ffmpeg), got {target.suffix or 'none'!r}"
@@ -492,15 +482,13 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
             "plot_sweep draws J* over one or two varied parameters with more than one value, "
             f"got {len(names)}"
         )
-    shape = [result.axes[name].size for name in names]
-    cost = np.where(result.grid("converged"), result.grid("cost"), np.nan).reshape(shape)
-    failed = int(np.count_nonzero(np.isnan(cost)))
+    cost = np.ma.masked_array(result.grid("cost"), ~result.grid("converged")).squeeze()
+    labels = [_SWEEP_LABELS.get(name, name) for name in names]
     figure = _figure(SWEEP_SIZE_IN)
     axes = figure.add_subplot()
-    labels = [_SWEEP_LABELS.get(name, name) for name in names]
     axes.set_xlabel(labels[-1])
-    axes.set_ylabel("optimal cost $J^*$" if len(names) == 1 else labels[0])
     if len(names) == 1:
+        axes.set_ylabel("optimal cost $J^*$")
         axes.plot(result.axes[names[0]], cost, marker=".", color="C0")
         axes.grid(True, alpha=0.3)
     else:
@@ -508,8 +496,9 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
 
         colours = colormaps["viridis"].with_extremes(bad="0.7")  # failed points grey
         x, y = result.axes[names[1]], result.axes[names[0]]
-        mesh = axes.pcolormesh(x, y, np.ma.masked_invalid(cost), shading="nearest", cmap=colours)
+        axes.set_ylabel(labels[0])
+        mesh = axes.pcolormesh(x, y, cost, shading="nearest", cmap=colours)
         figure.colorbar(mesh, ax=axes, label="optimal cost $J^*$")
-    failures = f" ({failed} failed)" if failed else ""
+    failures = f" ({result.failed} failed)" if result.failed else ""
     axes.set_title(f"$J^*$ over {len(result)} points{failures}")
     _save(figure, path)
