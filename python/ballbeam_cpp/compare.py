@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from . import _core
 from .controllers import Controller, simulation_options
-from .problem import LIMITS, Problem
+from .problem import Problem
 from .solution import Solution, json_list
 from .solve import default_method, solve
 
@@ -96,10 +96,7 @@ class ComparisonReport:
         return self.optimum.cost
 
     def __getitem__(self, name: str) -> ControllerRun:
-        for run in self.runs:
-            if run.name == name:
-                return run
-        raise KeyError(name)
+        return {run.name: run for run in self.runs}[name]
 
     def to_dict(self, trajectory: bool = False) -> dict[str, Any]:
         """JSON-ready document: ``problem``, ``optimal_cost``, ``method`` (of the optimum)
@@ -141,23 +138,21 @@ def _named(
     return named
 
 
-def _simulate(problem: Problem, controller: object, options: _core.SimulationOptions) -> Any:
+def _rate(name: str, problem: Problem, controller: object, optimal_cost: float) -> ControllerRun:
+    """Simulate ``controller`` in closed loop on ``problem`` and rate the run."""
     if isinstance(controller, Controller):
-        return controller.run(problem, options)
-    if isinstance(controller, _core.Controller) or callable(controller):
-        return _core.simulate(problem.to_core(), controller, options)
-    raise TypeError(
-        "a controller must be a ballbeam_cpp.controllers.Controller, a _core.Controller or a "
-        f"callable u = f(t, x), got {type(controller).__name__}"
-    )
-
-
-def _rate(name: str, problem: Problem, result: Any, optimal_cost: float) -> ControllerRun:
+        result: Any = controller.run(problem)
+    elif callable(controller):  # a _core.Controller or a Python function
+        result = _core.simulate(problem.to_core(), controller, simulation_options(problem))
+    else:
+        raise TypeError(
+            "a controller must be a ballbeam_cpp.controllers.Controller, a _core.Controller or "
+            f"a callable u = f(t, x), got {type(controller).__name__}"
+        )
     violations = tuple(
         limit
-        for limit in LIMITS
-        if (value := getattr(problem, limit)) is not None
-        and getattr(result, _PEAKS[limit]) > value * (1.0 + _LIMIT_RTOL)
+        for limit, value in problem.limits.items()
+        if getattr(result, _PEAKS[limit]) > value * (1.0 + _LIMIT_RTOL)
     )
     numbers = ("cost", "terminal_error", *_PEAKS.values())
     return ControllerRun(
@@ -205,6 +200,8 @@ def compare(
     ------
     RuntimeError
         If the optimum did not converge.
+    TypeError
+        If a controller is none of these.
     Exception
         Whatever a Python controller raises, unchanged.
     """
@@ -213,9 +210,7 @@ def compare(
         optimum = solve(problem, method=default_method(problem))
     if not optimum.converged:
         raise RuntimeError(f"the optimum did not converge: {optimum.message}")
-    options = simulation_options(problem)
     runs = tuple(
-        _rate(name, problem, _simulate(problem, controller, options), optimum.cost)
-        for name, controller in _named(controllers)
+        _rate(name, problem, controller, optimum.cost) for name, controller in _named(controllers)
     )
     return ComparisonReport(problem=problem, optimum=optimum, runs=runs)
