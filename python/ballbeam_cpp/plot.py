@@ -391,6 +391,8 @@ def animate(
     ValueError
         If ``path`` ends in neither ``.gif`` nor ``.mp4``, if it ends in ``.mp4`` and ffmpeg
         is not found, or if the arguments are out of range.
+    TypeError
+        If ``path`` is missing, or ``x`` is omitted and ``t`` has no ``t`` and ``x``.
     ImportError
         If matplotlib or Pillow is not installed.
     """
