@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from .batch import Batch, checked_client, progress_bar, worker_count
 from .io import check_file_name
-from .problem import Problem
+from .problem import LIMITS, Problem
 from .solution import Solution
 from .solve import DEFAULT_TOL
 
@@ -34,11 +34,11 @@ __all__ = ["PARAMETERS", "SweepResult", "parse_vary", "read_sweep", "run_sweep"]
 
 #: Entries of the vectors x0, xf and Q (``x0_1`` is r(0)) and the limits, as named here.
 _ENTRIES: Final = tuple(f"{stem}_{i}" for stem in ("x0", "xf", "Q") for i in range(1, 5))
-_LIMITS: Final = ("umax", "theta_max", "r_max")
+
 
 #: Parameters a sweep can vary: the scalars, each entry of x0, xf and Q, ``Q`` (all four
 #: weights at once) and the limits.
-PARAMETERS: Final = ("T", "alpha", "beta", "R", *_ENTRIES[:8], "Q", *_ENTRIES[8:], *_LIMITS)
+PARAMETERS: Final = ("T", "alpha", "beta", "R", *_ENTRIES[:8], "Q", *_ENTRIES[8:], *LIMITS)
 
 #: Output formats by file suffix.
 SUFFIXES: Final[tuple[str, ...]] = (".csv", ".npz", ".parquet")
@@ -49,7 +49,7 @@ MAX_POINTS: Final[int] = 10_000_000
 #: Fewest seconds between two snapshots of an NPZ or Parquet table (docs/design-sweep.md).
 _SNAPSHOT_INTERVAL_S: Final[float] = 2.0
 
-_PROBLEM_COLUMNS: Final = ("T", "alpha", "beta", *_ENTRIES, "R", *_LIMITS)
+_PROBLEM_COLUMNS: Final = ("T", "alpha", "beta", *_ENTRIES, "R", *LIMITS)
 
 #: The table's columns and their types, in order.
 COLUMNS: Final[tuple[tuple[str, str], ...]] = (
@@ -193,7 +193,7 @@ def _problem_values(problem: Problem) -> dict[str, float]:
     values = {"T": problem.T, "alpha": problem.alpha, "beta": problem.beta, "R": problem.R}
     vectors = np.concatenate((problem.x0, problem.xf, problem.Q))
     values.update(zip(_ENTRIES, map(float, vectors)))
-    for name in _LIMITS:
+    for name in LIMITS:
         limit = getattr(problem, name)
         values[name] = math.nan if limit is None else float(limit)
     return values
