@@ -16,6 +16,7 @@ import json
 import math
 import os
 import re
+import runpy
 import sys
 import time
 import traceback
@@ -51,13 +52,11 @@ _EXIT_USAGE: Final[int] = 2
 #: Exit status of a command stopped by Ctrl-C (the shell's 128 + SIGINT).
 _EXIT_INTERRUPTED: Final[int] = 130
 
+#: What argparse must take for a value, not a flag: besides the negative numbers it knows,
+#: vectors such as ``--x0 -1.5,0.4,0,0``, ``-inf`` and ``-nan``.
 _NEGATIVE_VALUE: Final[re.Pattern[str]] = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
 
 _T = TypeVar("_T")
-
-
-class _UsageError(Exception):
-    """A mistake in the command line found after parsing (exit 2)."""
 
 
 class _Exit(Exception):
@@ -69,7 +68,7 @@ class _Exit(Exception):
 
 
 #: Rules of :func:`_exits`: the exception types, the exit code, the message.
-_INVALID: Final = ((ValueError, _UsageError), _EXIT_USAGE, "error: {error}")
+_INVALID: Final = (ValueError, _EXIT_USAGE, "error: {error}")
 _SOLVER_ERROR: Final = (_core.BallBeamError, _EXIT_NOT_CONVERGED, "solver error: {error}")
 _UNWRITABLE: Final = (OSError, _EXIT_USAGE, "error: output could not be written: {error}")
 _RAISED: Final = (Exception, _EXIT_NOT_CONVERGED, "a controller raised an exception:\n{trace}")
@@ -91,31 +90,6 @@ def _exits(*rules: tuple[Any, int, str]) -> Iterator[None]:
 # -- parsing ------------------------------------------------------------------------------
 
 
-def _value_options(parser: argparse.ArgumentParser) -> set[str]:
-    """The flags that take a value, in ``parser`` and its subcommands."""
-    flags: set[str] = set()
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            for sub in action.choices.values():
-                flags |= _value_options(sub)
-        elif action.option_strings and action.nargs != 0:
-            flags.update(action.option_strings)
-    return flags
-
-
-def _attach_negative_values(argv: Sequence[str], value_options: set[str]) -> list[str]:
-    """Rewrite ``--x0 -1.5,0.4`` as ``--x0=-1.5,0.4``, which argparse would take for a flag."""
-    result: list[str] = []
-    for index, item in enumerate(argv):
-        if item == "--":
-            return result + list(argv[index:])
-        if result and result[-1] in value_options and _NEGATIVE_VALUE.match(item):
-            result[-1] += f"={item}"
-        else:
-            result.append(item)
-    return result
-
-
 def _typed(convert: Callable[[str], _T], name: str, rule: str) -> Callable[[str], _T]:
     """An argparse type: ``convert``, its ValueError reported as "NAME RULE, got 'TEXT'"."""
 
@@ -128,11 +102,15 @@ def _typed(convert: Callable[[str], _T], name: str, rule: str) -> Callable[[str]
     return parse
 
 
+def _numbers(text: str) -> list[float]:
+    return [float(item) for item in text.split(",")]
+
+
 def _vector(name: str) -> Callable[[str], float | list[float]]:
     """Parse comma-separated numbers; a single number stays a scalar (meaningful for Q)."""
 
     def numbers(text: str) -> float | list[float]:
-        values = [float(item) for item in text.split(",")]
+        values = _numbers(text)
         return values[0] if len(values) == 1 and name == "Q" else values
 
     return _typed(numbers, name, f"{FIELD_RULES[name]} (comma-separated numbers)")
@@ -141,21 +119,20 @@ def _vector(name: str) -> Callable[[str], float | list[float]]:
 def _add_command(
     commands: Any,
     name: str,
-    handler: Callable[[argparse.Namespace], int],
+    handler: Callable[[argparse.Namespace, Problem], int],
     groups: dict[str | None, Any],
     extras: dict[str, dict[str, Any]] | None = None,
     **options: str,
 ) -> None:
-    """Add the command ``name``; ``groups`` by title (None: no group) is a function adding the
-    group's flags or ``{"--name METAVAR": help}`` (a switch without a metavar), ``extras``
-    more options of ``add_argument`` by the flag's name."""
+    """Add the command ``name``: its flags by group title (None: no group), ``extras`` by dest."""
     cmd = commands.add_parser(name, allow_abbrev=False, **options)
+    cmd._negative_number_matcher = _NEGATIVE_VALUE
     for title, flags in groups.items():
         group = cmd if title is None else cmd.add_argument_group(title)
-        if callable(flags):
+        if callable(flags):  # a function adding the group's flags
             flags(group)
             continue
-        for spec, help_text in flags.items():
+        for spec, help_text in flags.items():  # "--name METAVAR" (a switch without METAVAR)
             flag, _, metavar = spec.partition(" ")
             kind = {"metavar": metavar} if metavar else {"action": "store_true"}
             extra = (extras or {}).get(flag[2:].replace("-", "_"), {})
@@ -164,24 +141,24 @@ def _add_command(
 
 
 #: The problem flags shared by the commands, in their order in --help: field and help.
-_PROBLEM_FLAGS: Final = (
-    ("alpha", "mass/inertia factor of the ball, > 0"),
-    ("beta", "gravitational acceleration, > 0"),
-    ("T", "final time, in (0, 1e4]"),
-    ("R", "control weight, > 0"),
-    ("x0", "initial state"),
-    ("xf", "target state"),
-    ("Q", "state weights, 4 numbers or one for all, each > 0"),
-    ("umax", "limit |u| <= UMAX on the control, > 0; collocation only"),
-    ("theta_max", "limit |x3| <= THETA_MAX on the beam angle, > 0; collocation only"),
-    ("r_max", "limit |x1| <= R_MAX on the ball position, > 0; collocation only"),
-)
+_PROBLEM_FLAGS: Final = {
+    "alpha": "mass/inertia factor of the ball, > 0",
+    "beta": "gravitational acceleration, > 0",
+    "T": "final time, in (0, 1e4]",
+    "R": "control weight, > 0",
+    "x0": "initial state",
+    "xf": "target state",
+    "Q": "state weights, 4 numbers or one for all, each > 0",
+    "umax": "limit |u| <= UMAX on the control, > 0",
+    "theta_max": "limit |x3| <= THETA_MAX on the beam angle, > 0",
+    "r_max": "limit |x1| <= R_MAX on the ball position, > 0",
+}
 
 
 def _add_problem_arguments(group: Any) -> None:
     """The problem flags; their defaults are the paper's."""
     paper = Problem()
-    for name, help_text in _PROBLEM_FLAGS:
+    for name, help_text in _PROBLEM_FLAGS.items():
         default, vector = getattr(paper, name), name in ("x0", "xf", "Q")
         shown = ",".join(f"{v:g}" for v in default) if vector else repr(default)
         group.add_argument(
@@ -216,26 +193,17 @@ def _add_solver_arguments(group: Any, *names: str) -> None:
             metavar="N" if integer else _METAVARS[name],
             help=option_help(name),
         )
+    continuation = f"do not {option_help('continuation')}"
     group.add_argument(
-        "--no-continuation",
-        dest="continuation",
-        action="store_false",
-        help=f"do not {option_help('continuation')}",
+        "--no-continuation", dest="continuation", action="store_false", help=continuation
     )
-    verbose = option_help("verbose") + "; for collocation, Ipopt's iteration log (also on stderr)"
+    verbose = option_help("verbose") + "; collocation: Ipopt's iteration log"
     group.add_argument("--verbose", action="store_true", help=verbose)
 
 
-def _problem(args: argparse.Namespace) -> Problem:
-    """The problem the problem flags describe; raises ValueError naming a bad field."""
-    fields = {name: getattr(args, name) for name, _ in _PROBLEM_FLAGS}
-    return Problem(**{name: value for name, value in fields.items() if value is not None})
-
-
-def _solver_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The options of :func:`solve` the solver flags set, by name (not the method)."""
-    names = (*_SOLVER_FLAGS, "output_points", "continuation", "verbose")
-    return {name: getattr(args, name) for name in names if name in vars(args)}
+def _options(args: argparse.Namespace, *names: str) -> dict[str, Any]:
+    """The options of :func:`solve` the flags set, by name, and those of ``names``."""
+    return {k: v for k, v in vars(args).items() if k in OPTION_RULES or k in names}
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -247,7 +215,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_core.__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_solve_parser, _add_compare_parser, _add_animate_parser, _add_sweep_parser):
+    for add in (_add_solve_parser, _add_controller_parsers, _add_sweep_parser):
         add(commands)
     return parser
 
@@ -265,55 +233,48 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         The exit status (see the module's docstring).
     """
-    arguments = list(sys.argv[1:] if argv is None else argv)
-    parser = _build_parser()
     try:
-        args = parser.parse_args(_attach_negative_values(arguments, _value_options(parser)))
+        args = _build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
     except SystemExit as exit_:  # argparse exits on errors (2), --help and --version (0)
         code = exit_.code
         return code if isinstance(code, int) else (0 if code is None else _EXIT_USAGE)
-    handler: Callable[[argparse.Namespace], int] = args.handler
+    handler: Callable[[argparse.Namespace, Problem], int] = args.handler
+    fields = {name: getattr(args, name) for name in _PROBLEM_FLAGS}
     try:
-        return handler(args)
+        with _exits(_INVALID):  # the problem flags, checked first by every command
+            problem = Problem(**{k: v for k, v in fields.items() if v is not None})
+        return handler(args, problem)
     except _Exit as stop:
         print(f"{PROG} {args.command}: {stop}", file=sys.stderr)
         return stop.code
     except BrokenPipeError:  # stdout closed early, e.g. piped into `head`
-        _silence_stdout()
+        # Point stdout at the null device, so that flushing at exit does not fail again (no
+        # file descriptor to point when a test captures it).
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return _EXIT_NOT_CONVERGED
     except KeyboardInterrupt:  # Ctrl-C: the solvers stop within milliseconds (sweep: its own)
         print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
         return _EXIT_INTERRUPTED
 
 
-def _silence_stdout() -> None:
-    """Point stdout at the null device so that flushing at exit does not fail again."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError):  # no real file descriptor (e.g. captured by a test)
-        pass
-
-
 def _check_plot_path(
     path: str | None, suffixes: tuple[str, ...] = (".png",), name: str = "plot"
 ) -> None:
     """Refuse a figure path before any work is done (a usage error, exit 2)."""
-    if path is None:
-        return
-    check_file_name(name, path, suffixes)
-    try:
-        import matplotlib  # noqa: F401
-        import PIL  # noqa: F401
-    except ImportError:
-        raise ValueError(
-            'figures need matplotlib and Pillow: pip install "ballbeam-cpp[plot]"'
-        ) from None
+    if path is not None:
+        check_file_name(name, path, suffixes)
+        if not all(importlib.util.find_spec(module) for module in ("matplotlib", "PIL")):
+            raise ValueError('figures need matplotlib and Pillow: pip install "ballbeam-cpp[plot]"')
 
 
 def _rows(rows: Sequence[tuple[str, str | None]], width: int) -> str:
     """Labelled lines, the values aligned at column ``width``; rows valued None left out."""
     return "\n".join(f"{label:<{width}}{value}" for label, value in rows if value is not None)
+
+
+def _dumps(document: dict[str, Any]) -> str:
+    return json.dumps(document, indent=2, allow_nan=False)
 
 
 # -- solve --------------------------------------------------------------------------------
@@ -344,28 +305,28 @@ def _add_solve_parser(commands: Any) -> None:
     )
 
 
+#: The rows of the solve summary between "z(0)" and the limits: label, attribute, format
+#: (a method's diagnostics are None for the other methods: their rows are left out).
+_SUMMARY: Final = (
+    ("J", "cost", ".13g"),
+    ("Hamiltonian spread", "hamiltonian_spread", ".3g"),
+    ("iterations", "iterations", ""),
+    ("boundary residual", "boundary_residual", ".3g"),
+    ("segments", "segments", ""),
+    ("intervals", "intervals", ""),
+    ("max defect", "max_defect", ".3g"),
+    ("Ipopt iterations", "ipopt_iterations", ""),
+    ("Ipopt status", "ipopt_status", ""),
+)
+
+
 def _summary(solution: Solution, output: str | None, plot: str | None) -> str:
     z0 = ", ".join(f"{v:.13g}" for v in solution.z0)
-    rows: list[tuple[str, str | None]] = [
-        ("status", str(solution.status)),
-        ("message", solution.message),
-        ("z(0)", f"[{z0}]"),
-        ("J", f"{solution.cost:.13g}"),
-        ("Hamiltonian spread", f"{solution.hamiltonian_spread:.3g}"),
-        ("iterations", str(solution.iterations)),
-    ]
-    if solution.segments is not None:
-        rows += [
-            ("boundary residual", f"{solution.boundary_residual:.3g}"),
-            ("segments", str(solution.segments)),
-        ]
-    if solution.intervals is not None:
-        rows += [
-            ("intervals", str(solution.intervals)),
-            ("max defect", f"{solution.max_defect:.3g}"),
-            ("Ipopt iterations", str(solution.ipopt_iterations)),
-            ("Ipopt status", str(solution.ipopt_status)),
-        ]
+    rows: list[tuple[str, str | None]] = [("status", str(solution.status))]
+    rows += [("message", solution.message), ("z(0)", f"[{z0}]")]
+    for label, name, spec in _SUMMARY:
+        value = getattr(solution, name)
+        rows.append((label, None if value is None else format(value, spec)))
     rows += [(name, f"{value:g}") for name, value in solution.limits.items()]
     rows += [("solve time", f"{solution.solve_time_s:.3g} s"), ("output", output)]
     if plot is not None and not solution.converged:
@@ -373,13 +334,12 @@ def _summary(solution: Solution, output: str | None, plot: str | None) -> str:
     return _rows([*rows, ("plot", plot)], 20)
 
 
-def _solve_command(args: argparse.Namespace) -> int:
+def _solve_command(args: argparse.Namespace, problem: Problem) -> int:
     with _exits(_INVALID, _SOLVER_ERROR):
-        problem = _problem(args)
         _check_plot_path(args.plot)
         if args.output is not None:
             check_file_name("output", args.output, OUTPUT_SUFFIXES)
-        solution = solve(problem, method=args.method, **_solver_options(args))
+        solution = solve(problem, **_options(args))
     if args.output is not None:
         with _exits(_UNWRITABLE):
             write_output(solution, args.output)
@@ -387,10 +347,7 @@ def _solve_command(args: argparse.Namespace) -> int:
         from .plot import plot_solution
 
         plot_solution(solution, args.plot)
-    if args.json:
-        print(json.dumps(solution.to_dict(), indent=2, allow_nan=False))
-    else:
-        print(_summary(solution, args.output, args.plot))
+    print(_dumps(solution.to_dict()) if args.json else _summary(solution, args.output, args.plot))
     return _EXIT_CONVERGED if solution.converged else _EXIT_NOT_CONVERGED
 
 
@@ -399,17 +356,22 @@ def _solve_command(args: argparse.Namespace) -> int:
 #: Built-in controllers of ``compare --controller``.
 CONTROLLERS: Final = ("lqr", "tvlqr", "linear", "optimal-open-loop", "optimal-feedback")
 
-#: The ``--period`` flag of ``compare`` and ``animate``: its help and options.
-_PERIOD_HELP: Final = "sampling period of optimal-feedback in seconds (default: 0.5)"
-_PERIOD: Final = {"type": _typed(float, "period", "must be a finite number > 0"), "default": 0.5}
 
-
-def _add_compare_parser(commands: Any) -> None:
+def _add_controller_parsers(commands: Any) -> None:
+    """``compare`` and ``animate``, which share the controller flags."""
+    gain, period = "--gain K", "--period S"
+    shared: dict[str, str] = {
+        gain: "gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
+        period: "sampling period of optimal-feedback in seconds (default: 0.5)",
+    }
+    extras: dict[str, dict[str, Any]] = {
+        "gain": {"type": _typed(_numbers, "gain", "must be comma-separated numbers k1,k2,k3,k4")},
+        "period": {"type": _typed(float, "period", "must be a finite number > 0"), "default": 0.5},
+    }
     controllers = {
         "--controller NAME": f"one of {', '.join(CONTROLLERS)}, or MODULE:FUNCTION (a Python "
         "callable u = f(t, x); MODULE may be a .py file); repeat for several",
-        "--gain K": "gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
-        "--period S": _PERIOD_HELP,
+        **shared,
     }
     output = {
         "--json": "print the report as JSON only",
@@ -421,7 +383,7 @@ def _add_compare_parser(commands: Any) -> None:
         "compare",
         _compare_command,
         {"problem": _add_problem_arguments, "controllers": controllers, "output": output},
-        {"controller": {"action": "append", "required": True}, "period": _PERIOD},
+        {**extras, "controller": {"action": "append", "required": True}},
         help="rate controllers against the optimum",
         description="Simulate each controller in closed loop on the nonlinear model and "
         "compare its cost with the optimum J* (shooting, collocation when limits are set). "
@@ -430,14 +392,10 @@ def _add_compare_parser(commands: Any) -> None:
         "optimum failed or a user controller raised (its traceback on stderr), 2 invalid "
         "input.",
     )
-
-
-def _add_animate_parser(commands: Any) -> None:
     flags = {
         "--controller NAME": "animate this controller's closed-loop run instead of the "
         "optimum (as in compare)",
-        "--gain K": "gain of --controller linear",
-        "--period S": _PERIOD_HELP,
+        **shared,
         "--output FILE": "the animation, FILE.gif or FILE.mp4",
         "--fps N": "frames per second (30)",
     }
@@ -448,8 +406,8 @@ def _add_animate_parser(commands: Any) -> None:
         _animate_command,
         {"problem": _add_problem_arguments, None: flags},
         {
+            **extras,
             "controller": {"action": "append"},
-            "period": _PERIOD,
             "output": {"required": True},
             "fps": {"type": fps, "default": 30},
         },
@@ -459,45 +417,21 @@ def _add_animate_parser(commands: Any) -> None:
     )
 
 
-def _gain(text: str | None) -> list[float]:
-    rule = "--gain must be 4 comma-separated finite numbers k1,k2,k3,k4"
-    if text is None:
-        raise _UsageError(f"--controller linear needs {rule}")
-    try:
-        values = [float(item) for item in text.split(",")]
-    except ValueError:
-        raise _UsageError(f"{rule}, got {text!r}") from None
-    if len(values) != 4 or not all(math.isfinite(v) for v in values):
-        raise _UsageError(f"{rule}, got {text!r}")
-    return values
-
-
-def _period(period: float) -> float:
-    if not (math.isfinite(period) and period > 0.0):
-        raise _UsageError(f"--period must be a finite number > 0, got {period!r}")
-    return period
-
-
 def _user_controller(spec: str) -> Callable[[float, Any], float]:
-    module_name, _, function_name = spec.rpartition(":")
-    if not module_name or not function_name:
-        raise _UsageError(
+    """The callable ``MODULE:FUNCTION`` names; MODULE may be a ``.py`` file."""
+    module, _, function_name = spec.rpartition(":")
+    if not module or not function_name:
+        raise ValueError(
             f"unknown controller {spec!r}: use one of {', '.join(CONTROLLERS)} or MODULE:FUNCTION"
         )
     try:
-        if module_name.endswith(".py"):
-            location = importlib.util.spec_from_file_location(Path(module_name).stem, module_name)
-            if location is None or location.loader is None or not Path(module_name).is_file():
-                raise ImportError(f"no such file: {module_name}")
-            module = importlib.util.module_from_spec(location)
-            location.loader.exec_module(module)
-        else:
-            module = importlib.import_module(module_name)
+        file = module.endswith(".py")
+        names = runpy.run_path(module) if file else vars(importlib.import_module(module))
     except Exception as error:  # any failure to import is a usage error here
-        raise _UsageError(f"controller {spec!r}: cannot import {module_name!r}: {error}") from None
-    function = getattr(module, function_name, None)
+        raise ValueError(f"controller {spec!r}: cannot import {module!r}: {error}") from None
+    function = names.get(function_name)
     if not callable(function):
-        raise _UsageError(f"controller {spec!r}: {module_name!r} has no callable {function_name!r}")
+        raise ValueError(f"controller {spec!r}: {module!r} has no callable {function_name!r}")
     return function  # type: ignore[no-any-return]
 
 
@@ -506,20 +440,23 @@ def _controllers(args: argparse.Namespace, problem: Problem) -> tuple[dict[str, 
     optimum they are rated against (exit 1 if it failed)."""
     from . import controllers
 
+    names = args.controller or []
+    if args.gain is None and "linear" in names:
+        raise ValueError("--controller linear needs --gain k1,k2,k3,k4")
+    if args.gain is not None and names and "linear" not in names:  # animate: none chosen
+        raise ValueError("--gain applies to --controller linear only")
     built_in: dict[str, Callable[[], Any]] = {
         "lqr": lambda: controllers.lqr(problem),
         "tvlqr": lambda: controllers.tvlqr(problem),
-        "linear": lambda: controllers.linear(_gain(args.gain)),
+        "linear": lambda: controllers.linear(args.gain),
         "optimal-open-loop": lambda: None,  # made from the optimum below
-        "optimal-feedback": lambda: controllers.optimal_feedback(_period(args.period)),
+        "optimal-feedback": lambda: controllers.optimal_feedback(args.period),
     }
     chosen: dict[str, Any] = {}
-    for name in args.controller or ():
+    for name in names:
         if name in chosen:
-            raise _UsageError(f"controller {name!r} given twice")
+            raise ValueError(f"controller {name!r} given twice")
         chosen[name] = built_in[name]() if name in built_in else _user_controller(name)
-    if chosen and args.gain is not None and "linear" not in chosen:  # animate: none chosen
-        raise _UsageError("--gain applies to --controller linear only")
     optimum = solve(problem, method=default_method(problem))
     if not optimum.converged:
         raise _Exit(_EXIT_NOT_CONVERGED, f"the optimum did not converge: {optimum.message}")
@@ -528,7 +465,7 @@ def _controllers(args: argparse.Namespace, problem: Problem) -> tuple[dict[str, 
     return chosen, optimum
 
 
-def _number(value: float | None, spec: str = ".6g") -> str:
+def _number(value: float | None, spec: str) -> str:
     return "-" if value is None or not math.isfinite(value) else format(value, spec)
 
 
@@ -536,30 +473,28 @@ _COLUMNS: Final = ("controller", "J", "J/J*", "|x(T)-xf|", "max|u|", "max|theta|
 
 
 def _table(report: ComparisonReport) -> str:
-    rows = [(*_COLUMNS, "limits broken", "diverged")]
-    for run in report.runs:
-        rows.append(
-            (
-                run.name,
-                _number(run.cost, ".10g"),
-                "inf" if math.isinf(run.ratio) else _number(run.ratio, ".10f"),
-                _number(run.terminal_error, ".3g"),
-                _number(run.peak_u, ".4g"),
-                _number(run.peak_theta, ".4g"),
-                _number(run.peak_r, ".4g"),
-                ",".join(run.violations) or "none",
-                "no" if not run.diverged else f"at t={_number(run.diverged_at, '.4g')}",
-            )
+    """Compare's report as text: J*, then one row per controller in aligned columns."""
+    rows: list[tuple[str, ...]] = [(*_COLUMNS, "limits broken", "diverged")]
+    rows += [
+        (
+            run.name,
+            _number(run.cost, ".10g"),
+            "inf" if math.isinf(run.ratio) else _number(run.ratio, ".10f"),
+            _number(run.terminal_error, ".3g"),
+            *(_number(peak, ".4g") for peak in (run.peak_u, run.peak_theta, run.peak_r)),
+            ",".join(run.violations) or "none",
+            f"at t={_number(run.diverged_at, '.4g')}" if run.diverged else "no",
         )
-    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+        for run in report.runs
+    ]
+    widths = [max(map(len, column)) for column in zip(*rows)]
     lines = [f"J* = {report.optimal_cost:.13g} ({report.optimum.method})"]
     lines += ["  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip() for row in rows]
     return "\n".join(lines)
 
 
-def _compare_command(args: argparse.Namespace) -> int:
+def _compare_command(args: argparse.Namespace, problem: Problem) -> int:
     with _exits(_INVALID, _SOLVER_ERROR):
-        problem = _problem(args)
         if args.output is not None:
             check_file_name("output", args.output, (".csv", ".json"))
         _check_plot_path(args.plot)
@@ -577,16 +512,12 @@ def _compare_command(args: argparse.Namespace) -> int:
         from .plot import plot_comparison
 
         plot_comparison(optimum, report.runs, args.plot)
-    if args.json:
-        print(json.dumps(report.to_dict(), indent=2, allow_nan=False))
-    else:
-        print(_table(report))
+    print(_dumps(report.to_dict()) if args.json else _table(report))
     return _EXIT_CONVERGED
 
 
-def _animate_command(args: argparse.Namespace) -> int:
+def _animate_command(args: argparse.Namespace, problem: Problem) -> int:
     with _exits(_INVALID, _SOLVER_ERROR):
-        problem = _problem(args)
         _check_plot_path(args.output, (".gif", ".mp4"), name="output")
         if args.fps < 1 or args.fps > MAX_FPS:
             raise ValueError(f"fps must be an integer in [1, {MAX_FPS}], got {args.fps}")
@@ -607,6 +538,9 @@ def _animate_command(args: argparse.Namespace) -> int:
 
 
 # -- sweep --------------------------------------------------------------------------------
+
+#: The options of :func:`run_sweep` besides the solver's, each the destination of its flag.
+_SWEEP_OPTIONS: Final = ("workers", "warm_start", "chunk_size", "resume", "progress")
 
 
 def _add_sweep_parser(commands: Any) -> None:
@@ -649,6 +583,8 @@ def _add_sweep_parser(commands: Any) -> None:
             "vary": {"action": "append", "required": True},
             "workers": {"type": _typed(int, "workers", at_least_1)},
             "chunk_size": {"type": _typed(int, "chunk_size", at_least_1), "default": 16},
+            "cold": {"action": "store_false", "dest": "warm_start"},
+            "no_progress": {"action": "store_false", "dest": "progress"},
             "output": {"required": True},
         },
         help="solve over a grid of parameters and write one row per point",
@@ -662,15 +598,18 @@ def _add_sweep_parser(commands: Any) -> None:
     )
 
 
-def _dask_client(address: str) -> Any:
+def _dask_client(address: str | None) -> Any:
+    """A Dask client (closed at the end of a with block) for ``--dask``; without it, None."""
+    if address is None:
+        return contextlib.nullcontext()
     try:
         from dask.distributed import Client
     except ImportError:
-        raise _UsageError('--dask needs Dask: pip install "ballbeam-cpp[dask]"') from None
+        raise ValueError('--dask needs Dask: pip install "ballbeam-cpp[dask]"') from None
     try:
         return Client(address, timeout="10s")  # type: ignore[no-untyped-call]
     except (OSError, TimeoutError, ValueError) as error:
-        raise _UsageError(f"--dask: cannot connect to {address!r}: {error}") from None
+        raise ValueError(f"--dask: cannot connect to {address!r}: {error}") from None
 
 
 def _grid(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
@@ -681,51 +620,34 @@ def _grid(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
     for text in args.vary:
         name, values = parse_vary(text)
         if name in vary:
-            raise _UsageError(f"--vary {name} given twice")
+            raise ValueError(f"--vary {name} given twice")
         vary[name] = values
     if args.plot is not None:
         _check_plot_path(args.plot)
         varied = [name for name, values in vary.items() if len(values) > 1]
         if not 1 <= len(varied) <= 2:
-            raise _UsageError(
+            raise ValueError(
                 "--plot draws J* over one or two varied parameters with more than one "
                 f"value, got {len(varied)}"
             )
     return vary
 
 
-def _sweep_command(args: argparse.Namespace) -> int:
+def _sweep_command(args: argparse.Namespace, problem: Problem) -> int:
     from .sweep import run_sweep
 
-    client = None
     try:
-        with _exits(_INVALID, (TypeError, _EXIT_USAGE, "error: {error}"), _SOLVER_ERROR):
-            base, vary = _problem(args), _grid(args)
-            if args.dask is not None:
-                client = _dask_client(args.dask)
-            started = time.perf_counter()
-            result = run_sweep(
-                base,
-                vary,
-                args.output,
-                args.method,
-                workers=args.workers,
-                warm_start=not args.cold,
-                chunk_size=args.chunk_size,
-                client=client,
-                resume=args.resume,
-                progress=not args.no_progress,
-                **_solver_options(args),
-            )
-            elapsed = time.perf_counter() - started
+        with _exits(_INVALID, _SOLVER_ERROR):
+            vary, options = _grid(args), _options(args, *_SWEEP_OPTIONS)
+            with _dask_client(args.dask) as client:
+                started = time.perf_counter()
+                result = run_sweep(problem, vary, args.output, client=client, **options)
+                elapsed = time.perf_counter() - started
     except KeyboardInterrupt:
         raise _Exit(
             _EXIT_INTERRUPTED,
             f"interrupted; the points done are saved in {args.output} (continue with --resume)",
         ) from None
-    finally:
-        if client is not None:
-            client.close()
     if args.plot is not None:
         from .plot import plot_sweep
 
