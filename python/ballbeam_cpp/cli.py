@@ -116,15 +116,29 @@ def _vector(name: str) -> Callable[[str], float | list[float]]:
     return _typed(numbers, name, f"{FIELD_RULES[name]} (comma-separated numbers)")
 
 
+#: What the flags of :func:`_add_command` take besides their metavar and help, by name.
+_FLAG_OPTIONS: Final[dict[str, dict[str, Any]]] = {
+    "controller": {"action": "append"},
+    "gain": {"type": _typed(_numbers, "gain", "must be comma-separated numbers k1,k2,k3,k4")},
+    "period": {"type": _typed(float, "period", "must be a finite number > 0"), "default": 0.5},
+    "fps": {"type": _typed(int, "fps", f"must be an integer in [1, {MAX_FPS}]"), "default": 30},
+    "vary": {"action": "append"},
+    "workers": {"type": _typed(int, "workers", "must be an integer >= 1")},
+    "chunk_size": {"type": _typed(int, "chunk_size", "must be an integer >= 1"), "default": 16},
+    "cold": {"action": "store_false", "dest": "warm_start"},
+    "no_progress": {"action": "store_false", "dest": "progress"},
+}
+
+
 def _add_command(
     commands: Any,
     name: str,
     handler: Callable[[argparse.Namespace, Problem], int],
     groups: dict[str | None, Any],
-    extras: dict[str, dict[str, Any]] | None = None,
+    required: tuple[str, ...] = (),
     **options: str,
 ) -> None:
-    """Add the command ``name``: its flags by group title (None: no group), ``extras`` by dest."""
+    """Add the command ``name``: its flags by group title (None: no group), the ``required``."""
     cmd = commands.add_parser(name, allow_abbrev=False, **options)
     cmd._negative_number_matcher = _NEGATIVE_VALUE
     for title, flags in groups.items():
@@ -135,8 +149,9 @@ def _add_command(
         for spec, help_text in flags.items():  # "--name METAVAR" (a switch without METAVAR)
             flag, _, metavar = spec.partition(" ")
             kind = {"metavar": metavar} if metavar else {"action": "store_true"}
-            extra = (extras or {}).get(flag[2:].replace("-", "_"), {})
-            group.add_argument(flag, help=help_text, **{**kind, **extra})
+            dest = flag[2:].replace("-", "_")
+            extra = {**kind, **_FLAG_OPTIONS.get(dest, {}), "required": dest in required}
+            group.add_argument(flag, help=help_text, **extra)
     cmd.set_defaults(handler=handler)
 
 
@@ -241,9 +256,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler: Callable[[argparse.Namespace, Problem], int] = args.handler
     fields = {name: getattr(args, name) for name in _PROBLEM_FLAGS}
     try:
-        with _exits(_INVALID):  # the problem flags, checked first by every command
+        with _exits(_INVALID, _SOLVER_ERROR):  # the problem flags checked first by every command
             problem = Problem(**{k: v for k, v in fields.items() if v is not None})
-        return handler(args, problem)
+            return handler(args, problem)
     except _Exit as stop:
         print(f"{PROG} {args.command}: {stop}", file=sys.stderr)
         return stop.code
@@ -335,11 +350,10 @@ def _summary(solution: Solution, output: str | None, plot: str | None) -> str:
 
 
 def _solve_command(args: argparse.Namespace, problem: Problem) -> int:
-    with _exits(_INVALID, _SOLVER_ERROR):
-        _check_plot_path(args.plot)
-        if args.output is not None:
-            check_file_name("output", args.output, OUTPUT_SUFFIXES)
-        solution = solve(problem, **_options(args))
+    _check_plot_path(args.plot)
+    if args.output is not None:
+        check_file_name("output", args.output, OUTPUT_SUFFIXES)
+    solution = solve(problem, **_options(args))
     if args.output is not None:
         with _exits(_UNWRITABLE):
             write_output(solution, args.output)
@@ -359,14 +373,9 @@ CONTROLLERS: Final = ("lqr", "tvlqr", "linear", "optimal-open-loop", "optimal-fe
 
 def _add_controller_parsers(commands: Any) -> None:
     """``compare`` and ``animate``, which share the controller flags."""
-    gain, period = "--gain K", "--period S"
-    shared: dict[str, str] = {
-        gain: "gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
-        period: "sampling period of optimal-feedback in seconds (default: 0.5)",
-    }
-    extras: dict[str, dict[str, Any]] = {
-        "gain": {"type": _typed(_numbers, "gain", "must be comma-separated numbers k1,k2,k3,k4")},
-        "period": {"type": _typed(float, "period", "must be a finite number > 0"), "default": 0.5},
+    shared = {
+        "--gain K": "gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
+        "--period S": "sampling period of optimal-feedback in seconds (default: 0.5)",
     }
     controllers = {
         "--controller NAME": f"one of {', '.join(CONTROLLERS)}, or MODULE:FUNCTION (a Python "
@@ -383,7 +392,7 @@ def _add_controller_parsers(commands: Any) -> None:
         "compare",
         _compare_command,
         {"problem": _add_problem_arguments, "controllers": controllers, "output": output},
-        {**extras, "controller": {"action": "append", "required": True}},
+        ("controller",),
         help="rate controllers against the optimum",
         description="Simulate each controller in closed loop on the nonlinear model and "
         "compare its cost with the optimum J* (shooting, collocation when limits are set). "
@@ -399,18 +408,12 @@ def _add_controller_parsers(commands: Any) -> None:
         "--output FILE": "the animation, FILE.gif or FILE.mp4",
         "--fps N": "frames per second (30)",
     }
-    fps = _typed(int, "fps", f"must be an integer in [1, {MAX_FPS}]")
     _add_command(
         commands,
         "animate",
         _animate_command,
         {"problem": _add_problem_arguments, None: flags},
-        {
-            **extras,
-            "controller": {"action": "append"},
-            "output": {"required": True},
-            "fps": {"type": fps, "default": 30},
-        },
+        ("output",),
         help="draw the beam tilting and the ball rolling along a trajectory",
         description="Animate the optimal trajectory (or one controller's closed-loop run with "
         "--controller) as a GIF, or an MP4 when ffmpeg is installed.",
@@ -494,11 +497,10 @@ def _table(report: ComparisonReport) -> str:
 
 
 def _compare_command(args: argparse.Namespace, problem: Problem) -> int:
-    with _exits(_INVALID, _SOLVER_ERROR):
-        if args.output is not None:
-            check_file_name("output", args.output, (".csv", ".json"))
-        _check_plot_path(args.plot)
-        chosen, optimum = _controllers(args, problem)
+    if args.output is not None:
+        check_file_name("output", args.output, (".csv", ".json"))
+    _check_plot_path(args.plot)
+    chosen, optimum = _controllers(args, problem)
     with _exits(_RAISED):
         report = compare(problem, chosen, optimum=optimum)
     if args.output is not None:
@@ -517,13 +519,12 @@ def _compare_command(args: argparse.Namespace, problem: Problem) -> int:
 
 
 def _animate_command(args: argparse.Namespace, problem: Problem) -> int:
-    with _exits(_INVALID, _SOLVER_ERROR):
-        _check_plot_path(args.output, (".gif", ".mp4"), name="output")
-        if args.fps < 1 or args.fps > MAX_FPS:
-            raise ValueError(f"fps must be an integer in [1, {MAX_FPS}], got {args.fps}")
-        if args.controller is not None and len(args.controller) != 1:
-            raise ValueError("animate takes at most one --controller")
-        chosen, optimum = _controllers(args, problem)
+    _check_plot_path(args.output, (".gif", ".mp4"), name="output")
+    if args.fps < 1 or args.fps > MAX_FPS:
+        raise ValueError(f"fps must be an integer in [1, {MAX_FPS}], got {args.fps}")
+    if args.controller is not None and len(args.controller) != 1:
+        raise ValueError("animate takes at most one --controller")
+    chosen, optimum = _controllers(args, problem)
     from .plot import animate
 
     options = {"beam_half_length": problem.r_max, "fps": args.fps}
@@ -567,7 +568,6 @@ def _add_sweep_parser(commands: Any) -> None:
         "--plot FILE.png": "also draw J* over the grid: a line over one varied parameter, a "
         "heat map over two",
     }
-    at_least_1 = "must be an integer >= 1"
     _add_command(
         commands,
         "sweep",
@@ -579,14 +579,7 @@ def _add_sweep_parser(commands: Any) -> None:
             "execution": execution,
             "output": output,
         },
-        {
-            "vary": {"action": "append", "required": True},
-            "workers": {"type": _typed(int, "workers", at_least_1)},
-            "chunk_size": {"type": _typed(int, "chunk_size", at_least_1), "default": 16},
-            "cold": {"action": "store_false", "dest": "warm_start"},
-            "no_progress": {"action": "store_false", "dest": "progress"},
-            "output": {"required": True},
-        },
+        ("vary", "output"),
         help="solve over a grid of parameters and write one row per point",
         description="Solve the problem over the Cartesian grid of the --vary parameters "
         "(the others from the problem flags, defaults the paper's), with warm starts, in "
@@ -637,12 +630,11 @@ def _sweep_command(args: argparse.Namespace, problem: Problem) -> int:
     from .sweep import run_sweep
 
     try:
-        with _exits(_INVALID, _SOLVER_ERROR):
-            vary, options = _grid(args), _options(args, *_SWEEP_OPTIONS)
-            with _dask_client(args.dask) as client:
-                started = time.perf_counter()
-                result = run_sweep(problem, vary, args.output, client=client, **options)
-                elapsed = time.perf_counter() - started
+        vary, options = _grid(args), _options(args, *_SWEEP_OPTIONS)
+        with _dask_client(args.dask) as client:
+            started = time.perf_counter()
+            result = run_sweep(problem, vary, args.output, client=client, **options)
+            elapsed = time.perf_counter() - started
     except KeyboardInterrupt:
         raise _Exit(
             _EXIT_INTERRUPTED,
