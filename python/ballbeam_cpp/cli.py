@@ -320,8 +320,7 @@ def _add_solve_parser(commands: Any) -> None:
     )
 
 
-#: The rows of the solve summary between "z(0)" and the limits: label, attribute, format
-#: (a method's diagnostics are None for the other methods: their rows are left out).
+#: The solve summary's rows after "z(0)": label, attribute, format (left out where None).
 _SUMMARY: Final = (
     ("J", "cost", ".13g"),
     ("Hamiltonian spread", "hamiltonian_spread", ".3g"),
@@ -439,8 +438,7 @@ def _user_controller(spec: str) -> Callable[[float, Any], float]:
 
 
 def _controllers(args: argparse.Namespace, problem: Problem) -> tuple[dict[str, Any], Solution]:
-    """The ``--controller`` choices by name, checked before the (slower) optimum, and the
-    optimum they are rated against (exit 1 if it failed)."""
+    """The ``--controller`` choices by name, checked before the (slower) optimum, and that."""
     from . import controllers
 
     names = args.controller or []
@@ -527,13 +525,10 @@ def _animate_command(args: argparse.Namespace, problem: Problem) -> int:
     chosen, optimum = _controllers(args, problem)
     from .plot import animate
 
-    options = {"beam_half_length": problem.r_max, "fps": args.fps}
     with _exits(_INVALID, _RAISED):
-        if chosen:
-            run = compare(problem, chosen, optimum=optimum).runs[0]
-            animate(run.t, run.x, args.output, **options)
-        else:
-            animate(optimum, path=args.output, **options)
+        run = compare(problem, chosen, optimum=optimum).runs[0] if chosen else None
+        t, x = (optimum, None) if run is None else (run.t, run.x)
+        animate(t, x, args.output, beam_half_length=problem.r_max, fps=args.fps)
     print(args.output)
     return _EXIT_CONVERGED
 
@@ -581,10 +576,8 @@ def _add_sweep_parser(commands: Any) -> None:
         },
         ("vary", "output"),
         help="solve over a grid of parameters and write one row per point",
-        description="Solve the problem over the Cartesian grid of the --vary parameters "
-        "(the others from the problem flags, defaults the paper's), with warm starts, in "
-        "parallel threads or on a Dask cluster. Rows are written as they finish; an "
-        "interrupted sweep continues with --resume.",
+        description="Solve the problem over the Cartesian grid of the --vary parameters (the "
+        "others from the problem flags) and write each row as its point is solved.",
         epilog="Exit status: 0 every point converged, 1 some points failed (each is a row "
         "with its status and message), 2 invalid input, 130 interrupted (the rows done so "
         "far are saved).",
