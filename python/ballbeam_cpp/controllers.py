@@ -18,6 +18,7 @@ import numpy.typing as npt
 from . import _core
 from .problem import Problem
 from .solution import Solution
+from .solve import default_method, solve
 
 __all__ = [
     "DEFAULT_TERMINAL_WEIGHT",
@@ -268,18 +269,6 @@ class RecedingHorizon(Controller):
         self.solves = 0
         self.failed_solves = 0
 
-    def _solve(self, problem: Problem) -> Solution:
-        self.solves += 1
-        if self._solver is not None:
-            solution = self._solver(problem)
-        else:
-            from .solve import default_method, solve
-
-            solution = solve(problem, method=default_method(problem))
-        if not solution.converged:
-            self.failed_solves += 1
-        return solution
-
     def run(
         self, problem: Problem, options: _core.SimulationOptions | None = None
     ) -> _core.SimulationResult | _SampledResult:
@@ -288,11 +277,10 @@ class RecedingHorizon(Controller):
         if options is None:
             options = simulation_options(problem)
         horizon = problem.T
-        samples = [k * self.period for k in range(math.floor(horizon / self.period) + 1)]
-        if horizon - samples[-1] > 1e-12 * horizon:
-            samples.append(horizon)
-        else:
-            samples[-1] = horizon
+        ticks = range(math.floor(horizon / self.period) + 1)
+        samples = [k * self.period for k in ticks if horizon - k * self.period > 1e-12 * horizon]
+        samples.append(horizon)
+        solver = self._solver or (lambda p: solve(p, method=default_method(p)))
         self.solves = self.failed_solves = 0
         held: Solution | None = None
         held_at = 0.0
@@ -300,7 +288,9 @@ class RecedingHorizon(Controller):
         x = np.array(problem.x0)
         for start, stop in zip(samples[:-1], samples[1:]):
             if held is None or horizon - start > HOLD_WINDOW:
-                candidate = self._solve(problem.replace(x0=x, T=horizon - start))
+                candidate = solver(problem.replace(x0=x, T=horizon - start))
+                self.solves += 1
+                self.failed_solves += not candidate.converged
                 if candidate.converged:
                     held, held_at = candidate, start
                 elif held is None:
@@ -314,15 +304,13 @@ class RecedingHorizon(Controller):
             if not parts[-1].completed:
                 break
             x = np.array(parts[-1].x[-1])
-        return _SampledResult(problem, samples, parts)
+        return _SampledResult(samples, parts)
 
 
 class _SampledResult:
     """Simulations of consecutive intervals stitched into one, with SimulationResult's fields."""
 
-    def __init__(
-        self, problem: Problem, starts: list[float], parts: list[_core.SimulationResult]
-    ) -> None:
+    def __init__(self, starts: list[float], parts: list[_core.SimulationResult]) -> None:
         # Each part's first point repeats the last point of the part before.
         skip = [0] + [1] * (len(parts) - 1)
         self.t = np.concatenate([s + np.asarray(p.t)[k:] for s, p, k in zip(starts, parts, skip)])
@@ -332,18 +320,14 @@ class _SampledResult:
         self.steps = sum(p.steps for p in parts)
         last = parts[-1]  # only the last part can have ended early
         self.status = last.status
-        self.message = "reached T" if last.completed else last.message
-        self.diverged_at = math.nan if last.completed else starts[len(parts) - 1] + last.diverged_at
+        self.completed = last.completed
+        self.message = last.message
+        self.diverged_at = starts[len(parts) - 1] + last.diverged_at  # NaN when completed
+        self.terminal_error = last.terminal_error
         finite_u = self.u[np.isfinite(self.u)]
         self.peak_u = float(np.max(np.abs(finite_u))) if finite_u.size else 0.0
         self.peak_theta = float(np.max(np.abs(self.x[:, 2])))
         self.peak_r = float(np.max(np.abs(self.x[:, 0])))
-        self.terminal_error = float(np.max(np.abs(self.x[-1] - problem.xf)))
-
-    @property
-    def completed(self) -> bool:
-        """Whether every part reached its end: status == SimulationStatus.completed."""
-        return self.status == _core.SimulationStatus.completed
 
 
 def optimal_feedback(
