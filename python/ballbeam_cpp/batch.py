@@ -1,7 +1,7 @@
 """Many solves at once: :func:`solve_many`, parallel threads with warm starts.
 
-The canonical solve order, the warm starts and the interruption are described in
-docs/design-batch.md.
+The canonical solve order, the warm starts, the interruption and the values of the constants
+are described in docs/design-batch.md.
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import itertools
 import numbers
 import os
 import sys
-from collections.abc import Generator, Iterable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from collections.abc import Generator, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
 from typing import Any, Final
 
 import numpy as np
@@ -27,7 +27,6 @@ __all__ = ["Batch", "checked_client", "progress_bar", "solve_many", "worker_coun
 #: Methods whose solves can start from shooting nodes (the hybrid polishes by shooting).
 _WARM_METHODS: Final[frozenset[str]] = frozenset({"shooting", "hybrid"})
 
-# The values of these constants are explained in docs/design-batch.md.
 #: Most points of one horizon ordered by nearest-neighbour path (above: lexicographic order).
 _MAX_PATH_POINTS: Final[int] = 20_000
 #: How many times the step to a neighbour is halved when a warm start from it fails.
@@ -43,9 +42,6 @@ _DASK_CHUNKS_PER_THREAD: Final[int] = 2
 #: Longest wait of the main thread for a chunk before it looks at its signals again.
 _WAIT_S: Final[float] = 0.05
 
-#: A finished chunk: the input indices of its points and their solutions, in chunk order.
-Completed = tuple[list[int], list[Solution]]
-
 
 class _Cancelled(Exception):
     """A chunk's solves were stopped by the batch's cancel token (never leaves the batch)."""
@@ -58,14 +54,11 @@ def _key(problem: Problem) -> tuple[float, ...]:
 
 
 def _extrapolation(before: Solution | None, previous: Solution, problem: Problem) -> float:
-    """The secant step from ``previous`` towards ``problem``: the projection of the step onto
-    the line from ``before`` to ``previous``, in units of its length, within
-    [0, _MAX_EXTRAPOLATION]; 0 without ``before`` or across horizons."""
+    """The secant step from ``previous`` towards ``problem`` (docs/design-batch.md)."""
     if before is None or not before.converged or before.problem.T != problem.T:
         return 0.0
-    a = np.asarray(_key(before.problem))
     b = np.asarray(_key(previous.problem))
-    line = b - a
+    line = b - np.asarray(_key(before.problem))
     length2 = float(line @ line)
     if length2 == 0.0:
         return 0.0
@@ -74,11 +67,7 @@ def _extrapolation(before: Solution | None, previous: Solution, problem: Problem
 
 
 def _nearest_neighbour_path(points: npt.NDArray[np.float64]) -> list[int]:
-    """A greedy nearest-neighbour path through ``points`` (rows), from row 0.
-
-    Ties go to the lowest row, so the path depends only on the rows' values and order
-    (which the caller makes canonical by sorting).
-    """
+    """A greedy nearest-neighbour path through ``points`` (rows) from row 0, ties to the lowest."""
     n = points.shape[0]
     if n <= 2 or n > _MAX_PATH_POINTS:
         return list(range(n))
@@ -111,11 +100,7 @@ _WARM_OPTIONS: Final = frozenset({"max_iter", "output_points", "verbose", "max_t
 
 
 class _Solver:
-    """Solves one chunk: warm from the previous point, else cold, else the hybrid.
-
-    Every solve gets ``max_time`` (if any) to itself; a point whose solve runs out of time
-    is reported as such, without trying the next kind of start.
-    """
+    """Solves one chunk: warm from the previous point, else cold, else the hybrid."""
 
     def __init__(
         self,
@@ -130,24 +115,20 @@ class _Solver:
         self.warm_start = warm_start and method in _WARM_METHODS
         self.min_segments = 0  # the chunk's finest warm mesh so far
         self.cancel = cancel
-        self.options = dict(options) if cancel is None else {**options, "cancel": cancel}
+        self.options = {**options, "cancel": cancel}
         kept = {name: value for name, value in self.options.items() if name in _WARM_OPTIONS}
         self.warm_options: dict[str, Any] = {"continuation": False, **kept}
 
     def _warm(
-        self, problem: Problem, previous: Solution, before: Solution | None = None
+        self, problem: Problem, previous: Solution, before: Solution | None = None, depth: int = 0
     ) -> Solution | None:
-        """Shooting from ``previous``'s trajectory (extrapolated along the line from
-        ``before``, if given), on its mesh or one twice as fine; ``None`` when it does not
-        apply or fails (other than by running out of time)."""
-        same_horizon = previous.converged and previous.problem.T == problem.T
-        if not same_horizon or previous.method not in _WARM_METHODS or problem.limits:
+        """Warm shooting from ``previous`` (secant from ``before``), bisecting ``depth`` deep."""
+        if not previous.converged or previous.problem.T != problem.T:
             return None
         step = _extrapolation(before, previous, problem)
         coarse = max(previous.segments or 0, self.min_segments)
         meshes = [coarse, 2 * coarse] if 2 * coarse <= _MAX_WARM_SEGMENTS else [coarse]
         for segments in meshes:
-            # The nodes z(t_k), k < N, from the previous solution's dense output.
             edges = previous.node_times
             if edges is None or segments != previous.segments:
                 edges = _core.uniform_grid(problem.T, segments + 1)
@@ -159,44 +140,29 @@ class _Solver:
             solution = solve(
                 problem, "shooting", self.tol, initial_guess=guess, **self.warm_options
             )
-            solution = solution.with_start("warm")
             if self._final(solution):
-                break
-        else:
+                if solution.converged:  # a slow one refines the chunk's later warm starts
+                    slow = solution.iterations > _SLOW_WARM_ITERATIONS
+                    finer = min(2 * segments if slow else segments, _MAX_WARM_SEGMENTS)
+                    self.min_segments = max(self.min_segments, finer)
+                return solution.with_start("warm")
+        if depth == 0:
             return None
-        if solution.converged:
-            if solution.iterations > _SLOW_WARM_ITERATIONS:
-                segments *= 2
-            self.min_segments = max(self.min_segments, min(segments, _MAX_WARM_SEGMENTS))
-        return solution
-
-    def _final(self, solution: Solution) -> bool:
-        """Whether ``solution`` is the point's answer; raises if the batch was cancelled."""
-        if solution.status is Status.interrupted or (
-            self.cancel is not None and self.cancel.is_set()
-        ):
-            raise _Cancelled
-        return solution.converged or solution.status is Status.time_limit
-
-    def _continued(
-        self, problem: Problem, previous: Solution, depth: int, before: Solution | None = None
-    ) -> Solution | None:
-        """Shooting from ``previous`` (extrapolated from ``before``); when that fails,
-        through the problem halfway between the two (every parameter but ``T``
-        interpolated), recursively ``depth`` times."""
-        direct = self._warm(problem, previous, before)
-        if direct is not None or depth == 0 or previous.problem.T != problem.T:
-            return direct
         middle = problem.replace(
             **{
                 name: (getattr(previous.problem, name) + getattr(problem, name)) / 2.0
                 for name in ("x0", "xf", "Q", "R", "alpha", "beta")
             }
         )
-        halfway = self._continued(middle, previous, depth - 1)
-        if halfway is None:
-            return None
-        return self._continued(problem, halfway, depth - 1)
+        halfway = self._warm(middle, previous, depth=depth - 1)
+        return None if halfway is None else self._warm(problem, halfway, depth=depth - 1)
+
+    def _final(self, solution: Solution) -> bool:
+        """Whether ``solution`` is the point's answer; raises if the batch was cancelled."""
+        cancelled = self.cancel is not None and self.cancel.is_set()
+        if cancelled or solution.status is Status.interrupted:
+            raise _Cancelled
+        return solution.converged or solution.status is Status.time_limit
 
     def chunk(self, problems: Sequence[Problem]) -> list[Solution]:
         solutions: list[Solution] = []
@@ -205,7 +171,7 @@ class _Solver:
         for problem in problems:
             solution = None
             if self.warm_start and last is not None:
-                solution = self._continued(problem, last, _CONTINUATION_DEPTH, before)
+                solution = self._warm(problem, last, before, _CONTINUATION_DEPTH)
             if solution is None:
                 solution = solve(problem, self.method, self.tol, **self.options).with_start("cold")
                 if not self._final(solution) and self.method == "shooting":
@@ -225,8 +191,7 @@ _Settings = tuple[str, float, bool, dict[str, Any]]
 def _solve_chunk(
     problems: Sequence[Problem], settings: _Settings, cancel: _core.CancelToken | None = None
 ) -> tuple[str, list[Solution]]:
-    """Solve one chunk in a thread (with the batch's ``cancel`` token) or on a Dask worker
-    (without); the worker's package version comes with the solutions."""
+    """The worker's package version and the solutions of one chunk."""
     return str(_core.__version__), _Solver(*settings, cancel).chunk(problems)
 
 
@@ -253,12 +218,8 @@ def _count(name: str, value: object, rule: str = "an integer >= 1") -> int:
 
 
 class Batch:
-    """A validated batch: its problems, solve settings and canonical chunks.
-
-    The chunks depend only on the set of problems and ``chunk_size``; :meth:`stream` solves
-    any subset of them (all of them for :func:`solve_many`, the unfinished ones for a
-    resumed sweep) in threads or on a Dask cluster.
-    """
+    """A validated batch: its problems, solve settings and canonical chunks, which depend only
+    on the set of problems and ``chunk_size`` (:meth:`stream` solves any subset of them)."""
 
     def __init__(
         self,
@@ -281,27 +242,22 @@ class Batch:
                 raise TypeError(
                     f"problems[{index}] must be a Problem, got {type(problem).__name__}"
                 )
-        # The options are checked once without a point (so that a bad option is an error even
-        # in an empty batch), then with each point, so that a limit the method cannot model is
-        # an error now, not in a worker after hours of solving.
-        check_options(None, method, tol=tol, **{**options, "cancel": None})
-        self.tol = float(tol)
-        size = _count("chunk_size", chunk_size)
-        if not isinstance(warm_start, (bool, np.bool_)):
-            raise ValueError(f"warm_start must be True or False, got {warm_start!r}")
         if "cancel" in options:
             raise ValueError(
                 "cancel is not an option of a batch: it stops its own solves on Ctrl-C or an error"
             )
-        for problem in self.problems:
-            check_options(problem, method, tol=self.tol, **options)
+        # The options are checked with each point (the paper's problem in an empty batch), so
+        # that a limit the method cannot model is an error now, not in a worker hours later.
+        for point in self.problems or (None,):
+            check_options(point, method, tol=tol, **options)
+        size = _count("chunk_size", chunk_size)
+        if not isinstance(warm_start, (bool, np.bool_)):
+            raise ValueError(f"warm_start must be True or False, got {warm_start!r}")
         self.method = method
+        self.tol = float(tol)
         self.settings: _Settings = (method, self.tol, bool(warm_start), dict(options))
         order = _solve_order(self.problems)
         self.chunks = [order[i : i + size] for i in range(0, len(order), size)]
-
-    def _run(self, chunk: list[int], cancel: _core.CancelToken) -> list[Solution]:
-        return _solve_chunk([self.problems[i] for i in chunk], self.settings, cancel)[1]
 
     def solve(self, workers: int, client: Any, progress: bool) -> list[Solution]:
         """The solutions of all the problems, in their order, with a progress bar."""
@@ -314,72 +270,58 @@ class Batch:
 
     def stream(
         self, chunks: Sequence[list[int]], workers: int, client: Any = None
-    ) -> Generator[Completed, None, None]:
-        """Yield each of ``chunks`` with its solutions as it finishes (in any order).
+    ) -> Generator[tuple[list[int], list[Solution]], None, None]:
+        """Yield each of ``chunks`` with its solutions as it finishes (in any order), solved in
+        ``workers`` threads or on the cluster of the Dask ``client``.
 
-        Closing the iterator early (an exception or KeyboardInterrupt here or in the
-        consumer) stops the running chunks through the shared cancel token (their results
-        are dropped), cancels the chunks not yet started and waits for the worker threads.
+        Closing the iterator early (an exception or KeyboardInterrupt) stops the running
+        chunks, drops their results, cancels the others and waits for the threads.
         """
-        if client is not None:
-            yield from self._stream_dask(chunks, client)
-            return
+        threads = workers if client is None else sum(client.nthreads().values())
+        if threads < 1:
+            raise RuntimeError("the Dask cluster has no workers")
         if not chunks:
             return
         cancel = _core.CancelToken()
-        pool = ThreadPoolExecutor(max_workers=min(workers, len(chunks)))
-        try:
-            owner = {pool.submit(self._run, chunk, cancel): i for i, chunk in enumerate(chunks)}
-            pending = set(owner)
-            while pending:
-                done, pending = wait(pending, timeout=_WAIT_S, return_when=FIRST_COMPLETED)
-                for future in sorted(done, key=owner.__getitem__):
-                    yield chunks[owner[future]], future.result()
-        finally:
-            cancel.set()  # stops the running solves; the queued chunks never start
-            pool.shutdown(wait=True, cancel_futures=True)
+        if client is None:
+            pool: Executor = ThreadPoolExecutor(max_workers=min(threads, len(chunks)))
+            window, token = len(chunks), cancel
+        else:  # the token stays in this process
+            pool = client.get_executor(pure=False)
+            window, token = _DASK_CHUNKS_PER_THREAD * threads, None
+        todo = iter(enumerate(chunks))
+        live: dict[Future[tuple[str, list[Solution]]], tuple[int, list[int]]] = {}
 
-    def _stream_dask(self, chunks: Sequence[list[int]], client: Any) -> Iterator[Completed]:
-        from dask.distributed import as_completed
-
-        threads = sum(client.nthreads().values())
-        if threads < 1:
-            raise RuntimeError("the Dask cluster has no workers")
-        pending = iter(chunks)
-        live: dict[Any, list[int]] = {}  # the submitted chunks not yet returned
-
-        def submit(chunk: list[int]) -> Any:
+        def submit(index: int, chunk: list[int]) -> None:
             problems = [self.problems[i] for i in chunk]
-            future = client.submit(_solve_chunk, problems, self.settings, pure=False)
-            live[future] = chunk
-            return future
+            live[pool.submit(_solve_chunk, problems, self.settings, token)] = (index, chunk)
 
-        first = [
-            submit(chunk) for chunk in itertools.islice(pending, _DASK_CHUNKS_PER_THREAD * threads)
-        ]
-        running: Any = as_completed(first)  # type: ignore[no-untyped-call]
         try:
-            for future in running:
-                chunk = live.pop(future)
-                version, solutions = future.result()
-                if version != _core.__version__:
-                    raise RuntimeError(
-                        f"a Dask worker runs ballbeam-cpp {version}, this process "
-                        f"{_core.__version__}: install the same version on every worker"
-                    )
-                following = next(pending, None)
-                if following is not None:
-                    running.add(submit(following))
-                future.release()
-                yield chunk, solutions
+            for index, chunk in itertools.islice(todo, window):
+                submit(index, chunk)
+            while live:
+                done = wait(live, timeout=_WAIT_S, return_when=FIRST_COMPLETED).done
+                for future in sorted(done, key=lambda done_future: live[done_future][0]):
+                    chunk = live.pop(future)[1]
+                    version, solutions = future.result()
+                    if version != _core.__version__:
+                        raise RuntimeError(
+                            f"a Dask worker runs ballbeam-cpp {version}, this process "
+                            f"{_core.__version__}: install the same version on every worker"
+                        )
+                    for following in itertools.islice(todo, 1):
+                        submit(*following)
+                    yield chunk, solutions
         finally:
-            if live:
-                client.cancel(list(live))
+            cancel.set()  # stops the solves running in threads
+            if client is None:
+                pool.shutdown(wait=True, cancel_futures=True)
+            else:
+                pool.shutdown(wait=False)  # cancels the cluster's tasks
 
 
 def worker_count(workers: object) -> int:
-    """The number of threads for ``workers`` (``None``: one per CPU); refuses anything but an
-    integer >= 1."""
+    """The number of threads for ``workers``, None (one per CPU) or an integer >= 1."""
     if workers is None:
         return os.cpu_count() or 1
     return _count("workers", workers, "None or an integer >= 1")
@@ -415,20 +357,20 @@ def solve_many(
     method, tol
         As in :func:`ballbeam_cpp.solve`.
     workers : int, optional
-        Number of threads, >= 1; ``None`` means ``os.cpu_count()``. Ignored with ``client``.
+        Number of threads, >= 1 (``None``: ``os.cpu_count()``); ignored with ``client``.
     warm_start : bool, default True
-        Start each shooting solve (methods ``"shooting"`` and ``"hybrid"``) from the nodes of
-        the previous point of its chunk with the same ``T``; collocation is always cold.
+        Start each shooting or hybrid solve from the nodes of the previous point of its chunk
+        with the same ``T`` (collocation is always cold).
     progress : bool, default True
         Show a progress bar (count, rate, ETA) on stderr.
     chunk_size : int, default 16
         Points per chunk, >= 1: a chunk is solved sequentially, the chunks in parallel.
     client : dask.distributed.Client, optional
-        Solve the chunks on this Dask cluster (its workers need this version of ballbeam-cpp)
-        instead of in threads; the results are the same.
+        Solve the chunks on this Dask cluster instead, with the same results (its workers
+        need this version of ballbeam-cpp).
     **solve_options
-        Other options of :func:`ballbeam_cpp.solve` but ``cancel``. With ``max_time``, a
-        point whose solve runs out of time is returned with ``Status.time_limit``.
+        Other options of :func:`ballbeam_cpp.solve` but ``cancel``; a point whose solve runs
+        out of ``max_time`` is returned with ``Status.time_limit``.
 
     Returns
     -------
