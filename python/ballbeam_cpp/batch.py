@@ -1,7 +1,6 @@
 """Many solves at once: :func:`solve_many`, parallel threads with warm starts.
 
-The canonical solve order, the warm starts, the interruption and the values of the constants
-are described in docs/design-batch.md.
+The solve order, the warm starts, the interruption and the constants: docs/design-batch.md.
 """
 
 from __future__ import annotations
@@ -10,8 +9,8 @@ import itertools
 import numbers
 import os
 import sys
-from collections.abc import Generator, Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
+from collections.abc import Generator, Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from typing import Any, Final
 
 import numpy as np
@@ -96,7 +95,7 @@ def _solve_order(problems: Sequence[Problem]) -> list[int]:
 
 
 #: The options of a batch a warm start keeps: it is shooting on its own mesh, from its nodes.
-_WARM_OPTIONS: Final = frozenset({"max_iter", "output_points", "verbose", "max_time", "cancel"})
+_WARM_OPTIONS: Final = ("tol", "max_iter", "output_points", "verbose", "max_time", "cancel")
 
 
 class _Solver:
@@ -111,11 +110,10 @@ class _Solver:
         cancel: _core.CancelToken | None = None,
     ):
         self.method = method
-        self.tol = tol
         self.warm_start = warm_start and method in _WARM_METHODS
         self.min_segments = 0  # the chunk's finest warm mesh so far
         self.cancel = cancel
-        self.options = {**options, "cancel": cancel}
+        self.options = {**options, "tol": tol, "cancel": cancel}
         kept = {name: value for name, value in self.options.items() if name in _WARM_OPTIONS}
         self.warm_options: dict[str, Any] = {"continuation": False, **kept}
 
@@ -136,10 +134,7 @@ class _Solver:
             nodes = previous(times)
             if before is not None and step != 0.0:
                 nodes = nodes + step * (nodes - before(times))
-            guess = np.ascontiguousarray(nodes.T)
-            solution = solve(
-                problem, "shooting", self.tol, initial_guess=guess, **self.warm_options
-            )
+            solution = solve(problem, "shooting", initial_guess=nodes.T, **self.warm_options)
             if self._final(solution):
                 if solution.converged:  # a slow one refines the chunk's later warm starts
                     slow = solution.iterations > _SLOW_WARM_ITERATIONS
@@ -173,10 +168,9 @@ class _Solver:
             if self.warm_start and last is not None:
                 solution = self._warm(problem, last, before, _CONTINUATION_DEPTH)
             if solution is None:
-                solution = solve(problem, self.method, self.tol, **self.options).with_start("cold")
+                solution = solve(problem, self.method, **self.options).with_start("cold")
                 if not self._final(solution) and self.method == "shooting":
-                    fallback = solve(problem, "hybrid", self.tol, **self.options)
-                    solution = fallback.with_start("fallback")
+                    solution = solve(problem, "hybrid", **self.options).with_start("fallback")
                     self._final(solution)  # raises if the batch was cancelled meanwhile
             solutions.append(solution)
             if solution.converged:
@@ -277,47 +271,63 @@ class Batch:
         Closing the iterator early (an exception or KeyboardInterrupt) stops the running
         chunks, drops their results, cancels the others and waits for the threads.
         """
-        threads = workers if client is None else sum(client.nthreads().values())
-        if threads < 1:
-            raise RuntimeError("the Dask cluster has no workers")
-        if not chunks:
+        if client is not None:
+            yield from self._stream_dask(chunks, client)
             return
         cancel = _core.CancelToken()
-        if client is None:
-            pool: Executor = ThreadPoolExecutor(max_workers=min(threads, len(chunks)))
-            window, token = len(chunks), cancel
-        else:  # the token stays in this process
-            pool = client.get_executor(pure=False)
-            window, token = _DASK_CHUNKS_PER_THREAD * threads, None
-        todo = iter(enumerate(chunks))
-        live: dict[Future[tuple[str, list[Solution]]], tuple[int, list[int]]] = {}
-
-        def submit(index: int, chunk: list[int]) -> None:
-            problems = [self.problems[i] for i in chunk]
-            live[pool.submit(_solve_chunk, problems, self.settings, token)] = (index, chunk)
-
+        pool = ThreadPoolExecutor(max_workers=max(1, min(workers, len(chunks))))
         try:
-            for index, chunk in itertools.islice(todo, window):
-                submit(index, chunk)
+            live = {  # in chunk order
+                pool.submit(_solve_chunk, self._points(chunk), self.settings, cancel): chunk
+                for chunk in chunks
+            }
             while live:
                 done = wait(live, timeout=_WAIT_S, return_when=FIRST_COMPLETED).done
-                for future in sorted(done, key=lambda done_future: live[done_future][0]):
-                    chunk = live.pop(future)[1]
-                    version, solutions = future.result()
-                    if version != _core.__version__:
-                        raise RuntimeError(
-                            f"a Dask worker runs ballbeam-cpp {version}, this process "
-                            f"{_core.__version__}: install the same version on every worker"
-                        )
-                    for following in itertools.islice(todo, 1):
-                        submit(*following)
-                    yield chunk, solutions
+                for future in [future for future in live if future in done]:
+                    yield live.pop(future), future.result()[1]
         finally:
-            cancel.set()  # stops the solves running in threads
-            if client is None:
-                pool.shutdown(wait=True, cancel_futures=True)
-            else:
-                pool.shutdown(wait=False)  # cancels the cluster's tasks
+            cancel.set()  # stops the running solves; the queued chunks never start
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def _stream_dask(
+        self, chunks: Sequence[list[int]], client: Any
+    ) -> Iterator[tuple[list[int], list[Solution]]]:
+        from dask.distributed import as_completed
+
+        threads = sum(client.nthreads().values())
+        if threads < 1:
+            raise RuntimeError("the Dask cluster has no workers")
+        todo = iter(chunks)
+        live: dict[Any, list[int]] = {}  # the submitted chunks not yet returned
+
+        def submit(chunk: list[int]) -> Any:
+            future = client.submit(_solve_chunk, self._points(chunk), self.settings, pure=False)
+            live[future] = chunk
+            return future
+
+        first = [
+            submit(chunk) for chunk in itertools.islice(todo, _DASK_CHUNKS_PER_THREAD * threads)
+        ]
+        running: Any = as_completed(first)  # type: ignore[no-untyped-call]
+        try:
+            for future in running:
+                chunk = live.pop(future)
+                version, solutions = future.result()
+                if version != _core.__version__:
+                    raise RuntimeError(
+                        f"a Dask worker runs ballbeam-cpp {version}, this process "
+                        f"{_core.__version__}: install the same version on every worker"
+                    )
+                for following in itertools.islice(todo, 1):
+                    running.add(submit(following))
+                future.release()
+                yield chunk, solutions
+        finally:
+            if live:
+                client.cancel(list(live))
+
+    def _points(self, chunk: list[int]) -> list[Problem]:
+        return [self.problems[i] for i in chunk]
 
 
 def worker_count(workers: object) -> int:
