@@ -255,6 +255,10 @@ def optimal_open_loop(solution: Solution) -> OpenLoop:
     return _replay(solution, 0.0, solution.problem.T)
 
 
+def _default_solve(problem: Problem) -> Solution:
+    return solve(problem, method=default_method(problem))
+
+
 class RecedingHorizon(Controller):
     """Receding-horizon optimal feedback; see :func:`optimal_feedback`."""
 
@@ -280,7 +284,7 @@ class RecedingHorizon(Controller):
         ticks = range(math.floor(horizon / self.period) + 1)
         samples = [k * self.period for k in ticks if horizon - k * self.period > 1e-12 * horizon]
         samples.append(horizon)
-        solver = self._solver or (lambda p: solve(p, method=default_method(p)))
+        solver = _default_solve if self._solver is None else self._solver
         self.solves = self.failed_solves = 0
         held: Solution | None = None
         held_at = 0.0
