@@ -38,6 +38,18 @@ inline std::vector<double> to_vector(const Eigen::Ref<const Eigen::VectorXd>& v)
   return std::vector<double>(v.data(), v.data() + v.size());
 }
 
+/// `evaluate(times)` (a dense output) at the times of `t`, without the GIL, as (len(t), 8).
+template <class Evaluate>
+RowsOf<8> without_gil(const Eigen::Ref<const Eigen::VectorXd>& t, Evaluate&& evaluate) {
+  const std::vector<double> times = to_vector(t);
+  std::vector<Vec8> z;
+  {
+    py::gil_scoped_release release;
+    z = evaluate(times);
+  }
+  return stack(z);
+}
+
 /// A state-sized argument; `name` goes into the message of the InvalidArgument otherwise.
 inline Vec4 to_vec4(const Eigen::Ref<const Eigen::VectorXd>& v, const char* name) {
   if (v.size() != 4) {

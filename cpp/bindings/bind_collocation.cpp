@@ -15,13 +15,8 @@ namespace {
 /// CollocationResult::evaluate without the GIL.
 RowsOf<8> dense_output(const CollocationResult& r, const Problem& problem,
                        const Eigen::Ref<const Eigen::VectorXd>& t) {
-  const std::vector<double> times = to_vector(t);
-  std::vector<Vec8> z;
-  {
-    py::gil_scoped_release release;
-    z = r.evaluate(problem, times);
-  }
-  return stack(z);
+  return without_gil(t,
+                     [&](const std::vector<double>& times) { return r.evaluate(problem, times); });
 }
 
 void bind_collocation_options(py::module_& m) {

@@ -198,13 +198,8 @@ both (its collocation is the coarse solve that seeded shooting).
   cls.def(
          "evaluate",
          [](const Result& r, const Eigen::Ref<const Eigen::VectorXd>& t) {
-           const std::vector<double> times = to_vector(t);
-           std::vector<Vec8> z;
-           {
-             py::gil_scoped_release release;
-             z = r.evaluate(times);
-           }
-           return stack(z);
+           return without_gil(t,
+                              [&r](const std::vector<double>& times) { return r.evaluate(times); });
          },
          py::arg("t"), R"doc(
 Dense output z(t) = [x(t), lambda(t)], shape (len(t), 8), for times in [0, T].

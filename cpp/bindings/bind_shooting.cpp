@@ -110,13 +110,8 @@ void bind_shooting_result(py::module_& m) {
       .def(
           "evaluate",
           [](const Solution& s, const Eigen::Ref<const Eigen::VectorXd>& t) {
-            const std::vector<double> times = to_vector(t);
-            std::vector<Vec8> z;
-            {
-              py::gil_scoped_release release;
-              z = s.evaluate(times);
-            }
-            return stack(z);
+            return without_gil(
+                t, [&s](const std::vector<double>& times) { return s.evaluate(times); });
           },
           py::arg("t"),
           "Dense output z(t), shape (len(t), 8), integrated from the nearest shooting node.")
