@@ -95,16 +95,8 @@ int Result::iterations() const {
 
 std::vector<Vec8> Result::evaluate(const std::vector<double>& times) const {
   if (shooting) return shooting->evaluate(times);
-  if (collocation) {
-    const double T = problem.T();
-    for (double time : times) {
-      if (!std::isfinite(time) || time < 0.0 || time > T) {
-        throw InvalidArgument("t must be finite and in [0, " + std::to_string(T) + "], got " +
-                              std::to_string(time));
-      }
-    }
-    return collocation->evaluate(problem, times);
-  }
+  // Collocation's mesh spans [0, T]; its evaluate() refuses a time outside it.
+  if (collocation) return collocation->evaluate(problem, times);
   throw InvalidArgument("this result has no trajectory to evaluate: " + message);
 }
 
