@@ -1,5 +1,6 @@
 # The Python-free core library.
 add_library(ballbeam_core STATIC
+  src/error.cpp
   src/problem.cpp
   src/hamiltonian.cpp
   src/cvodes.cpp

@@ -50,6 +50,26 @@ RowsOf<8> without_gil(const Eigen::Ref<const Eigen::VectorXd>& t, Evaluate&& eva
   return stack(z);
 }
 
+/// A read-only array over memory that `owner`, the Python object holding it, keeps alive as
+/// long as the array lives (no copy). Element (r, c) is at data[r * strides[0] + c * strides[1]].
+inline py::array view(const py::object& owner, const double* data, std::vector<py::ssize_t> shape,
+                      std::vector<py::ssize_t> strides) {
+  for (py::ssize_t& s : strides) s *= static_cast<py::ssize_t>(sizeof(double));
+  py::array out(py::dtype::of<double>(), std::move(shape), std::move(strides), data, owner);
+  out.attr("flags").attr("writeable") = false;
+  return out;
+}
+
+inline py::array view(const py::object& owner, const std::vector<double>& v) {
+  return view(owner, v.data(), {static_cast<py::ssize_t>(v.size())}, {1});
+}
+
+/// `value` as a new C-contiguous float64 array, refusing what numpy would convert by mistake:
+/// text, booleans (alone or among numbers), ragged or non-numeric sequences, complex numbers;
+/// the InvalidArgument is "<name> <rule>, got <repr(value)>".
+py::array_t<double> real_array(const py::handle& value, const std::string& name,
+                               const std::string& rule);
+
 /// A state-sized argument; `name` goes into the message of the InvalidArgument otherwise.
 inline Vec4 to_vec4(const Eigen::Ref<const Eigen::VectorXd>& v, const char* name) {
   if (v.size() != 4) {

@@ -1,5 +1,7 @@
 #include <optional>
 #include <string>
+#include <string_view>
+#include <utility>
 
 #include "arrays.hpp"
 #include "ballbeam/error.hpp"
@@ -221,56 +223,237 @@ linearised at xf: ``x' ~ A (x - xf) + B u + f(xf, 0)``. See linearise_at_target.
         "The linearisation of the model and of its state/costate system at the target xf.");
 }
 
+/// A bool alone or inside (nested) lists and tuples: numpy would turn it into 0 or 1.
+bool has_bool(const py::handle& value, int depth = 0) {
+  if (depth < 32 && (py::isinstance<py::list>(value) || py::isinstance<py::tuple>(value))) {
+    for (const py::handle item : value) {
+      if (has_bool(item, depth + 1)) return true;
+    }
+    return false;
+  }
+  return py::isinstance<py::bool_>(value) ||
+         py::isinstance(value, py::module_::import("numpy").attr("bool_"));
+}
+
+std::string shape_repr(const py::array& a) {
+  return "an array of shape " + py::repr(py::getattr(a, "shape")).cast<std::string>();
+}
+
+bool is_limit(std::string_view field) {
+  return field == "umax" || field == "theta_max" || field == "r_max";
+}
+
+/// The rule Python states for a field: a limit may also be None.
+std::string python_rule(std::string_view field) {
+  const std::string rule = problem_field_rule(field);  // "must be ..."
+  return is_limit(field) ? "must be None (no limit) or" + rule.substr(7) : rule;
+}
+
+/// A scalar field of Problem from Python, checked by the core's rule as soon as it is read.
+double scalar_field(std::string_view field, const py::handle& value) {
+  const std::string rule = python_rule(field);
+  const py::array_t<double> a = real_array(value, std::string(field), rule);
+  if (a.ndim() != 0) throw invalid_problem_field(field, shape_repr(a), rule);
+  const double v = *a.data();
+  check_problem_field(field, v, rule);
+  return v;
+}
+
+/// A vector field of Problem; for Q, a number means four equal weights.
+Vec4 vector_field(std::string_view field, const py::handle& value) {
+  const py::array_t<double> a = real_array(value, std::string(field), problem_field_rule(field));
+  if (field == "Q" && a.ndim() == 0) return Vec4::Constant(scalar_field(field, a));
+  if (a.ndim() != 1 || a.shape(0) != 4) {
+    throw invalid_problem_field(
+        field, a.ndim() == 1 ? std::to_string(a.shape(0)) + " entries" : shape_repr(a));
+  }
+  const Vec4 v(a.data()[0], a.data()[1], a.data()[2], a.data()[3]);
+  check_problem_field(field, v);
+  return v;
+}
+
+std::optional<double> limit_field(std::string_view field, const py::handle& value) {
+  if (value.is_none()) return std::nullopt;
+  return scalar_field(field, value);
+}
+
+/// The fields that are set, by name, in the order of kProblemFields: floats, and tuples of 4
+/// floats for the vectors.
+py::dict fields_of(const Problem& p) {
+  const auto tuple_of = [](const Vec4& v) { return py::make_tuple(v[0], v[1], v[2], v[3]); };
+  py::dict out;
+  out["alpha"] = p.alpha();
+  out["beta"] = p.beta();
+  out["T"] = p.T();
+  out["x0"] = tuple_of(p.x0());
+  out["xf"] = tuple_of(p.xf());
+  out["Q"] = tuple_of(p.Q());
+  out["R"] = p.R();
+  for (const auto& [name, limit] :
+       {std::pair{"umax", p.limits().umax}, std::pair{"theta_max", p.limits().theta_max},
+        std::pair{"r_max", p.limits().r_max}}) {
+    if (limit) out[name] = *limit;
+  }
+  return out;
+}
+
+std::string repr_of(const Problem& p) {
+  std::string out = "Problem(";
+  for (const auto& [name, value] : fields_of(p)) {
+    if (out.size() > 8) out += ", ";
+    out += name.cast<std::string>() + "=";
+    if (py::isinstance<py::tuple>(value)) {
+      std::string entries;
+      for (const py::handle x : value)
+        entries += (entries.empty() ? "" : ", ") + format_number(x.cast<double>());
+      out += "(" + entries + ")";
+    } else {
+      out += format_number(value.cast<double>());
+    }
+  }
+  return out + ")";
+}
+
+/// The value semantics and plain views of Problem: ==, hash, repr, limits and as_dict.
+void bind_problem_values(py::class_<Problem>& cls) {
+  cls.def(
+         "__eq__",
+         [](const Problem& p, const py::object& other) -> py::object {
+           if (!py::isinstance<Problem>(other)) {
+             return py::reinterpret_borrow<py::object>(py::handle(Py_NotImplemented));
+           }
+           return py::bool_(p == other.cast<const Problem&>());
+         },
+         py::is_operator())
+      .def("__hash__",
+           [](const Problem& p) { return py::hash(py::tuple(fields_of(p).attr("items")())); })
+      .def("__repr__", &repr_of)
+      .def(
+          "to_core", [](const Problem& p) { return p; },
+          "A copy as the C++ core's own problem type, limits included.")
+      .def_property_readonly(
+          "limits",
+          [](const Problem& p) {
+            py::dict out;
+            for (const char* name : {"umax", "theta_max", "r_max"}) {
+              if (fields_of(p).contains(name)) out[name] = fields_of(p)[name];
+            }
+            return out;
+          },
+          "The limits that are set, by name (``umax``, ``theta_max``, ``r_max``); a copy.")
+      .def(
+          "as_dict",
+          [](const Problem& p) {
+            py::dict out;
+            for (const auto& [name, value] : fields_of(p)) {
+              out[name] = py::isinstance<py::tuple>(value)
+                              ? py::object(py::list(py::reinterpret_borrow<py::object>(value)))
+                              : py::reinterpret_borrow<py::object>(value);
+            }
+            return out;
+          },
+          R"doc(Return the fields as plain floats and lists, ready for JSON.
+
+Returns
+-------
+dict
+    ``{"alpha": float, "beta": float, "T": float, "x0": [4 floats], "xf": [...],
+    "Q": [...], "R": float}`` plus ``umax``, ``theta_max``, ``r_max`` (floats) for the
+    limits that are set; ``Problem(**problem.as_dict()) == problem``.
+)doc");
+}
+
 }  // namespace
+
+py::array_t<double> real_array(const py::handle& value, const std::string& name,
+                               const std::string& rule) {
+  const auto invalid = [&] {
+    return InvalidArgument(name + " " + rule + ", got " + py::repr(value).cast<std::string>());
+  };
+  if (py::isinstance<py::str>(value) || py::isinstance<py::bytes>(value) || has_bool(value)) {
+    throw invalid();
+  }
+  const py::module_ numpy = py::module_::import("numpy");
+  py::object array;
+  try {
+    array = numpy.attr("asarray")(value);
+  } catch (py::error_already_set& e) {  // ragged nested sequences, objects numpy cannot convert
+    if (!e.matches(PyExc_TypeError) && !e.matches(PyExc_ValueError)) throw;
+    throw invalid();
+  }
+  const char kind = array.attr("dtype").attr("kind").cast<std::string>().at(0);
+  if (kind != 'i' && kind != 'u' && kind != 'f') throw invalid();  // not bool, complex, str
+  return py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(
+      array.attr("astype")(numpy.attr("float64")));
+}
 
 void bind_problem(py::module_& m) {
   m.attr("MAX_HORIZON") = kMaxHorizon;
-  py::class_<Problem>(m, "Problem", R"doc(
-Immutable ball-and-beam optimal control problem (validated on construction).
-
-Parameters
-----------
-alpha, beta : float
-    Model constants (> 0), paper eq. (1)-(2).
-T : float
-    Final time, in (0, 1e4].
-x0, xf : array_like, shape (4,)
-    Initial and final states.
-Q : array_like, shape (4,)
-    Diagonal state weights (> 0).
-R : float
-    Control weight (> 0).
-umax, theta_max, r_max : float, optional
-    Limits |u| <= umax, |x3| <= theta_max, |x1| <= r_max (> 0); None: none. Only collocation
-    models them; shooting and the hybrid refuse a problem that has them.
+  py::dict rules;
+  for (const std::string_view field : kProblemFields) {
+    rules[py::str(std::string(field))] = python_rule(field);
+  }
+  m.attr("PROBLEM_FIELD_RULES") = rules;
+  m.def("real_array", &real_array, py::arg("value"), py::arg("name"), py::arg("rule"),
+        "``value`` as a new float64 array; ValueError \"<name> <rule>, got <repr(value)>\" for "
+        "text, booleans, ragged or non-numeric sequences and complex numbers.");
+  py::class_<Problem> cls(m, "Problem", R"doc(
+Immutable ball-and-beam optimal control problem, validated on construction; the fields and
+their rules are :class:`ballbeam_cpp.Problem`'s (which is this class, keyword-only).
 
 Picklable; the state is the dict ``{"__version__": 2, "alpha": ..., ..., "R": ...,
 "limits": {...}}`` of its named fields (the tuple ``(alpha, beta, T, x0, xf, Q, R)`` of
 earlier builds still loads).
-)doc")
-      .def(py::init(
-               [](double alpha, double beta, double T, const Eigen::Ref<const Eigen::VectorXd>& x0,
-                  const Eigen::Ref<const Eigen::VectorXd>& xf,
-                  const Eigen::Ref<const Eigen::VectorXd>& Q, double R, std::optional<double> umax,
-                  std::optional<double> theta_max, std::optional<double> r_max) {
-                 return Problem(alpha, beta, T, to_vec4(x0, "x0"), to_vec4(xf, "xf"),
-                                to_vec4(Q, "Q"), R, Limits{umax, theta_max, r_max});
-               }),
-           py::arg("alpha"), py::arg("beta"), py::arg("T"), py::arg("x0"), py::arg("xf"),
-           py::arg("Q"), py::arg("R"), py::kw_only(), py::arg("umax") = py::none(),
-           py::arg("theta_max") = py::none(), py::arg("r_max") = py::none())
+)doc");
+  const auto vector = [](const Vec4& (Problem::*get)() const) {
+    return [get](const py::object& self) {
+      return view(self, (self.cast<const Problem&>().*get)().data(), {4}, {1});
+    };
+  };
+  cls.def(py::init([](const py::object& alpha, const py::object& beta, const py::object& T,
+                      const py::object& x0, const py::object& xf, const py::object& Q,
+                      const py::object& R, const py::object& umax, const py::object& theta_max,
+                      const py::object& r_max) {
+            // One field after another, so the first invalid one (in kProblemFields' order) is
+            // the one reported.
+            const double a = scalar_field("alpha", alpha);
+            const double b = scalar_field("beta", beta);
+            const double t = scalar_field("T", T);
+            const Vec4 start = vector_field("x0", x0);
+            const Vec4 target = vector_field("xf", xf);
+            const Vec4 weights = vector_field("Q", Q);
+            const double r = scalar_field("R", R);
+            Limits limits;
+            limits.umax = limit_field("umax", umax);
+            limits.theta_max = limit_field("theta_max", theta_max);
+            limits.r_max = limit_field("r_max", r_max);
+            return Problem(a, b, t, start, target, weights, r, limits);
+          }),
+          py::arg("alpha"), py::arg("beta"), py::arg("T"), py::arg("x0"), py::arg("xf"),
+          py::arg("Q"), py::arg("R"), py::kw_only(), py::arg("umax") = py::none(),
+          py::arg("theta_max") = py::none(), py::arg("r_max") = py::none())
       .def(py::init<>(), "The paper's problem.")
-      .def_property_readonly("alpha", &Problem::alpha)
-      .def_property_readonly("beta", &Problem::beta)
-      .def_property_readonly("T", &Problem::T)
-      .def_property_readonly("x0", [](const Problem& p) { return Eigen::VectorXd(p.x0()); })
-      .def_property_readonly("xf", [](const Problem& p) { return Eigen::VectorXd(p.xf()); })
-      .def_property_readonly("Q", [](const Problem& p) { return Eigen::VectorXd(p.Q()); })
-      .def_property_readonly("R", &Problem::R)
-      .def_property_readonly("umax", [](const Problem& p) { return p.limits().umax; })
-      .def_property_readonly("theta_max", [](const Problem& p) { return p.limits().theta_max; })
-      .def_property_readonly("r_max", [](const Problem& p) { return p.limits().r_max; })
+      .def_property_readonly("alpha", &Problem::alpha, "Mass and inertia factor of the ball.")
+      .def_property_readonly("beta", &Problem::beta, "Gravitational acceleration.")
+      .def_property_readonly("T", &Problem::T, "Final time.")
+      .def_property_readonly("x0", vector(&Problem::x0),
+                             "Initial state, read-only array of shape (4,).")
+      .def_property_readonly("xf", vector(&Problem::xf),
+                             "Target state at ``t = T``, read-only array of shape (4,).")
+      .def_property_readonly("Q", vector(&Problem::Q),
+                             "Diagonal state weights, read-only array of shape (4,).")
+      .def_property_readonly("R", &Problem::R, "Control weight.")
+      .def_property_readonly(
+          "umax", [](const Problem& p) { return p.limits().umax; },
+          "Limit ``|u| <= umax`` on the control, or None.")
+      .def_property_readonly(
+          "theta_max", [](const Problem& p) { return p.limits().theta_max; },
+          "Limit ``|x3| <= theta_max`` on the beam angle, or None.")
+      .def_property_readonly(
+          "r_max", [](const Problem& p) { return p.limits().r_max; },
+          "Limit ``|x1| <= r_max`` on the ball position, or None.")
       .def(py::pickle(&pickle_state<Problem>, &from_pickle_state<Problem>));
+  bind_problem_values(cls);
 
   m.def(
       "models_limits", [](const std::string& method) { return models_limits(method_of(method)); },

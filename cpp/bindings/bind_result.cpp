@@ -14,19 +14,6 @@
 namespace ballbeam::bindings {
 namespace {
 
-/// A read-only array over `count` rows of the result's memory (no copy): `owner`, the Python
-/// Result, stays alive as long as the array does. Row r, column c is at data[r * row + c * col].
-py::array view(const py::object& owner, const double* data, std::vector<py::ssize_t> shape,
-               std::vector<py::ssize_t> strides) {
-  for (py::ssize_t& s : strides) s *= static_cast<py::ssize_t>(sizeof(double));
-  py::array out(py::dtype::of<double>(), std::move(shape), std::move(strides), data, owner);
-  out.attr("flags").attr("writeable") = false;
-  return out;
-}
-
-py::array view(const py::object& owner, const std::vector<double>& v) {
-  return view(owner, v.data(), {static_cast<py::ssize_t>(v.size())}, {1});
-}
 
 /// Columns [first, first + 4) of the (n, 8) z as a (4, n) array (x: 0, costate: 4).
 py::array half(const py::object& owner, const std::vector<Vec8>& z, int first) {

@@ -1,7 +1,7 @@
 #include "ballbeam/problem.hpp"
 
 #include <cmath>
-#include <sstream>
+#include <cstdio>
 #include <string>
 #include <utility>
 
@@ -10,29 +10,43 @@
 namespace ballbeam {
 namespace {
 
-std::string format(double v) {
-  std::ostringstream os;
-  os.precision(17);
-  os << v;
-  return os.str();
-}
-
-void require_positive(const char* name, double v) {
-  if (!std::isfinite(v) || v <= 0.0) {
-    throw InvalidArgument(std::string(name) + " must be a finite number > 0, got " + format(v));
-  }
-}
-
-void require_finite(const char* name, const Vec4& v) {
-  for (int i = 0; i < 4; ++i) {
-    if (!std::isfinite(v[i])) {
-      throw InvalidArgument(std::string(name) + " must have 4 finite entries, got " + format(v[i]) +
-                            " at index " + std::to_string(i));
-    }
-  }
+bool positive(double v) {
+  return std::isfinite(v) && v > 0.0;
 }
 
 }  // namespace
+
+std::string problem_field_rule(std::string_view field) {
+  if (field == "T") {
+    char bound[32];
+    std::snprintf(bound, sizeof bound, "%g", kMaxHorizon);
+    return std::string("must be a finite number in (0, ") + bound + "]";
+  }
+  if (field == "x0" || field == "xf") return "must have 4 finite entries";
+  if (field == "Q") return "must be a finite number > 0 or have 4 finite entries > 0";
+  return "must be a finite number > 0";
+}
+
+InvalidArgument invalid_problem_field(std::string_view field, const std::string& got,
+                                      const std::string& rule) {
+  return InvalidArgument(std::string(field) + " " +
+                         (rule.empty() ? problem_field_rule(field) : rule) + ", got " + got);
+}
+
+void check_problem_field(std::string_view field, double value, const std::string& rule) {
+  if (!positive(value) || (field == "T" && value > kMaxHorizon)) {
+    throw invalid_problem_field(field, format_number(value), rule);
+  }
+}
+
+void check_problem_field(std::string_view field, const Vec4& value) {
+  for (int i = 0; i < 4; ++i) {
+    if (!std::isfinite(value[i]) || (field == "Q" && value[i] <= 0.0)) {
+      throw invalid_problem_field(field,
+                                  format_number(value[i]) + " at index " + std::to_string(i));
+    }
+  }
+}
 
 Problem::Problem()
     : Problem(0.7143, 9.81, 6.0, Vec4(2.0, 0.0, 0.0, 0.0), Vec4::Zero(), Vec4::Ones(), 1.0) {}
@@ -40,25 +54,25 @@ Problem::Problem()
 Problem::Problem(double alpha, double beta, double T, const Vec4& x0, const Vec4& xf, const Vec4& Q,
                  double R, const Limits& limits)
     : alpha_(alpha), beta_(beta), T_(T), x0_(x0), xf_(xf), Q_(Q), R_(R), limits_(limits) {
-  require_positive("alpha", alpha);
-  require_positive("beta", beta);
-  if (!std::isfinite(T) || T <= 0.0 || T > kMaxHorizon) {
-    throw InvalidArgument("T must be in (0, " + format(kMaxHorizon) + "], got " + format(T));
-  }
-  require_finite("x0", x0);
-  require_finite("xf", xf);
-  for (int i = 0; i < 4; ++i) {
-    if (!std::isfinite(Q[i]) || Q[i] <= 0.0) {
-      throw InvalidArgument("Q must have 4 finite entries > 0, got " + format(Q[i]) + " at index " +
-                            std::to_string(i));
-    }
-  }
-  require_positive("R", R);
+  check_problem_field("alpha", alpha);
+  check_problem_field("beta", beta);
+  check_problem_field("T", T);
+  check_problem_field("x0", x0);
+  check_problem_field("xf", xf);
+  check_problem_field("Q", Q);
+  check_problem_field("R", R);
   for (const auto& [name, limit] :
        {std::pair{"umax", limits.umax}, std::pair{"theta_max", limits.theta_max},
         std::pair{"r_max", limits.r_max}}) {
-    if (limit) require_positive(name, *limit);
+    if (limit) check_problem_field(name, *limit);
   }
+}
+
+bool Problem::operator==(const Problem& other) const {
+  return alpha_ == other.alpha_ && beta_ == other.beta_ && T_ == other.T_ && x0_ == other.x0_ &&
+         xf_ == other.xf_ && Q_ == other.Q_ && R_ == other.R_ &&
+         limits_.umax == other.limits_.umax && limits_.theta_max == other.limits_.theta_max &&
+         limits_.r_max == other.limits_.r_max;
 }
 
 const char* method_name(Method method) {

@@ -8,6 +8,7 @@ import numpy.typing
 
 __all__: list[str] = [
     "MAX_HORIZON",
+    "PROBLEM_FIELD_RULES",
     "BallBeamError",
     "CancelToken",
     "CollocationOptions",
@@ -40,6 +41,7 @@ __all__: list[str] = [
     "open_loop_cubic",
     "option_allows",
     "option_table",
+    "real_array",
     "require_modelled_limits",
     "running_cost",
     "simulate",
@@ -60,27 +62,32 @@ class CancelToken:
     def set(self) -> None: ...
 
 class Problem:
+    def __eq__(self, arg0: typing.Any) -> typing.Any: ...
     def __getstate__(self) -> dict: ...
+    def __hash__(self) -> int: ...
     @typing.overload
     def __init__(
         self,
-        alpha: typing.SupportsFloat | typing.SupportsIndex,
-        beta: typing.SupportsFloat | typing.SupportsIndex,
-        T: typing.SupportsFloat | typing.SupportsIndex,
-        x0: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"],
-        xf: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"],
-        Q: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"],
-        R: typing.SupportsFloat | typing.SupportsIndex,
+        alpha: typing.Any,
+        beta: typing.Any,
+        T: typing.Any,
+        x0: typing.Any,
+        xf: typing.Any,
+        Q: typing.Any,
+        R: typing.Any,
         *,
-        umax: typing.SupportsFloat | typing.SupportsIndex | None = None,
-        theta_max: typing.SupportsFloat | typing.SupportsIndex | None = None,
-        r_max: typing.SupportsFloat | typing.SupportsIndex | None = None,
+        umax: typing.Any = None,
+        theta_max: typing.Any = None,
+        r_max: typing.Any = None,
     ) -> None: ...
     @typing.overload
     def __init__(self) -> None: ...
+    def __repr__(self) -> str: ...
     def __setstate__(self, arg0: typing.Any) -> None: ...
+    def as_dict(self) -> dict: ...
+    def to_core(self) -> Problem: ...
     @property
-    def Q(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]: ...
+    def Q(self) -> numpy.ndarray: ...
     @property
     def R(self) -> float: ...
     @property
@@ -90,15 +97,17 @@ class Problem:
     @property
     def beta(self) -> float: ...
     @property
+    def limits(self) -> dict: ...
+    @property
     def r_max(self) -> float | None: ...
     @property
     def theta_max(self) -> float | None: ...
     @property
     def umax(self) -> float | None: ...
     @property
-    def x0(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]: ...
+    def x0(self) -> numpy.ndarray: ...
     @property
-    def xf(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]: ...
+    def xf(self) -> numpy.ndarray: ...
 
 class Linearisation:
     @property
@@ -595,6 +604,7 @@ def option_allows(
     scope: str, name: str, value: typing.SupportsFloat | typing.SupportsIndex
 ) -> bool: ...
 def option_table() -> list: ...
+def real_array(value: typing.Any, name: str, rule: str) -> numpy.typing.NDArray[numpy.float64]: ...
 def require_modelled_limits(problem: Problem, method: str) -> None: ...
 def running_cost(
     problem: Problem,
@@ -626,4 +636,16 @@ def uniform_grid(
 ) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]: ...
 
 MAX_HORIZON: float = 10000.0
+PROBLEM_FIELD_RULES: dict = {
+    "alpha": "must be a finite number > 0",
+    "beta": "must be a finite number > 0",
+    "T": "must be a finite number in (0, 10000]",
+    "x0": "must have 4 finite entries",
+    "xf": "must have 4 finite entries",
+    "Q": "must be a finite number > 0 or have 4 finite entries > 0",
+    "R": "must be a finite number > 0",
+    "umax": "must be None (no limit) or a finite number > 0",
+    "theta_max": "must be None (no limit) or a finite number > 0",
+    "r_max": "must be None (no limit) or a finite number > 0",
+}
 __version__: str = "0.1.0"

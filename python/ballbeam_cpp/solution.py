@@ -12,7 +12,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from .problem import Problem, _has_bool
+from .problem import Problem
 
 __all__ = ["Solution", "Status"]
 
@@ -298,15 +298,8 @@ class Solution:
         """
         horizon = self._problem.T
         rule = f"must be real, finite and in [0, T] = [0, {horizon!r}]"
-        if isinstance(t, (str, bytes)) or (isinstance(t, (list, tuple)) and _has_bool(t)):
-            raise ValueError(f"t {rule}, got {t!r}")
-        try:
-            times = np.asarray(t)
-        except (TypeError, ValueError):  # ragged nested sequences
-            raise ValueError(f"t {rule}, got {t!r}") from None
-        if times.dtype.kind not in "iuf":
-            raise ValueError(f"t {rule}, got {t!r}")
-        flat = np.ascontiguousarray(times, dtype=np.float64).ravel()
+        times = _core.real_array(t, "t", rule)
+        flat = times.ravel()
         bad = ~(np.isfinite(flat) & (flat >= 0.0) & (flat <= horizon))
         if bad.any():
             raise ValueError(f"t {rule}, got {float(flat[np.argmax(bad)])!r}")

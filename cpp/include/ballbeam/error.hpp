@@ -27,6 +27,10 @@ class Error : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// A number as Python's repr writes it (the shortest form that reads back exactly: "0.1",
+/// "1e-05", "20000.0", "nan", "-inf"), so the core's messages read as the Python face's.
+std::string format_number(double v);
+
 }  // namespace ballbeam
 
 #endif  // BALLBEAM_ERROR_HPP

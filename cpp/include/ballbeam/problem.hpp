@@ -21,8 +21,12 @@
 #ifndef BALLBEAM_PROBLEM_HPP
 #define BALLBEAM_PROBLEM_HPP
 
+#include <array>
 #include <optional>
+#include <string>
+#include <string_view>
 
+#include "ballbeam/error.hpp"
 #include "ballbeam/types.hpp"
 
 namespace ballbeam {
@@ -41,11 +45,32 @@ struct Limits {
 /// unless the horizon is cut into thousands of segments.
 inline constexpr double kMaxHorizon = 1.0e4;
 
+/// The problem's fields, in the order they are checked (the first invalid one is reported).
+inline constexpr std::array<std::string_view, 10> kProblemFields = {
+    "alpha", "beta", "T", "x0", "xf", "Q", "R", "umax", "theta_max", "r_max"};
+
+/// What a field of kProblemFields must be, as the messages say: "<field> <rule>, got <value>"
+/// (for a limit, the rule of a limit that is set).
+std::string problem_field_rule(std::string_view field);
+
+/// The InvalidArgument "<field> <rule>, got <got>" (`rule` empty: the field's own).
+InvalidArgument invalid_problem_field(std::string_view field, const std::string& got,
+                                      const std::string& rule = {});
+
+/// Check the value of a scalar field (alpha, beta, T, R, or a limit that is set); the
+/// message states `rule` (empty: the field's own).
+/// @throws InvalidArgument naming the field
+void check_problem_field(std::string_view field, double value, const std::string& rule = {});
+
+/// Check the value of a vector field (x0, xf, Q), naming the entry that is wrong.
+/// @throws InvalidArgument naming the field
+void check_problem_field(std::string_view field, const Vec4& value);
+
 /**
  * @brief An immutable description of one optimal control problem.
  *
- * The constructor validates every field and throws InvalidArgument with a message that names
- * the field and the allowed range.
+ * The constructor checks every field (check_problem_field, in the order of kProblemFields)
+ * and throws InvalidArgument with a message that names the field and the allowed range.
  */
 class Problem {
  public:
@@ -73,6 +98,10 @@ class Problem {
   const Vec4& Q() const { return Q_; }
   double R() const { return R_; }
   const Limits& limits() const { return limits_; }
+
+  /// Every field equal (the limits included).
+  bool operator==(const Problem& other) const;
+  bool operator!=(const Problem& other) const { return !(*this == other); }
 
  private:
   double alpha_;
