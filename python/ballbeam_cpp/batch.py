@@ -8,8 +8,7 @@ from __future__ import annotations
 import itertools
 import numbers
 import os
-import sys
-from collections.abc import Generator, Iterable, Iterator, Sequence
+from collections.abc import Generator, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from typing import Any, Final
 
@@ -21,7 +20,7 @@ from .problem import Problem
 from .solution import Solution, Status
 from .solve import DEFAULT_TOL, check_options, solve
 
-__all__ = ["Batch", "checked_client", "progress_bar", "solve_many", "worker_count"]
+__all__ = ["Batch", "progress_bar", "solve_many"]
 
 #: Methods whose solves can start from shooting nodes (the hybrid polishes by shooting).
 _WARM_METHODS: Final[frozenset[str]] = frozenset({"shooting", "hybrid"})
@@ -56,13 +55,11 @@ def _extrapolation(before: Solution | None, previous: Solution, problem: Problem
     """The secant step from ``previous`` towards ``problem`` (docs/design-batch.md)."""
     if before is None or not before.converged or before.problem.T != problem.T:
         return 0.0
-    b = np.asarray(_key(previous.problem))
-    line = b - np.asarray(_key(before.problem))
-    length2 = float(line @ line)
+    a, b, c = (np.asarray(_key(p)) for p in (before.problem, previous.problem, problem))
+    length2 = float((b - a) @ (b - a))
     if length2 == 0.0:
         return 0.0
-    step = float((np.asarray(_key(problem)) - b) @ line) / length2
-    return min(max(step, 0.0), _MAX_EXTRAPOLATION)
+    return min(max(float((c - b) @ (b - a)) / length2, 0.0), _MAX_EXTRAPOLATION)
 
 
 def _nearest_neighbour_path(points: npt.NDArray[np.float64]) -> list[int]:
@@ -180,6 +177,8 @@ class _Solver:
 
 #: How a batch solves each chunk: method, tol, warm_start and the solve options.
 _Settings = tuple[str, float, bool, dict[str, Any]]
+#: Chunks (their input indices) with their solutions, as they finish.
+_Stream = Generator[tuple[list[int], list[Solution]], None, None]
 
 
 def _solve_chunk(
@@ -190,17 +189,11 @@ def _solve_chunk(
 
 
 def progress_bar(total: int, done: int, enabled: bool, label: str) -> Any:
-    """A tqdm bar on stderr with count, rate and ETA (a disabled one when not ``enabled``)."""
+    """A tqdm bar (on stderr) with count, rate and ETA (a disabled one when not ``enabled``)."""
     from tqdm import tqdm
 
     return tqdm(
-        total=total,
-        initial=done,
-        unit="solve",
-        desc=label,
-        file=sys.stderr,
-        disable=not enabled,
-        dynamic_ncols=True,
+        total=total, initial=done, unit="solve", desc=label, disable=not enabled, dynamic_ncols=True
     )
 
 
@@ -212,25 +205,34 @@ def _count(name: str, value: object, rule: str = "an integer >= 1") -> int:
 
 
 class Batch:
-    """A validated batch: its problems, solve settings and canonical chunks, which depend only
-    on the set of problems and ``chunk_size`` (:meth:`stream` solves any subset of them)."""
+    """A validated batch: its problems, where and how to solve them (the arguments of
+    :func:`solve_many`) and its canonical chunks, which depend only on the set of problems and
+    ``chunk_size`` (:meth:`stream` solves any subset of them)."""
 
     def __init__(
         self,
         problems: Iterable[Problem],
         method: str,
         tol: float,
+        workers: int | None,
+        client: Any,
         warm_start: bool,
         chunk_size: int,
         options: dict[str, Any],
     ) -> None:
-        try:
-            points = iter(problems)
-        except TypeError:
+        self.workers = os.cpu_count() or 1
+        if workers is not None:
+            self.workers = _count("workers", workers, "None or an integer >= 1")
+        if client is not None and not callable(getattr(client, "submit", None)):
+            raise ValueError(
+                f"client must be None or a dask.distributed.Client, got {type(client).__name__}"
+            )
+        self.client = client
+        if not isinstance(problems, Iterable):
             raise TypeError(
                 f"problems must be an iterable of Problem, got {type(problems).__name__}"
-            ) from None
-        self.problems = list(points)
+            )
+        self.problems = list(problems)
         for index, problem in enumerate(self.problems):
             if not isinstance(problem, Problem):
                 raise TypeError(
@@ -240,8 +242,8 @@ class Batch:
             raise ValueError(
                 "cancel is not an option of a batch: it stops its own solves on Ctrl-C or an error"
             )
-        # The options are checked with each point (the paper's problem in an empty batch), so
-        # that a limit the method cannot model is an error now, not in a worker hours later.
+        # With each point (an empty batch: the paper's problem), so that a limit the method
+        # cannot model is an error now, not in a worker hours later.
         for point in self.problems or (None,):
             check_options(point, method, tol=tol, **options)
         size = _count("chunk_size", chunk_size)
@@ -249,33 +251,28 @@ class Batch:
             raise ValueError(f"warm_start must be True or False, got {warm_start!r}")
         self.method = method
         self.tol = float(tol)
-        self.settings: _Settings = (method, self.tol, bool(warm_start), dict(options))
+        self.settings: _Settings = (method, self.tol, bool(warm_start), options)
         order = _solve_order(self.problems)
         self.chunks = [order[i : i + size] for i in range(0, len(order), size)]
 
-    def solve(self, workers: int, client: Any, progress: bool) -> list[Solution]:
+    def solve(self, progress: bool) -> list[Solution]:
         """The solutions of all the problems, in their order, with a progress bar."""
         results: dict[int, Solution] = {}
         with progress_bar(len(self.problems), 0, progress, "solve_many") as bar:
-            for chunk, solutions in self.stream(self.chunks, workers, client):
+            for chunk, solutions in self.stream(self.chunks):
                 results.update(zip(chunk, solutions))
                 bar.update(len(chunk))
         return [results[index] for index in range(len(self.problems))]
 
-    def stream(
-        self, chunks: Sequence[list[int]], workers: int, client: Any = None
-    ) -> Generator[tuple[list[int], list[Solution]], None, None]:
+    def stream(self, chunks: Sequence[list[int]]) -> _Stream:
         """Yield each of ``chunks`` with its solutions as it finishes (in any order), solved in
-        ``workers`` threads or on the cluster of the Dask ``client``.
-
-        Closing the iterator early (an exception or KeyboardInterrupt) stops the running
-        chunks, drops their results, cancels the others and waits for the threads.
-        """
-        if client is not None:
-            yield from self._stream_dask(chunks, client)
+        threads or on the Dask client; closing it early (an exception, Ctrl-C) stops and drops
+        the running chunks, cancels the others and waits for the threads."""
+        if self.client is not None:
+            yield from self._stream_dask(chunks, self.client)
             return
         cancel = _core.CancelToken()
-        pool = ThreadPoolExecutor(max_workers=max(1, min(workers, len(chunks))))
+        pool = ThreadPoolExecutor(max_workers=max(1, min(self.workers, len(chunks))))
         try:
             live = {  # in chunk order
                 pool.submit(_solve_chunk, self._points(chunk), self.settings, cancel): chunk
@@ -289,26 +286,23 @@ class Batch:
             cancel.set()  # stops the running solves; the queued chunks never start
             pool.shutdown(wait=True, cancel_futures=True)
 
-    def _stream_dask(
-        self, chunks: Sequence[list[int]], client: Any
-    ) -> Iterator[tuple[list[int], list[Solution]]]:
+    def _stream_dask(self, chunks: Sequence[list[int]], client: Any) -> _Stream:
         from dask.distributed import as_completed
 
         threads = sum(client.nthreads().values())
         if threads < 1:
             raise RuntimeError("the Dask cluster has no workers")
-        todo = iter(chunks)
         live: dict[Any, list[int]] = {}  # the submitted chunks not yet returned
+        running: Any = as_completed()  # type: ignore[no-untyped-call]
 
-        def submit(chunk: list[int]) -> Any:
-            future = client.submit(_solve_chunk, self._points(chunk), self.settings, pure=False)
-            live[future] = chunk
-            return future
+        def submit(chunks: Iterable[list[int]]) -> None:
+            for chunk in chunks:
+                future = client.submit(_solve_chunk, self._points(chunk), self.settings, pure=False)
+                live[future] = chunk
+                running.add(future)
 
-        first = [
-            submit(chunk) for chunk in itertools.islice(todo, _DASK_CHUNKS_PER_THREAD * threads)
-        ]
-        running: Any = as_completed(first)  # type: ignore[no-untyped-call]
+        todo = iter(chunks)
+        submit(itertools.islice(todo, _DASK_CHUNKS_PER_THREAD * threads))
         try:
             for future in running:
                 chunk = live.pop(future)
@@ -318,8 +312,7 @@ class Batch:
                         f"a Dask worker runs ballbeam-cpp {version}, this process "
                         f"{_core.__version__}: install the same version on every worker"
                     )
-                for following in itertools.islice(todo, 1):
-                    running.add(submit(following))
+                submit(itertools.islice(todo, 1))
                 future.release()
                 yield chunk, solutions
         finally:
@@ -328,22 +321,6 @@ class Batch:
 
     def _points(self, chunk: list[int]) -> list[Problem]:
         return [self.problems[i] for i in chunk]
-
-
-def worker_count(workers: object) -> int:
-    """The number of threads for ``workers``, None (one per CPU) or an integer >= 1."""
-    if workers is None:
-        return os.cpu_count() or 1
-    return _count("workers", workers, "None or an integer >= 1")
-
-
-def checked_client(client: object) -> Any:
-    """``client`` if it is ``None`` or looks like a Dask client (it has ``submit``)."""
-    if client is not None and not callable(getattr(client, "submit", None)):
-        raise ValueError(
-            f"client must be None or a dask.distributed.Client, got {type(client).__name__}"
-        )
-    return client
 
 
 def solve_many(
@@ -403,6 +380,5 @@ def solve_many(
     """
     if not isinstance(progress, (bool, np.bool_)):
         raise ValueError(f"progress must be True or False, got {progress!r}")
-    threads, dask_client = worker_count(workers), checked_client(client)
-    run = Batch(problems, method, tol, warm_start, chunk_size, dict(solve_options))
-    return run.solve(threads, dask_client, bool(progress))
+    batch = Batch(problems, method, tol, workers, client, warm_start, chunk_size, solve_options)
+    return batch.solve(bool(progress))

@@ -1,10 +1,8 @@
-"""Parameter sweeps: :func:`run_sweep` and ``ballbeam-cpp sweep``.
+"""Parameter sweeps: :func:`run_sweep`, :func:`read_sweep` and ``ballbeam-cpp sweep``.
 
-A sweep solves the problem on the Cartesian grid of a few varied parameters (the others fixed)
-with :func:`ballbeam_cpp.solve_many`'s warm starts and chunks, and writes one row per point to
-a CSV, NPZ or Parquet table as the chunks finish (an NPZ or Parquet table's newest rows wait in
-``<output>.journal.csv``), so that an interrupted sweep keeps its rows and can be resumed
-(docs/design-sweep.md).
+A sweep solves the problem over the Cartesian grid of a few varied parameters in the chunks of
+:func:`ballbeam_cpp.solve_many` and writes one row per point to a CSV, NPZ or Parquet table as
+they finish, so that an interrupted sweep keeps its rows and can resume (docs/design-sweep.md).
 """
 
 from __future__ import annotations
@@ -17,14 +15,14 @@ import itertools
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
 
-from .batch import Batch, checked_client, progress_bar, worker_count
+from .batch import Batch, progress_bar
 from .io import check_file_name
 from .problem import LIMITS, Problem
 from .solution import Solution
@@ -32,9 +30,9 @@ from .solve import DEFAULT_TOL
 
 __all__ = ["PARAMETERS", "SweepResult", "parse_vary", "read_sweep", "run_sweep"]
 
-#: Entries of the vectors x0, xf and Q (``x0_1`` is r(0)) and the limits, as named here.
+#: Entries of the vectors x0, xf and Q, as named here (``x0_1`` is r(0)).
 _ENTRIES: Final = tuple(f"{stem}_{i}" for stem in ("x0", "xf", "Q") for i in range(1, 5))
-
+_Z0: Final = tuple(f"z0_{i}" for i in range(1, 9))
 
 #: Parameters a sweep can vary: the scalars, each entry of x0, xf and Q, ``Q`` (all four
 #: weights at once) and the limits.
@@ -61,7 +59,7 @@ COLUMNS: Final[tuple[tuple[str, str], ...]] = (
     ("converged", "bool"),
     ("start", "str"),
     ("cost", "float"),
-    *((f"z0_{i}", "float") for i in range(1, 9)),
+    *((name, "float") for name in _Z0),
     ("iterations", "int"),
     ("segments", "int"),
     ("boundary_residual", "float"),
@@ -190,20 +188,11 @@ def _point(base: Problem, values: dict[str, float]) -> Problem:
 
 
 def _problem_values(problem: Problem) -> dict[str, float]:
-    values = {"T": problem.T, "alpha": problem.alpha, "beta": problem.beta, "R": problem.R}
-    vectors = np.concatenate((problem.x0, problem.xf, problem.Q))
-    values.update(zip(_ENTRIES, map(float, vectors)))
-    for name in LIMITS:
-        limit = getattr(problem, name)
-        values[name] = math.nan if limit is None else float(limit)
-    return values
+    """The problem's columns (NaN for an unset limit)."""
+    values = dict(zip(_ENTRIES, np.concatenate((problem.x0, problem.xf, problem.Q)).tolist()))
+    values.update((name, getattr(problem, name)) for name in ("T", "alpha", "beta", "R"))
+    return {**values, **dict.fromkeys(LIMITS, math.nan), **problem.limits}
 
-
-#: Columns holding the solution's attribute of the same name.
-_SOLUTION_COLUMNS: Final = (
-    *("method", "tol", "converged", "cost", "iterations", "segments", "boundary_residual"),
-    *("intervals", "max_defect", "hamiltonian_spread", "solve_time_s", "message"),
-)
 
 #: What a column holds for a method without that diagnostic (e.g. collocation's segments).
 _ABSENT: Final = {"int": 0, "float": math.nan}
@@ -211,24 +200,22 @@ _ABSENT: Final = {"int": 0, "float": math.nan}
 
 def _row(index: int, solution: Solution) -> Row:
     row: Row = {"index": index, **_problem_values(solution.problem)}
-    for name in _SOLUTION_COLUMNS:
-        value = getattr(solution, name)
-        row[name] = _ABSENT[_KIND[name]] if value is None else value
-    row.update(status=str(solution.status), start=solution.start or "")
-    row.update((f"z0_{i}", float(value)) for i, value in enumerate(solution.z0, start=1))
+    row.update(zip(_Z0, solution.z0.tolist()), status=str(solution.status))
+    row["start"] = solution.start or ""
+    for name in _NAMES:
+        if name not in row:  # the solution's attribute of the same name
+            value = getattr(solution, name)
+            row[name] = _ABSENT[_KIND[name]] if value is None else value
     return row
 
 
 def _csv_text(rows: Iterable[Row], header: bool = False) -> str:
-    """The CSV lines of ``rows``, after the header line if ``header``."""
+    """The CSV lines of ``rows`` (a float as its shortest exact text), after a header if asked."""
     buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
+    writer = csv.DictWriter(buffer, _NAMES, lineterminator="\n")
     if header:
-        writer.writerow(_NAMES)
-    # A float's repr is the shortest text that reads back as the same double.
-    for row in rows:
-        values = map(row.__getitem__, _NAMES)
-        writer.writerow(repr(v) if isinstance(v, float) else str(v) for v in values)
+        writer.writeheader()
+    writer.writerows(rows)
     return buffer.getvalue()
 
 
@@ -329,8 +316,6 @@ class _Table:
         self.next_snapshot = time.monotonic() + _SNAPSHOT_INTERVAL_S
 
     def add(self, rows: Sequence[Row]) -> None:
-        # One write call per batch of rows, so a crash can cut at most the last line short
-        # (which reading drops).
         self.journal.write(_csv_text(rows))
         self.journal.flush()
         self.rows.update((row["index"], row) for row in rows)
@@ -506,12 +491,10 @@ def run_sweep(
         raise TypeError(f"base must be a Problem, got {type(base).__name__}")
     axes = _axes(vary)
     target = _checked_path(output, bool(resume))
-    threads = worker_count(workers)
-    dask_client = checked_client(client)
     problems = [_point(base, dict(zip(axes, v))) for v in itertools.product(*axes.values())]
-    batch = Batch(problems, method, tol, warm_start, chunk_size, dict(solve_options))
+    batch = Batch(problems, method, tol, workers, client, warm_start, chunk_size, solve_options)
     table = _Table(target, list(axes), _resumed(target, batch) if resume else {})
-    _solve_into(table, batch, threads, dask_client, progress)
+    _solve_into(table, batch, progress)
     return SweepResult(_columns(table.rows), axes)
 
 
@@ -535,7 +518,7 @@ def _resumed(path: Path, batch: Batch) -> dict[int, Row]:
     return rows
 
 
-def _solve_into(table: _Table, batch: Batch, workers: int, client: Any, progress: bool) -> None:
+def _solve_into(table: _Table, batch: Batch, progress: bool) -> None:
     """Solve the chunks of ``batch`` that ``table`` lacks, add their rows, close ``table``."""
     done = set(table.rows)
     todo = [chunk for chunk in batch.chunks if not done.issuperset(chunk)]
@@ -545,23 +528,20 @@ def _solve_into(table: _Table, batch: Batch, workers: int, client: Any, progress
         with progress_bar(len(batch.problems), len(done), progress, "sweep") as bar:
             if failed:
                 bar.set_postfix(failed=failed)
-            for chunk, solutions in _stream(batch, todo, workers, client):
-                # A chunk re-solved on resume reproduces its recorded rows: keep those.
-                rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in done]
-                table.add(rows)
-                done.update(chunk)
-                failed += sum(not row["converged"] for row in rows)
-                if failed:
-                    bar.set_postfix(failed=failed)
-                bar.update(len(rows))
+            with contextlib.closing(_stream(batch, todo)) as stream:
+                for chunk, solutions in stream:
+                    # A chunk re-solved on resume reproduces its recorded rows: keep those.
+                    rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in done]
+                    table.add(rows)
+                    done.update(chunk)
+                    failed += sum(not row["converged"] for row in rows)
+                    if failed:
+                        bar.set_postfix(failed=failed)
+                    bar.update(len(rows))
         complete = True
     finally:
         table.close(complete)
 
 
-def _stream(
-    batch: Batch, chunks: Sequence[list[int]], workers: int, client: Any
-) -> Iterator[tuple[list[int], list[Solution]]]:
-    """The chunks' results as they finish (a seam the interruption tests cut into)."""
-    with contextlib.closing(batch.stream(chunks, workers, client)) as stream:
-        yield from stream
+#: The chunks' results as they finish (a seam the interruption tests cut into).
+_stream = Batch.stream
