@@ -308,11 +308,9 @@ class _Table:
         self.rows = rows
         journal = _journal(path)
         self.snapshot = journal != path
-        fresh = not journal.exists() or journal.stat().st_size == 0
         self.journal = journal.open("a", newline="", encoding="utf-8")
-        if fresh:
+        if self.journal.tell() == 0:  # a new journal (flushed with its first rows)
             self.journal.write(_csv_text((), header=True))
-            self.journal.flush()
         self.next_snapshot = time.monotonic() + _SNAPSHOT_INTERVAL_S
 
     def add(self, rows: Sequence[Row]) -> None:
@@ -328,8 +326,8 @@ class _Table:
         temporary = self.path.with_name(f".{self.path.name}.tmp")
         suffix = self.path.suffix.lower()
         if suffix == ".csv":
-            with temporary.open("w", newline="", encoding="utf-8") as file:
-                file.write(_csv_text(map(self.rows.__getitem__, sorted(self.rows)), header=True))
+            rows = map(self.rows.__getitem__, sorted(self.rows))
+            temporary.write_bytes(_csv_text(rows, header=True).encode())
         elif suffix == ".npz":
             with temporary.open("wb") as file:
                 arrays: dict[str, Any] = _columns(self.rows)
@@ -432,9 +430,7 @@ def read_sweep(path: str | os.PathLike[str]) -> SweepResult:
     if not target.exists() and not rows:
         raise FileNotFoundError(f"no sweep table at {target}")
     result = SweepResult(_columns(rows), {})
-    for name in varied:
-        _, first = np.unique(result[name], return_index=True)
-        result.axes[name] = result[name][np.sort(first)]
+    result.axes = {name: np.array(list(dict.fromkeys(result[name].tolist()))) for name in varied}
     return result
 
 
@@ -520,20 +516,18 @@ def _resumed(path: Path, batch: Batch) -> dict[int, Row]:
 
 def _solve_into(table: _Table, batch: Batch, progress: bool) -> None:
     """Solve the chunks of ``batch`` that ``table`` lacks, add their rows, close ``table``."""
-    done = set(table.rows)
-    todo = [chunk for chunk in batch.chunks if not done.issuperset(chunk)]
+    todo = [chunk for chunk in batch.chunks if not table.rows.keys() >= set(chunk)]
     failed = sum(not row["converged"] for row in table.rows.values())
     complete = False
     try:
-        with progress_bar(len(batch.problems), len(done), progress, "sweep") as bar:
+        with progress_bar(len(batch.problems), len(table.rows), progress, "sweep") as bar:
             if failed:
                 bar.set_postfix(failed=failed)
             with contextlib.closing(_stream(batch, todo)) as stream:
                 for chunk, solutions in stream:
                     # A chunk re-solved on resume reproduces its recorded rows: keep those.
-                    rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in done]
+                    rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in table.rows]
                     table.add(rows)
-                    done.update(chunk)
                     failed += sum(not row["converged"] for row in rows)
                     if failed:
                         bar.set_postfix(failed=failed)
