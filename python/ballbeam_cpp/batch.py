@@ -242,8 +242,8 @@ class Batch:
             raise ValueError(
                 "cancel is not an option of a batch: it stops its own solves on Ctrl-C or an error"
             )
-        # With each point (an empty batch: the paper's problem), so that a limit the method
-        # cannot model is an error now, not in a worker hours later.
+        # The options are checked with each point (the paper's problem in an empty batch), so
+        # that a limit the method cannot model is an error now, not in a worker hours later.
         for point in self.problems or (None,):
             check_options(point, method, tol=tol, **options)
         size = _count("chunk_size", chunk_size)
@@ -295,8 +295,8 @@ class Batch:
         live: dict[Any, list[int]] = {}  # the submitted chunks not yet returned
         running: Any = as_completed()  # type: ignore[no-untyped-call]
 
-        def submit(chunks: Iterable[list[int]]) -> None:
-            for chunk in chunks:
+        def submit(more: Iterable[list[int]]) -> None:
+            for chunk in more:
                 future = client.submit(_solve_chunk, self._points(chunk), self.settings, pure=False)
                 live[future] = chunk
                 running.add(future)

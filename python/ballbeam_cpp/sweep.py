@@ -342,8 +342,12 @@ class _Table:
         finished = time.monotonic()
         self.next_snapshot = finished + max(_SNAPSHOT_INTERVAL_S, 10.0 * (finished - started))
 
-    def close(self, complete: bool) -> None:
+    def __enter__(self) -> _Table:
+        return self
+
+    def __exit__(self, *error: object) -> None:
         """Close the journal, write the table (a CSV one once complete, in grid order)."""
+        complete = error[0] is None
         self.journal.close()
         if complete or self.snapshot:
             self.write_snapshot()
@@ -518,23 +522,18 @@ def _solve_into(table: _Table, batch: Batch, progress: bool) -> None:
     """Solve the chunks of ``batch`` that ``table`` lacks, add their rows, close ``table``."""
     todo = [chunk for chunk in batch.chunks if not table.rows.keys() >= set(chunk)]
     failed = sum(not row["converged"] for row in table.rows.values())
-    complete = False
-    try:
-        with progress_bar(len(batch.problems), len(table.rows), progress, "sweep") as bar:
-            if failed:
-                bar.set_postfix(failed=failed)
-            with contextlib.closing(_stream(batch, todo)) as stream:
-                for chunk, solutions in stream:
-                    # A chunk re-solved on resume reproduces its recorded rows: keep those.
-                    rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in table.rows]
-                    table.add(rows)
-                    failed += sum(not row["converged"] for row in rows)
-                    if failed:
-                        bar.set_postfix(failed=failed)
-                    bar.update(len(rows))
-        complete = True
-    finally:
-        table.close(complete)
+    with table, progress_bar(len(batch.problems), len(table.rows), progress, "sweep") as bar:
+        if failed:
+            bar.set_postfix(failed=failed)
+        with contextlib.closing(_stream(batch, todo)) as stream:
+            for chunk, solutions in stream:
+                # A chunk re-solved on resume reproduces its recorded rows: keep those.
+                rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in table.rows]
+                table.add(rows)
+                failed += sum(not row["converged"] for row in rows)
+                if failed:
+                    bar.set_postfix(failed=failed)
+                bar.update(len(rows))
 
 
 #: The chunks' results as they finish (a seam the interruption tests cut into).
