@@ -14,10 +14,9 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from .controllers import Controller, simulation_options
+from .controllers import Controller, _default_solve, simulation_options
 from .problem import Problem
 from .solution import Solution, json_list
-from .solve import default_method, solve
 
 __all__ = ["CSV_COLUMNS", "ComparisonReport", "ControllerLike", "ControllerRun", "compare"]
 
@@ -207,7 +206,7 @@ def compare(
     """
     problem = Problem() if problem is None else problem
     if optimum is None:
-        optimum = solve(problem, method=default_method(problem))
+        optimum = _default_solve(problem)
     if not optimum.converged:
         raise RuntimeError(f"the optimum did not converge: {optimum.message}")
     runs = tuple(

@@ -52,17 +52,13 @@ _TABLE_DENSITY: Final[float] = 200.0
 def simulation_options(problem: Problem, **changes: Any) -> _core.SimulationOptions:
     """Simulation options for ``problem``: the core's defaults, saturation at ``umax``."""
     options = _core.SimulationOptions()
-    options.umax = problem.umax
-    for name, value in changes.items():
+    for name, value in {"umax": problem.umax, **changes}.items():
         setattr(options, name, value)
     return options
 
 
 class Controller:
-    """A control law that can run in a closed-loop simulation of a problem.
-
-    Subclasses implement :meth:`law` or, for controllers that are not a single law, :meth:`run`.
-    """
+    """A control law to run in closed loop: subclasses implement :meth:`law` (or :meth:`run`)."""
 
     #: Default name in a comparison.
     name: str = "controller"
@@ -84,10 +80,9 @@ class Feedback(Controller):
     """Constant-gain feedback ``u = -K (x - xf)``; ``P`` is the Riccati solution for LQR."""
 
     def __init__(self, K: npt.ArrayLike, P: Array | None = None, name: str = "linear") -> None:
-        gain = np.asarray(K, dtype=np.float64)
-        if gain.shape != (4,) or not np.all(np.isfinite(gain)):
+        self.K: Array = np.asarray(K, dtype=np.float64)
+        if self.K.shape != (4,) or not np.all(np.isfinite(self.K)):
             raise ValueError(f"gain K must have 4 finite entries, got {K!r}")
-        self.K: Array = gain
         self.P: Array | None = P
         self.name = name
 
@@ -167,8 +162,7 @@ def lqr(problem: Problem) -> Feedback:
 
     A, B = linearisation(problem)
     P = solve_continuous_are(A, B, np.diag(problem.Q), np.array([[problem.R]]))
-    K = (B.T @ P)[0] / problem.R
-    return Feedback(K, P=P, name="lqr")
+    return Feedback((B.T @ P)[0] / problem.R, P=P, name="lqr")
 
 
 def tvlqr(
@@ -232,7 +226,7 @@ def tvlqr(
 
 def linear(K: npt.ArrayLike) -> Feedback:
     """Constant-gain feedback ``u = -K (x - xf)`` for a user's gain (4 finite numbers)."""
-    return Feedback(K, name="linear")
+    return Feedback(K)
 
 
 def _replay(solution: Solution, start: float, stop: float) -> OpenLoop:
@@ -268,7 +262,7 @@ class RecedingHorizon(Controller):
         if not (math.isfinite(period) and period > 0.0):
             raise ValueError(f"period must be a finite number > 0, got {period!r}")
         self.period = float(period)
-        self._solver = solver
+        self._solver = _default_solve if solver is None else solver
         #: Re-solves made by the last run, and how many of them did not converge.
         self.solves = 0
         self.failed_solves = 0
@@ -276,15 +270,13 @@ class RecedingHorizon(Controller):
     def run(
         self, problem: Problem, options: _core.SimulationOptions | None = None
     ) -> _core.SimulationResult | _SampledResult:
-        """Simulate each sampling interval on its own, from the state reached, under the
-        open-loop replay of the current solution."""
+        """Simulate each sampling interval on its own, under the replay of the held solution."""
         if options is None:
             options = simulation_options(problem)
         horizon = problem.T
         ticks = range(math.floor(horizon / self.period) + 1)
         samples = [k * self.period for k in ticks if horizon - k * self.period > 1e-12 * horizon]
         samples.append(horizon)
-        solver = _default_solve if self._solver is None else self._solver
         self.solves = self.failed_solves = 0
         held: Solution | None = None
         held_at = 0.0
@@ -292,7 +284,7 @@ class RecedingHorizon(Controller):
         x = np.array(problem.x0)
         for start, stop in zip(samples[:-1], samples[1:]):
             if held is None or horizon - start > HOLD_WINDOW:
-                candidate = solver(problem.replace(x0=x, T=horizon - start))
+                candidate = self._solver(problem.replace(x0=x, T=horizon - start))
                 self.solves += 1
                 self.failed_solves += not candidate.converged
                 if candidate.converged:
@@ -328,8 +320,7 @@ class _SampledResult:
         self.message = last.message
         self.diverged_at = starts[len(parts) - 1] + last.diverged_at  # NaN when completed
         self.terminal_error = last.terminal_error
-        finite_u = self.u[np.isfinite(self.u)]
-        self.peak_u = float(np.max(np.abs(finite_u))) if finite_u.size else 0.0
+        self.peak_u = float(np.max(np.abs(self.u), where=np.isfinite(self.u), initial=0.0))
         self.peak_theta = float(np.max(np.abs(self.x[:, 2])))
         self.peak_r = float(np.max(np.abs(self.x[:, 0])))
 

@@ -30,7 +30,15 @@ CSV_HEADER: Final[str] = "t,x1,x2,x3,x4,lambda1,lambda2,lambda3,lambda4,u"
 #: The trajectory arrays every format holds, in the CSV's column order.
 _TRAJECTORY: Final = ("t", "x", "costate", "u")
 #: Fields a ``.npz`` file holds as they are, besides the trajectory.
-_NPZ_FIELDS: Final = ("z0", "cost", "method", "converged", "message", "tol", "solve_time_s")
+_NPZ_FIELDS: Final = (
+    *("z0", "cost", "method", "converged", "message", "tol", "solve_time_s"),
+    *("hamiltonian_spread", "iterations"),
+)
+#: A method's own diagnostics, in a ``.npz`` file when the method has them (its key is set).
+_NPZ_DIAGNOSTICS: Final = {
+    "segments": ("node_times", "boundary_residual", "segments"),  # shooting and hybrid
+    "intervals": ("intervals", "max_defect", "ipopt_iterations", "ipopt_status"),  # collocation
+}
 
 
 def check_file_name(
@@ -109,21 +117,10 @@ def solution_document(solution: Solution) -> dict[str, Any]:
 def _npz_arrays(solution: Solution) -> dict[str, Any]:
     # Scalars become 0-d arrays (strings too): the file loads without allow_pickle.
     arrays: dict[str, Any] = {name: getattr(solution, name) for name in _TRAJECTORY + _NPZ_FIELDS}
-    arrays |= {
-        "status": np.str_(solution.status.value),
-        "hamiltonian_spread": np.float64(solution.hamiltonian_spread),
-        "iterations": np.int64(solution.iterations),
-    }
-    arrays |= solution.problem.as_dict()  # the fields, with the limits that are set
-    if solution.segments is not None:  # shooting diagnostics (shooting and hybrid)
-        arrays["node_times"] = solution.node_times
-        arrays["boundary_residual"] = np.float64(solution.boundary_residual)
-        arrays["segments"] = np.int64(solution.segments)
-    if solution.intervals is not None:  # collocation diagnostics (collocation and hybrid)
-        arrays["intervals"] = np.int64(solution.intervals)
-        arrays["max_defect"] = np.float64(solution.max_defect)
-        arrays["ipopt_iterations"] = np.int64(solution.ipopt_iterations or 0)  # set with intervals
-        arrays["ipopt_status"] = np.str_(solution.ipopt_status)
+    arrays |= {"status": solution.status.value, **solution.problem.as_dict()}
+    for key, names in _NPZ_DIAGNOSTICS.items():
+        if getattr(solution, key) is not None:
+            arrays |= {name: getattr(solution, name) for name in names}
     return arrays | {f"stats_{key}": value for key, value in solution.stats.items()}
 
 

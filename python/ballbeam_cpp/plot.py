@@ -303,9 +303,7 @@ def _animation_writer(path: Path, fps: int) -> Any:
             super().grab_frame(**savefig_kwargs)
             frames = getattr(self, "_frames", None)  # left alone if Pillow keeps them elsewhere
             if isinstance(frames, list) and frames and isinstance(frames[-1], Image.Image):
-                frames[-1] = (
-                    frames[-1].convert("RGB").quantize(colors=64, method=Image.Quantize.FASTOCTREE)
-                )
+                frames[-1] = frames[-1].convert("RGB").quantize(64, Image.Quantize.FASTOCTREE)
 
     if path.suffix.lower() == ".gif":
         return PaletteGifWriter(fps=fps)
@@ -338,8 +336,7 @@ def _frames(
         count = max(2, round(duration * fps))
     else:
         raise ValueError(f"duration must be a finite number > 0, got {duration!r}")
-    times = np.linspace(t[0], t[-1], count)
-    times[-1] = t[-1]  # exactly the last time, within the dense output's domain
+    times = np.linspace(t[0], t[-1], count)  # ends at t[-1] exactly, in the dense output's domain
     if x is None and callable(source):  # a Solution: the state part of its dense output
         frames = np.asarray(source(times), dtype=np.float64)[:4]
     else:
@@ -420,10 +417,9 @@ def _draw_frames(target: Path, data: AnimationData) -> None:
     reach = 1.05 * (max(half, float(np.max(np.abs(frames[0])))) + 2.0 * radius)
     # Limits in the axes' own width:height ratio, so equal scales need no adjustment.
     width, height = ANIMATION_SIZE_IN
-    ax.set_xlim(-reach, reach)
-    ax.set_ylim(-reach * height / width, reach * height / width)
-    ax.set_aspect("equal", adjustable="box")
-    ax.axis("off")
+    ax.set(xlim=(-reach, reach), ylim=(-reach * height / width, reach * height / width))
+    ax.set_aspect("equal")
+    ax.set_axis_off()
     ax.plot([0.0], [0.0], marker="^", markersize=12, color="0.3", zorder=1)  # the pivot
     (beam,) = ax.plot([], [], color="0.2", linewidth=4.0, solid_capstyle="round", zorder=2)
     ball = Circle((0.0, 0.0), radius, color="tab:red", zorder=3)
@@ -485,12 +481,13 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
             f"got {len(names)}"
         )
     cost = np.ma.masked_array(result.grid("cost"), ~result.grid("converged")).squeeze()
-    labels = [_SWEEP_LABELS.get(name, name) for name in names]
+    # On the y axis J* over one parameter, the first parameter over two.
+    ylabel, xlabel = ["optimal cost $J^*$", *(_SWEEP_LABELS.get(name, name) for name in names)][-2:]
+    failures = f" ({result.failed} failed)" if result.failed else ""
     figure = _figure(SWEEP_SIZE_IN)
-    axes = figure.add_subplot()
-    axes.set_xlabel(labels[-1])
+    title = f"$J^*$ over {len(result)} points{failures}"
+    axes = figure.add_subplot(xlabel=xlabel, ylabel=ylabel, title=title)
     if len(names) == 1:
-        axes.set_ylabel("optimal cost $J^*$")
         axes.plot(result.axes[names[0]], cost, marker=".", color="C0")
         axes.grid(True, alpha=0.3)
     else:
@@ -498,9 +495,6 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
 
         colours = colormaps["viridis"].with_extremes(bad="0.7")  # failed points grey
         x, y = result.axes[names[1]], result.axes[names[0]]
-        axes.set_ylabel(labels[0])
         mesh = axes.pcolormesh(x, y, cost, shading="nearest", cmap=colours)
         figure.colorbar(mesh, ax=axes, label="optimal cost $J^*$")
-    failures = f" ({result.failed} failed)" if result.failed else ""
-    axes.set_title(f"$J^*$ over {len(result)} points{failures}")
     _save(figure, path)
