@@ -111,11 +111,10 @@ class ComparisonReport:
         """Write the summary, one row per controller, columns :data:`CSV_COLUMNS`
         (``violations`` joined by ``;``, empty for none; missing numbers empty)."""
         with open(path, "w", newline="", encoding="utf-8") as stream:
-            writer = csv.writer(stream)  # writes None as an empty field
-            writer.writerow(CSV_COLUMNS)
-            for run in self.runs:
-                row = {**run.to_dict(), "violations": ";".join(run.violations)}
-                writer.writerow([row[column] for column in CSV_COLUMNS])
+            writer = csv.DictWriter(stream, CSV_COLUMNS, extrasaction="ignore")  # None: empty
+            writer.writeheader()
+            rows = ({**run.to_dict(), "violations": ";".join(run.violations)} for run in self.runs)
+            writer.writerows(rows)
 
 
 def _named(

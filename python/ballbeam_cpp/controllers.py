@@ -264,8 +264,7 @@ class RecedingHorizon(Controller):
         self.period = float(period)
         self._solver = _default_solve if solver is None else solver
         #: Re-solves made by the last run, and how many of them did not converge.
-        self.solves = 0
-        self.failed_solves = 0
+        self.solves = self.failed_solves = 0
 
     def run(
         self, problem: Problem, options: _core.SimulationOptions | None = None

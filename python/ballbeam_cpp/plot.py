@@ -143,10 +143,9 @@ def _figure(
 
 
 def _save(figure: Figure, path: PathLike) -> None:
-    target = Path(path)
-    if target.suffix.lower() != ".png":
+    if Path(path).suffix.lower() != ".png":
         raise ValueError(f"figures are written as PNG: path must end in .png, got {str(path)!r}")
-    figure.savefig(target, dpi=FIGURE_DPI, format="png")
+    figure.savefig(path, dpi=FIGURE_DPI, format="png")
 
 
 def _trajectory(
@@ -412,13 +411,12 @@ def _draw_frames(target: Path, data: AnimationData) -> None:
     figure = _figure(ANIMATION_SIZE_IN, layout=None)
     writer = _animation_writer(target, data.fps)
     times, frames, half = data.t, data.x, data.beam_half_length
-    ax = figure.add_axes((0.02, 0.02, 0.96, 0.96))
     radius = 0.05 * half
     reach = 1.05 * (max(half, float(np.max(np.abs(frames[0])))) + 2.0 * radius)
     # Limits in the axes' own width:height ratio, so equal scales need no adjustment.
     width, height = ANIMATION_SIZE_IN
-    ax.set(xlim=(-reach, reach), ylim=(-reach * height / width, reach * height / width))
-    ax.set_aspect("equal")
+    ylim = (-reach * height / width, reach * height / width)
+    ax = figure.add_axes((0.02, 0.02, 0.96, 0.96), xlim=(-reach, reach), ylim=ylim, aspect="equal")
     ax.set_axis_off()
     ax.plot([0.0], [0.0], marker="^", markersize=12, color="0.3", zorder=1)  # the pivot
     (beam,) = ax.plot([], [], color="0.2", linewidth=4.0, solid_capstyle="round", zorder=2)
