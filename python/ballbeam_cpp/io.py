@@ -16,7 +16,6 @@ __all__ = [
     "CSV_HEADER",
     "OUTPUT_SUFFIXES",
     "check_file_name",
-    "output_format",
     "solution_document",
     "write_output",
 ]
@@ -77,27 +76,6 @@ def check_file_name(
     return suffix
 
 
-def output_format(path: str | os.PathLike[str]) -> str:
-    """Return the format that :func:`write_output` would use for ``path``.
-
-    Parameters
-    ----------
-    path : str or path-like
-        Output file name.
-
-    Returns
-    -------
-    str
-        The suffix, lower-cased: one of :data:`OUTPUT_SUFFIXES`.
-
-    Raises
-    ------
-    ValueError
-        If the suffix is none of these; the message names ``output``.
-    """
-    return check_file_name("output", path, OUTPUT_SUFFIXES, folder=False)
-
-
 def solution_document(solution: Solution) -> dict[str, Any]:
     """Return :meth:`Solution.to_dict` plus the trajectory: ``t``, ``x``, ``costate``, ``u``.
 
@@ -147,7 +125,7 @@ def write_output(solution: Solution, path: str | os.PathLike[str]) -> None:
     OSError
         If the file cannot be written.
     """
-    suffix, target = output_format(path), Path(path)
+    suffix, target = check_file_name("output", path, OUTPUT_SUFFIXES, folder=False), Path(path)
     if suffix == ".npz":
         with target.open("wb") as handle:  # a file object, so numpy does not append ".npz"
             np.savez(handle, **_npz_arrays(solution))
