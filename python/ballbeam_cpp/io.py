@@ -114,9 +114,8 @@ def write_output(solution: Solution, path: str | os.PathLike[str]) -> None:
 
         ``.json`` :func:`solution_document`; ``.csv`` :data:`CSV_HEADER`, then one row per
         grid point at full precision; ``.npz`` the trajectory, ``z0``, ``cost``, the scalar
-        diagnostics, the problem's fields (limits when set), the shooting diagnostics
-        ``node_times``, ``boundary_residual``, ``segments`` (shooting and hybrid), the
-        collocation ones (collocation and hybrid) and ``stats_<name>`` counters.
+        diagnostics, the problem's fields (limits when set), the method's own diagnostics
+        (those :class:`~ballbeam_cpp.Solution` does not give as ``None``) and ``stats_<name>``.
 
     Raises
     ------

@@ -63,11 +63,9 @@ _PANELS: Final[tuple[tuple[str, str, str | None], ...]] = (
 
 
 class Run(Protocol):
-    """A trajectory to overlay on the optimum, such as a controller's closed-loop run.
-
-    Any object will do with a ``name`` (the legend's label), times ``t`` (n,), states
-    ``x = [r, r', theta, theta']`` (4, n) and controls ``u`` (n,).
-    """
+    """A trajectory to overlay on the optimum, such as a controller's closed-loop run: any
+    object with a ``name`` (the legend's label), times ``t`` (n,), states
+    ``x = [r, r', theta, theta']`` (4, n) and controls ``u`` (n,)."""
 
     @property
     def name(self) -> str: ...
@@ -81,17 +79,10 @@ class Run(Protocol):
 
 @dataclass(frozen=True)
 class PlotData:
-    """The data of one trajectory as drawn, read back from the figure's lines.
-
-    Attributes
-    ----------
-    label : str
-        The line's legend label (``"optimum"`` for the optimal solution).
-    t : ndarray, shape (n,)
-        Times, the abscissa of every panel.
-    r, r_dot, theta, u : ndarray, shape (n,)
-        Ball position, ball velocity, beam angle and control: the four panels' ordinates.
-    """
+    """One trajectory as drawn, read back from the figure's lines: the legend ``label``
+    (``"optimum"`` for the optimal solution), the times ``t`` (every panel's abscissa) and the
+    four panels' ordinates ``r``, ``r_dot``, ``theta`` and ``u`` (ball position, ball velocity,
+    beam angle, control), each an ndarray of shape (n,)."""
 
     label: str
     t: npt.NDArray[np.float64]
@@ -103,19 +94,10 @@ class PlotData:
 
 @dataclass(frozen=True)
 class AnimationData:
-    """The frames :func:`animate` drew.
-
-    Attributes
-    ----------
-    t : ndarray, shape (frames,)
-        Time of each frame, uniformly spaced from the first to the last time given.
-    x : ndarray, shape (4, frames)
-        State at each frame's time.
-    fps : int
-        Frames per second of the file written.
-    beam_half_length : float
-        Half the drawn beam's length, in the units of ``r``.
-    """
+    """The frames :func:`animate` drew: their times ``t`` (frames,), uniformly spaced from the
+    first to the last time given, the states ``x`` (4, frames) at those times, the frames per
+    second ``fps`` of the file written and ``beam_half_length``, half the drawn beam's length
+    in the units of ``r``."""
 
     t: npt.NDArray[np.float64]
     x: npt.NDArray[np.float64]
@@ -278,10 +260,8 @@ def plot_comparison(
 
     Raises
     ------
-    ImportError
-        If matplotlib or Pillow is not installed.
-    ValueError
-        If ``path`` does not end in ``.png`` or a trajectory has inconsistent shapes.
+    ImportError, ValueError
+        As for :func:`plot_solution`; ValueError also if a run has inconsistent shapes.
     """
     # The optimum is drawn thick and underneath, so a run that tracks it stays visible.
     heading = "Controllers against the optimum"
@@ -293,8 +273,7 @@ def plot_comparison(
 
 def _animation_writer(path: Path, fps: int) -> Any:
     """ffmpeg's writer, or for a GIF Pillow's, quantising frames as they are grabbed."""
-    import matplotlib
-    from matplotlib import animation
+    from matplotlib import animation, rcParams
     from PIL import Image
 
     class PaletteGifWriter(animation.PillowWriter):
@@ -307,7 +286,7 @@ def _animation_writer(path: Path, fps: int) -> Any:
     if path.suffix.lower() == ".gif":
         return PaletteGifWriter(fps=fps)
     if not animation.FFMpegWriter.isAvailable():
-        ffmpeg = str(matplotlib.rcParams["animation.ffmpeg_path"])
+        ffmpeg = str(rcParams["animation.ffmpeg_path"])
         raise ValueError(
             f"writing {path.name!r} (.mp4) needs ffmpeg, which was not found "
             f"(rcParams['animation.ffmpeg_path'] = {ffmpeg!r}); write a .gif instead"
