@@ -14,10 +14,9 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from .controllers import Controller, simulation_options
+from .controllers import Controller, _default_solve, simulation_options
 from .problem import Problem
 from .solution import Solution, json_list
-from .solve import default_method, solve
 
 __all__ = ["CSV_COLUMNS", "ComparisonReport", "ControllerLike", "ControllerRun", "compare"]
 
@@ -112,11 +111,10 @@ class ComparisonReport:
         """Write the summary, one row per controller, columns :data:`CSV_COLUMNS`
         (``violations`` joined by ``;``, empty for none; missing numbers empty)."""
         with open(path, "w", newline="", encoding="utf-8") as stream:
-            writer = csv.writer(stream)  # writes None as an empty field
-            writer.writerow(CSV_COLUMNS)
-            for run in self.runs:
-                row = {**run.to_dict(), "violations": ";".join(run.violations)}
-                writer.writerow([row[column] for column in CSV_COLUMNS])
+            writer = csv.DictWriter(stream, CSV_COLUMNS, extrasaction="ignore")  # None: empty
+            writer.writeheader()
+            rows = ({**run.to_dict(), "violations": ";".join(run.violations)} for run in self.runs)
+            writer.writerows(rows)
 
 
 def _named(
@@ -207,7 +205,7 @@ def compare(
     """
     problem = Problem() if problem is None else problem
     if optimum is None:
-        optimum = solve(problem, method=default_method(problem))
+        optimum = _default_solve(problem)
     if not optimum.converged:
         raise RuntimeError(f"the optimum did not converge: {optimum.message}")
     runs = tuple(

@@ -63,11 +63,9 @@ _PANELS: Final[tuple[tuple[str, str, str | None], ...]] = (
 
 
 class Run(Protocol):
-    """A trajectory to overlay on the optimum, such as a controller's closed-loop run.
-
-    Any object will do with a ``name`` (the legend's label), times ``t`` (n,), states
-    ``x = [r, r', theta, theta']`` (4, n) and controls ``u`` (n,).
-    """
+    """A trajectory to overlay on the optimum, such as a controller's closed-loop run: any
+    object with a ``name`` (the legend's label), times ``t`` (n,), states
+    ``x = [r, r', theta, theta']`` (4, n) and controls ``u`` (n,)."""
 
     @property
     def name(self) -> str: ...
@@ -81,17 +79,10 @@ class Run(Protocol):
 
 @dataclass(frozen=True)
 class PlotData:
-    """The data of one trajectory as drawn, read back from the figure's lines.
-
-    Attributes
-    ----------
-    label : str
-        The line's legend label (``"optimum"`` for the optimal solution).
-    t : ndarray, shape (n,)
-        Times, the abscissa of every panel.
-    r, r_dot, theta, u : ndarray, shape (n,)
-        Ball position, ball velocity, beam angle and control: the four panels' ordinates.
-    """
+    """One trajectory as drawn, read back from the figure's lines: the legend ``label``
+    (``"optimum"`` for the optimal solution), the times ``t`` (every panel's abscissa) and the
+    four panels' ordinates ``r``, ``r_dot``, ``theta`` and ``u`` (ball position, ball velocity,
+    beam angle, control), each an ndarray of shape (n,)."""
 
     label: str
     t: npt.NDArray[np.float64]
@@ -103,19 +94,10 @@ class PlotData:
 
 @dataclass(frozen=True)
 class AnimationData:
-    """The frames :func:`animate` drew.
-
-    Attributes
-    ----------
-    t : ndarray, shape (frames,)
-        Time of each frame, uniformly spaced from the first to the last time given.
-    x : ndarray, shape (4, frames)
-        State at each frame's time.
-    fps : int
-        Frames per second of the file written.
-    beam_half_length : float
-        Half the drawn beam's length, in the units of ``r``.
-    """
+    """The frames :func:`animate` drew: their times ``t`` (frames,), uniformly spaced from the
+    first to the last time given, the states ``x`` (4, frames) at those times, the frames per
+    second ``fps`` of the file written and ``beam_half_length``, half the drawn beam's length
+    in the units of ``r``."""
 
     t: npt.NDArray[np.float64]
     x: npt.NDArray[np.float64]
@@ -143,10 +125,9 @@ def _figure(
 
 
 def _save(figure: Figure, path: PathLike) -> None:
-    target = Path(path)
-    if target.suffix.lower() != ".png":
+    if Path(path).suffix.lower() != ".png":
         raise ValueError(f"figures are written as PNG: path must end in .png, got {str(path)!r}")
-    figure.savefig(target, dpi=FIGURE_DPI, format="png")
+    figure.savefig(path, dpi=FIGURE_DPI, format="png")
 
 
 def _trajectory(
@@ -279,10 +260,8 @@ def plot_comparison(
 
     Raises
     ------
-    ImportError
-        If matplotlib or Pillow is not installed.
-    ValueError
-        If ``path`` does not end in ``.png`` or a trajectory has inconsistent shapes.
+    ImportError, ValueError
+        As for :func:`plot_solution`; ValueError also if a run has inconsistent shapes.
     """
     # The optimum is drawn thick and underneath, so a run that tracks it stays visible.
     heading = "Controllers against the optimum"
@@ -294,8 +273,7 @@ def plot_comparison(
 
 def _animation_writer(path: Path, fps: int) -> Any:
     """ffmpeg's writer, or for a GIF Pillow's, quantising frames as they are grabbed."""
-    import matplotlib
-    from matplotlib import animation
+    from matplotlib import animation, rcParams
     from PIL import Image
 
     class PaletteGifWriter(animation.PillowWriter):
@@ -303,14 +281,12 @@ def _animation_writer(path: Path, fps: int) -> Any:
             super().grab_frame(**savefig_kwargs)
             frames = getattr(self, "_frames", None)  # left alone if Pillow keeps them elsewhere
             if isinstance(frames, list) and frames and isinstance(frames[-1], Image.Image):
-                frames[-1] = (
-                    frames[-1].convert("RGB").quantize(colors=64, method=Image.Quantize.FASTOCTREE)
-                )
+                frames[-1] = frames[-1].convert("RGB").quantize(64, Image.Quantize.FASTOCTREE)
 
     if path.suffix.lower() == ".gif":
         return PaletteGifWriter(fps=fps)
     if not animation.FFMpegWriter.isAvailable():
-        ffmpeg = str(matplotlib.rcParams["animation.ffmpeg_path"])
+        ffmpeg = str(rcParams["animation.ffmpeg_path"])
         raise ValueError(
             f"writing {path.name!r} (.mp4) needs ffmpeg, which was not found "
             f"(rcParams['animation.ffmpeg_path'] = {ffmpeg!r}); write a .gif instead"
@@ -338,8 +314,7 @@ def _frames(
         count = max(2, round(duration * fps))
     else:
         raise ValueError(f"duration must be a finite number > 0, got {duration!r}")
-    times = np.linspace(t[0], t[-1], count)
-    times[-1] = t[-1]  # exactly the last time, within the dense output's domain
+    times = np.linspace(t[0], t[-1], count)  # ends at t[-1] exactly, in the dense output's domain
     if x is None and callable(source):  # a Solution: the state part of its dense output
         frames = np.asarray(source(times), dtype=np.float64)[:4]
     else:
@@ -415,15 +390,13 @@ def _draw_frames(target: Path, data: AnimationData) -> None:
     figure = _figure(ANIMATION_SIZE_IN, layout=None)
     writer = _animation_writer(target, data.fps)
     times, frames, half = data.t, data.x, data.beam_half_length
-    ax = figure.add_axes((0.02, 0.02, 0.96, 0.96))
     radius = 0.05 * half
     reach = 1.05 * (max(half, float(np.max(np.abs(frames[0])))) + 2.0 * radius)
     # Limits in the axes' own width:height ratio, so equal scales need no adjustment.
     width, height = ANIMATION_SIZE_IN
-    ax.set_xlim(-reach, reach)
-    ax.set_ylim(-reach * height / width, reach * height / width)
-    ax.set_aspect("equal", adjustable="box")
-    ax.axis("off")
+    ylim = (-reach * height / width, reach * height / width)
+    ax = figure.add_axes((0.02, 0.02, 0.96, 0.96), xlim=(-reach, reach), ylim=ylim, aspect="equal")
+    ax.set_axis_off()
     ax.plot([0.0], [0.0], marker="^", markersize=12, color="0.3", zorder=1)  # the pivot
     (beam,) = ax.plot([], [], color="0.2", linewidth=4.0, solid_capstyle="round", zorder=2)
     ball = Circle((0.0, 0.0), radius, color="tab:red", zorder=3)
@@ -485,12 +458,13 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
             f"got {len(names)}"
         )
     cost = np.ma.masked_array(result.grid("cost"), ~result.grid("converged")).squeeze()
-    labels = [_SWEEP_LABELS.get(name, name) for name in names]
+    # On the y axis J* over one parameter, the first parameter over two.
+    ylabel, xlabel = ["optimal cost $J^*$", *(_SWEEP_LABELS.get(name, name) for name in names)][-2:]
+    failures = f" ({result.failed} failed)" if result.failed else ""
     figure = _figure(SWEEP_SIZE_IN)
-    axes = figure.add_subplot()
-    axes.set_xlabel(labels[-1])
+    title = f"$J^*$ over {len(result)} points{failures}"
+    axes = figure.add_subplot(xlabel=xlabel, ylabel=ylabel, title=title)
     if len(names) == 1:
-        axes.set_ylabel("optimal cost $J^*$")
         axes.plot(result.axes[names[0]], cost, marker=".", color="C0")
         axes.grid(True, alpha=0.3)
     else:
@@ -498,9 +472,6 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
 
         colours = colormaps["viridis"].with_extremes(bad="0.7")  # failed points grey
         x, y = result.axes[names[1]], result.axes[names[0]]
-        axes.set_ylabel(labels[0])
         mesh = axes.pcolormesh(x, y, cost, shading="nearest", cmap=colours)
         figure.colorbar(mesh, ax=axes, label="optimal cost $J^*$")
-    failures = f" ({result.failed} failed)" if result.failed else ""
-    axes.set_title(f"$J^*$ over {len(result)} points{failures}")
     _save(figure, path)
