@@ -14,9 +14,10 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from .controllers import Controller, _default_solve, simulation_options
+from .controllers import Controller, simulation_options
 from .problem import Problem
 from .solution import Solution, json_list
+from .solve import default_method, solve
 
 __all__ = ["CSV_COLUMNS", "ComparisonReport", "ControllerLike", "ControllerRun", "compare"]
 
@@ -205,7 +206,7 @@ def compare(
     """
     problem = Problem() if problem is None else problem
     if optimum is None:
-        optimum = _default_solve(problem)
+        optimum = solve(problem, method=default_method(problem))
     if not optimum.converged:
         raise RuntimeError(f"the optimum did not converge: {optimum.message}")
     runs = tuple(

@@ -16,6 +16,7 @@ __all__ = [
     "CSV_HEADER",
     "OUTPUT_SUFFIXES",
     "check_file_name",
+    "output_format",
     "solution_document",
     "write_output",
 ]
@@ -76,6 +77,12 @@ def check_file_name(
     return suffix
 
 
+def output_format(path: str | os.PathLike[str]) -> str:
+    """Return the format :func:`write_output` would use for ``path``: its lower-cased suffix,
+    one of :data:`OUTPUT_SUFFIXES`; ValueError naming ``output`` for any other."""
+    return check_file_name("output", path, OUTPUT_SUFFIXES, folder=False)
+
+
 def solution_document(solution: Solution) -> dict[str, Any]:
     """Return :meth:`Solution.to_dict` plus the trajectory: ``t``, ``x``, ``costate``, ``u``.
 
@@ -124,7 +131,7 @@ def write_output(solution: Solution, path: str | os.PathLike[str]) -> None:
     OSError
         If the file cannot be written.
     """
-    suffix, target = check_file_name("output", path, OUTPUT_SUFFIXES, folder=False), Path(path)
+    suffix, target = output_format(path), Path(path)
     if suffix == ".npz":
         with target.open("wb") as handle:  # a file object, so numpy does not append ".npz"
             np.savez(handle, **_npz_arrays(solution))
