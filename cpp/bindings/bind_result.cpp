@@ -1,3 +1,4 @@
+#include <cmath>
 #include <optional>
 #include <string>
 #include <vector>
@@ -14,7 +15,6 @@
 namespace ballbeam::bindings {
 namespace {
 
-
 /// Columns [first, first + 4) of the (n, 8) z as a (4, n) array (x: 0, costate: 4).
 py::array half(const py::object& owner, const std::vector<Vec8>& z, int first) {
   const auto n = static_cast<py::ssize_t>(z.size());
@@ -23,6 +23,33 @@ py::array half(const py::object& owner, const std::vector<Vec8>& z, int first) {
 
 const Result& of(const py::object& self) {
   return self.cast<const Result&>();
+}
+
+/// evaluate() at times of any shape, checked as the Python face states it: shape (8,) + t.shape.
+py::array_t<double> dense_output(const Result& r, const py::object& t) {
+  const double horizon = r.problem.T();
+  const std::string rule =
+      "must be real, finite and in [0, T] = [0, " + format_number(horizon) + "]";
+  const py::array_t<double> times = real_array(t, "t", rule);
+  const std::vector<double> flat(times.data(), times.data() + times.size());
+  for (const double time : flat) {
+    if (!(std::isfinite(time) && time >= 0.0 && time <= horizon)) {
+      throw InvalidArgument("t " + rule + ", got " + format_number(time));
+    }
+  }
+  std::vector<Vec8> z;
+  if (!flat.empty()) {
+    py::gil_scoped_release release;
+    z = r.evaluate(flat);
+  }
+  std::vector<py::ssize_t> shape{8};
+  shape.insert(shape.end(), times.shape(), times.shape() + times.ndim());
+  py::array_t<double> out(shape);
+  double* entries = out.mutable_data();
+  for (std::size_t k = 0; k < 8; ++k) {
+    for (std::size_t i = 0; i < flat.size(); ++i) entries[k * flat.size() + i] = z[i][k];
+  }
+  return out;
 }
 
 /// A getter of a shooting-side (`Shooting`) or collocation-side field: None when the result's
@@ -194,6 +221,10 @@ Dense output z(t) = [x(t), lambda(t)], shape (len(t), 8), for times in [0, T].
 Shooting and hybrid integrate from the nearest shooting node at the solve's tolerance;
 collocation gives the cubic Hermite interpolant of the state with slopes f(x_k, u_k) (fourth
 order) and the linear interpolant of the costate (second order).
+)doc")
+      .def("__call__", &dense_output, py::arg("t"), R"doc(
+Dense output z(t) as :class:`ballbeam_cpp.Solution` gives it: shape (8,) for a number ``t``,
+else ``(8,) + t.shape``; ValueError for times that are not real, finite and in [0, T].
 )doc")
       .def(py::pickle(&pickle_state<Result>, &from_pickle_state<Result>));
 }

@@ -296,15 +296,7 @@ class Solution:
         ValueError
             If ``t`` is not real, not finite, or outside ``[0, T]``.
         """
-        horizon = self._problem.T
-        rule = f"must be real, finite and in [0, T] = [0, {horizon!r}]"
-        times = _core.real_array(t, "t", rule)
-        flat = times.ravel()
-        bad = ~(np.isfinite(flat) & (flat >= 0.0) & (flat <= horizon))
-        if bad.any():
-            raise ValueError(f"t {rule}, got {float(flat[np.argmax(bad)])!r}")
-        values = self._result.evaluate(flat) if flat.size else np.empty((0, 8))
-        return np.ascontiguousarray(values.T).reshape((8, *times.shape))
+        return self._result(t)
 
     # -- export ---------------------------------------------------------------------------
     #: The keys of :meth:`to_dict` after ``problem``, ``limits``, ``tol`` and ``options``.
