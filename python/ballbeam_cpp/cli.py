@@ -26,21 +26,14 @@ from typing import Any, Final, TypeVar
 
 import numpy as np
 
-from . import _core
+from . import _core, controllers
 from .compare import ComparisonReport, compare
 from .io import OUTPUT_SUFFIXES, check_file_name, write_output
-from .plot import MAX_FPS
+from .plot import MAX_FPS, animate, plot_comparison, plot_solution, plot_sweep
 from .problem import FIELD_RULES, Problem
 from .solution import Solution
-from .solve import (
-    DEFAULT_TOL,
-    METHODS,
-    OPTION_RULES,
-    default_method,
-    option_help,
-    option_kind,
-    solve,
-)
+from .solve import METHODS, OPTION_RULES, default_method, option_help, option_kind, solve
+from .sweep import PARAMETERS, SUFFIXES, parse_vary, run_sweep
 
 __all__ = ["main"]
 
@@ -87,9 +80,6 @@ def _exits(*rules: tuple[Any, int, str]) -> Iterator[None]:
         raise
 
 
-# -- parsing ------------------------------------------------------------------------------
-
-
 def _typed(convert: Callable[[str], _T], name: str, rule: str) -> Callable[[str], _T]:
     """An argparse type: ``convert``, its ValueError reported as "NAME RULE, got 'TEXT'"."""
 
@@ -116,7 +106,7 @@ def _vector(name: str) -> Callable[[str], float | list[float]]:
     return _typed(numbers, name, f"{FIELD_RULES[name]} (comma-separated numbers)")
 
 
-#: What the flags of :func:`_add_command` take besides their metavar and help, by name.
+#: What the flags of :func:`_add_command` take besides their metavar, type and help, by name.
 _FLAG_OPTIONS: Final[dict[str, dict[str, Any]]] = {
     "controller": {"action": "append"},
     "gain": {"type": _typed(_numbers, "gain", "must be comma-separated numbers k1,k2,k3,k4")},
@@ -127,14 +117,27 @@ _FLAG_OPTIONS: Final[dict[str, dict[str, Any]]] = {
     "chunk_size": {"type": _typed(int, "chunk_size", "must be an integer >= 1"), "default": 16},
     "cold": {"action": "store_false", "dest": "warm_start"},
     "no_progress": {"action": "store_false", "dest": "progress"},
+    "no_continuation": {"action": "store_false", "dest": "continuation"},
 }
+
+
+def _type(dest: str) -> Callable[[str], Any] | None:
+    """The type of a problem field's or a solver option's flag (None: a string)."""
+    if dest in _VECTORS:
+        return _vector(dest)
+    if dest in FIELD_RULES:
+        return _typed(float, dest, FIELD_RULES[dest])
+    if dest in OPTION_RULES and dest != "method":
+        integer = option_kind(dest) == "integer"
+        return _typed(int if integer else float, dest, OPTION_RULES[dest])
+    return None
 
 
 def _add_command(
     commands: Any,
     name: str,
     handler: Callable[[argparse.Namespace, Problem], int],
-    groups: dict[str | None, Any],
+    groups: dict[str | None, dict[str, str]],
     required: tuple[str, ...] = (),
     **options: str,
 ) -> None:
@@ -143,13 +146,12 @@ def _add_command(
     cmd._negative_number_matcher = _NEGATIVE_VALUE
     for title, flags in groups.items():
         group = cmd if title is None else cmd.add_argument_group(title)
-        if callable(flags):  # a function adding the group's flags
-            flags(group)
-            continue
         for spec, help_text in flags.items():  # "--name METAVAR" (a switch without METAVAR)
             flag, _, metavar = spec.partition(" ")
-            kind = {"metavar": metavar} if metavar else {"action": "store_true"}
             dest = flag[2:].replace("-", "_")
+            kind = (
+                {"metavar": metavar, "type": _type(dest)} if metavar else {"action": "store_true"}
+            )
             extra = {**kind, **_FLAG_OPTIONS.get(dest, {}), "required": dest in required}
             group.add_argument(flag, help=help_text, **extra)
     cmd.set_defaults(handler=handler)
@@ -168,20 +170,18 @@ _PROBLEM_FLAGS: Final = {
     "theta_max": "limit |x3| <= THETA_MAX on the beam angle, > 0",
     "r_max": "limit |x1| <= R_MAX on the ball position, > 0",
 }
+_VECTORS: Final = ("x0", "xf", "Q")
 
 
-def _add_problem_arguments(group: Any) -> None:
-    """The problem flags; their defaults are the paper's."""
-    paper = Problem()
+def _problem_flags() -> dict[str, str]:
+    """The problem flags' help; their defaults are the paper's."""
+    paper, flags = Problem(), {}
     for name, help_text in _PROBLEM_FLAGS.items():
-        default, vector = getattr(paper, name), name in ("x0", "xf", "Q")
+        default, vector = getattr(paper, name), name in _VECTORS
         shown = ",".join(f"{v:g}" for v in default) if vector else repr(default)
-        group.add_argument(
-            f"--{name.replace('_', '-')}",
-            type=_vector(name) if vector else _typed(float, name, FIELD_RULES[name]),
-            metavar="V" if vector else "NUM",
-            help=f"{help_text} (default: {'none' if default is None else shown})",
-        )
+        spec = f"--{name.replace('_', '-')} {'V' if vector else 'NUM'}"
+        flags[spec] = f"{help_text} (default: {'none' if default is None else shown})"
+    return flags
 
 
 #: The solver flags: the options of :func:`solve` (help, ranges and defaults from the core's
@@ -190,35 +190,24 @@ _SOLVER_FLAGS: Final = ("tol", "max_iter", "max_time", "segments", "intervals", 
 _METAVARS: Final[dict[str, str]] = {"tol": "NUM", "max_time": "S", "mesh_tol": "TOL"}
 
 
-def _add_solver_arguments(group: Any, *names: str) -> None:
+def _solver_flags(*names: str) -> dict[str, str]:
     """``--method``, the solver flags, those of ``names`` and the solver's switches."""
-    group.add_argument(
-        "--method",
-        default="shooting",
-        metavar="NAME",
-        help=f"one of {', '.join(METHODS)} (default: shooting); only collocation models "
-        "the limits --umax, --theta-max, --r-max",
-    )
+    flags = {
+        "--method NAME": f"one of {', '.join(METHODS)} (default: shooting); only collocation "
+        "models the limits --umax, --theta-max, --r-max"
+    }
     for name in (*_SOLVER_FLAGS, *names):
-        integer = option_kind(name) == "integer"
-        group.add_argument(
-            f"--{name.replace('_', '-')}",
-            type=_typed(int if integer else float, name, OPTION_RULES[name]),
-            default=DEFAULT_TOL if name == "tol" else None,
-            metavar="N" if integer else _METAVARS[name],
-            help=option_help(name),
-        )
-    continuation = f"do not {option_help('continuation')}"
-    group.add_argument(
-        "--no-continuation", dest="continuation", action="store_false", help=continuation
-    )
-    verbose = option_help("verbose") + "; collocation: Ipopt's iteration log"
-    group.add_argument("--verbose", action="store_true", help=verbose)
+        metavar = "N" if option_kind(name) == "integer" else _METAVARS[name]
+        flags[f"--{name.replace('_', '-')} {metavar}"] = option_help(name)
+    flags["--no-continuation"] = f"do not {option_help('continuation')}"
+    flags["--verbose"] = option_help("verbose") + "; collocation: Ipopt's iteration log"
+    return flags
 
 
 def _options(args: argparse.Namespace, *names: str) -> dict[str, Any]:
     """The options of :func:`solve` the flags set, by name, and those of ``names``."""
-    return {k: v for k, v in vars(args).items() if k in OPTION_RULES or k in names}
+    chosen = (name for name in vars(args) if name in OPTION_RULES or name in names)
+    return {name: value for name in chosen if (value := getattr(args, name)) is not None}
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -249,22 +238,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit status (see the module's docstring).
     """
     try:
-        args = _build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
+        args = _build_parser().parse_args(argv)  # None: sys.argv[1:]
     except SystemExit as exit_:  # argparse exits on errors (2), --help and --version (0)
-        code = exit_.code
-        return code if isinstance(code, int) else (0 if code is None else _EXIT_USAGE)
+        return exit_.code if isinstance(exit_.code, int) else _EXIT_USAGE
     handler: Callable[[argparse.Namespace, Problem], int] = args.handler
-    fields = {name: getattr(args, name) for name in _PROBLEM_FLAGS}
+    fields = {name: value for name in _PROBLEM_FLAGS if (value := getattr(args, name)) is not None}
     try:
         with _exits(_INVALID, _SOLVER_ERROR):  # the problem flags checked first by every command
-            problem = Problem(**{k: v for k, v in fields.items() if v is not None})
-            return handler(args, problem)
+            return handler(args, Problem(**fields))
     except _Exit as stop:
         print(f"{PROG} {args.command}: {stop}", file=sys.stderr)
         return stop.code
     except BrokenPipeError:  # stdout closed early, e.g. piped into `head`
-        # Point stdout at the null device, so that flushing at exit does not fail again (no
-        # file descriptor to point when a test captures it).
+        # Point stdout at the null device, so that flushing at exit does not fail again (there
+        # is no file descriptor when a test captures it).
         with contextlib.suppress(OSError, ValueError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return _EXIT_NOT_CONVERGED
@@ -292,9 +279,6 @@ def _dumps(document: dict[str, Any]) -> str:
     return json.dumps(document, indent=2, allow_nan=False)
 
 
-# -- solve --------------------------------------------------------------------------------
-
-
 def _add_solve_parser(commands: Any) -> None:
     output = {
         "--json": "print the result as a JSON document only",
@@ -307,11 +291,7 @@ def _add_solve_parser(commands: Any) -> None:
         commands,
         "solve",
         _solve_command,
-        {
-            "problem": _add_problem_arguments,
-            "solver": lambda group: _add_solver_arguments(group, "output_points"),
-            "output": output,
-        },
+        {"problem": _problem_flags(), "solver": _solver_flags("output_points"), "output": output},
         help="solve one problem and print the result",
         description="Solve the optimal control problem; defaults are the paper's problem.",
         epilog="Vectors are 4 comma-separated numbers, e.g. --x0 -1.5,0.4,0.1,-0.2. "
@@ -357,17 +337,20 @@ def _solve_command(args: argparse.Namespace, problem: Problem) -> int:
         with _exits(_UNWRITABLE):
             write_output(solution, args.output)
     if args.plot is not None and solution.converged:
-        from .plot import plot_solution
-
         plot_solution(solution, args.plot)
     print(_dumps(solution.to_dict()) if args.json else _summary(solution, args.output, args.plot))
     return _EXIT_CONVERGED if solution.converged else _EXIT_NOT_CONVERGED
 
 
-# -- compare and animate ------------------------------------------------------------------
-
-#: Built-in controllers of ``compare --controller``.
-CONTROLLERS: Final = ("lqr", "tvlqr", "linear", "optimal-open-loop", "optimal-feedback")
+#: The built-in controllers of ``--controller``, made from the flags and the problem
+#: (optimal-open-loop from the optimum, once solved).
+_BUILT_IN: Final[dict[str, Callable[[argparse.Namespace, Problem], Any]]] = {
+    "lqr": lambda args, problem: controllers.lqr(problem),
+    "tvlqr": lambda args, problem: controllers.tvlqr(problem),
+    "linear": lambda args, problem: controllers.linear(args.gain),
+    "optimal-open-loop": lambda args, problem: None,
+    "optimal-feedback": lambda args, problem: controllers.optimal_feedback(args.period),
+}
 
 
 def _add_controller_parsers(commands: Any) -> None:
@@ -376,8 +359,8 @@ def _add_controller_parsers(commands: Any) -> None:
         "--gain K": "gain k1,k2,k3,k4 of --controller linear (u = -K (x - xf))",
         "--period S": "sampling period of optimal-feedback in seconds (default: 0.5)",
     }
-    controllers = {
-        "--controller NAME": f"one of {', '.join(CONTROLLERS)}, or MODULE:FUNCTION (a Python "
+    choice = {
+        "--controller NAME": f"one of {', '.join(_BUILT_IN)}, or MODULE:FUNCTION (a Python "
         "callable u = f(t, x); MODULE may be a .py file); repeat for several",
         **shared,
     }
@@ -390,7 +373,7 @@ def _add_controller_parsers(commands: Any) -> None:
         commands,
         "compare",
         _compare_command,
-        {"problem": _add_problem_arguments, "controllers": controllers, "output": output},
+        {"problem": _problem_flags(), "controllers": choice, "output": output},
         ("controller",),
         help="rate controllers against the optimum",
         description="Simulate each controller in closed loop on the nonlinear model and "
@@ -411,7 +394,7 @@ def _add_controller_parsers(commands: Any) -> None:
         commands,
         "animate",
         _animate_command,
-        {"problem": _add_problem_arguments, None: flags},
+        {"problem": _problem_flags(), None: flags},
         ("output",),
         help="draw the beam tilting and the ball rolling along a trajectory",
         description="Animate the optimal trajectory (or one controller's closed-loop run with "
@@ -424,7 +407,7 @@ def _user_controller(spec: str) -> Callable[[float, Any], float]:
     module, _, function_name = spec.rpartition(":")
     if not module or not function_name:
         raise ValueError(
-            f"unknown controller {spec!r}: use one of {', '.join(CONTROLLERS)} or MODULE:FUNCTION"
+            f"unknown controller {spec!r}: use one of {', '.join(_BUILT_IN)} or MODULE:FUNCTION"
         )
     try:
         file = module.endswith(".py")
@@ -439,25 +422,17 @@ def _user_controller(spec: str) -> Callable[[float, Any], float]:
 
 def _controllers(args: argparse.Namespace, problem: Problem) -> tuple[dict[str, Any], Solution]:
     """The ``--controller`` choices by name, checked before the (slower) optimum, and that."""
-    from . import controllers
-
     names = args.controller or []
     if args.gain is None and "linear" in names:
         raise ValueError("--controller linear needs --gain k1,k2,k3,k4")
     if args.gain is not None and names and "linear" not in names:  # animate: none chosen
         raise ValueError("--gain applies to --controller linear only")
-    built_in: dict[str, Callable[[], Any]] = {
-        "lqr": lambda: controllers.lqr(problem),
-        "tvlqr": lambda: controllers.tvlqr(problem),
-        "linear": lambda: controllers.linear(args.gain),
-        "optimal-open-loop": lambda: None,  # made from the optimum below
-        "optimal-feedback": lambda: controllers.optimal_feedback(args.period),
-    }
     chosen: dict[str, Any] = {}
     for name in names:
         if name in chosen:
             raise ValueError(f"controller {name!r} given twice")
-        chosen[name] = built_in[name]() if name in built_in else _user_controller(name)
+        made = _BUILT_IN.get(name)
+        chosen[name] = _user_controller(name) if made is None else made(args, problem)
     optimum = solve(problem, method=default_method(problem))
     if not optimum.converged:
         raise _Exit(_EXIT_NOT_CONVERGED, f"the optimum did not converge: {optimum.message}")
@@ -509,8 +484,6 @@ def _compare_command(args: argparse.Namespace, problem: Problem) -> int:
                 document = json.dumps(report.to_dict(trajectory=True), allow_nan=False)
                 Path(args.output).write_text(document, encoding="utf-8")
     if args.plot is not None:
-        from .plot import plot_comparison
-
         plot_comparison(optimum, report.runs, args.plot)
     print(_dumps(report.to_dict()) if args.json else _table(report))
     return _EXIT_CONVERGED
@@ -523,8 +496,6 @@ def _animate_command(args: argparse.Namespace, problem: Problem) -> int:
     if args.controller is not None and len(args.controller) != 1:
         raise ValueError("animate takes at most one --controller")
     chosen, optimum = _controllers(args, problem)
-    from .plot import animate
-
     with _exits(_INVALID, _RAISED):
         run = compare(problem, chosen, optimum=optimum).runs[0] if chosen else None
         t, x = (optimum, None) if run is None else (run.t, run.x)
@@ -533,15 +504,11 @@ def _animate_command(args: argparse.Namespace, problem: Problem) -> int:
     return _EXIT_CONVERGED
 
 
-# -- sweep --------------------------------------------------------------------------------
-
 #: The options of :func:`run_sweep` besides the solver's, each the destination of its flag.
 _SWEEP_OPTIONS: Final = ("workers", "warm_start", "chunk_size", "resume", "progress")
 
 
 def _add_sweep_parser(commands: Any) -> None:
-    from .sweep import PARAMETERS, SUFFIXES
-
     grid = {
         "--vary NAME=SPEC": "a varied parameter: NAME=START:STOP:COUNT (COUNT values, ends "
         f"included) or NAME=V1,V2,...; NAME one of {', '.join(PARAMETERS)} (x0_1 is r(0), "
@@ -569,8 +536,8 @@ def _add_sweep_parser(commands: Any) -> None:
         _sweep_command,
         {
             "grid": grid,
-            "problem": _add_problem_arguments,
-            "solver": _add_solver_arguments,
+            "problem": _problem_flags(),
+            "solver": _solver_flags(),
             "execution": execution,
             "output": output,
         },
@@ -600,8 +567,6 @@ def _dask_client(address: str | None) -> Any:
 
 def _grid(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
     """The values of each ``--vary`` parameter, checked against ``--plot``."""
-    from .sweep import parse_vary
-
     vary: dict[str, tuple[float, ...]] = {}
     for text in args.vary:
         name, values = parse_vary(text)
@@ -620,8 +585,6 @@ def _grid(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
 
 
 def _sweep_command(args: argparse.Namespace, problem: Problem) -> int:
-    from .sweep import run_sweep
-
     try:
         vary, options = _grid(args), _options(args, *_SWEEP_OPTIONS)
         with _dask_client(args.dask) as client:
@@ -629,13 +592,9 @@ def _sweep_command(args: argparse.Namespace, problem: Problem) -> int:
             result = run_sweep(problem, vary, args.output, client=client, **options)
             elapsed = time.perf_counter() - started
     except KeyboardInterrupt:
-        raise _Exit(
-            _EXIT_INTERRUPTED,
-            f"interrupted; the points done are saved in {args.output} (continue with --resume)",
-        ) from None
+        saved = f"the points done are saved in {args.output} (continue with --resume)"
+        raise _Exit(_EXIT_INTERRUPTED, f"interrupted; {saved}") from None
     if args.plot is not None:
-        from .plot import plot_sweep
-
         plot_sweep(result, args.plot)
     counts = (f"{np.count_nonzero(result['start'] == s)} {s}" for s in ("warm", "cold", "fallback"))
     rows = [
