@@ -96,14 +96,10 @@ def _numbers(text: str) -> list[float]:
     return [float(item) for item in text.split(",")]
 
 
-def _vector(name: str) -> Callable[[str], float | list[float]]:
-    """Parse comma-separated numbers; a single number stays a scalar (meaningful for Q)."""
-
-    def numbers(text: str) -> float | list[float]:
-        values = _numbers(text)
-        return values[0] if len(values) == 1 and name == "Q" else values
-
-    return _typed(numbers, name, f"{FIELD_RULES[name]} (comma-separated numbers)")
+def _weights(text: str) -> float | list[float]:
+    """Q's comma-separated numbers; a single number stays a scalar (four equal weights)."""
+    values = _numbers(text)
+    return values[0] if len(values) == 1 else values
 
 
 #: What the flags of :func:`_add_command` take besides their metavar, type and help, by name.
@@ -124,12 +120,12 @@ _FLAG_OPTIONS: Final[dict[str, dict[str, Any]]] = {
 def _type(dest: str) -> Callable[[str], Any] | None:
     """The type of a problem field's or a solver option's flag (None: a string)."""
     if dest in _VECTORS:
-        return _vector(dest)
+        rule = f"{FIELD_RULES[dest]} (comma-separated numbers)"
+        return _typed(_weights if dest == "Q" else _numbers, dest, rule)
     if dest in FIELD_RULES:
         return _typed(float, dest, FIELD_RULES[dest])
     if dest in OPTION_RULES and dest != "method":
-        integer = option_kind(dest) == "integer"
-        return _typed(int if integer else float, dest, OPTION_RULES[dest])
+        return _typed(int if option_kind(dest) == "integer" else float, dest, OPTION_RULES[dest])
     return None
 
 
