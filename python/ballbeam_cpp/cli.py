@@ -500,10 +500,6 @@ def _animate_command(args: argparse.Namespace, problem: Problem) -> int:
     return _EXIT_CONVERGED
 
 
-#: The options of :func:`run_sweep` besides the solver's, each the destination of its flag.
-_SWEEP_OPTIONS: Final = ("workers", "warm_start", "chunk_size", "resume", "progress")
-
-
 def _add_sweep_parser(commands: Any) -> None:
     grid = {
         "--vary NAME=SPEC": "a varied parameter: NAME=START:STOP:COUNT (COUNT values, ends "
@@ -582,7 +578,8 @@ def _grid(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
 
 def _sweep_command(args: argparse.Namespace, problem: Problem) -> int:
     try:
-        vary, options = _grid(args), _options(args, *_SWEEP_OPTIONS)
+        vary = _grid(args)
+        options = _options(args, "workers", "warm_start", "chunk_size", "resume", "progress")
         with _dask_client(args.dask) as client:
             started = time.perf_counter()
             result = run_sweep(problem, vary, args.output, client=client, **options)
