@@ -64,6 +64,15 @@ inline py::array view(const py::object& owner, const std::vector<double>& v) {
   return view(owner, v.data(), {static_cast<py::ssize_t>(v.size())}, {1});
 }
 
+/// An array's shape as Python writes it: "(4,)", "(2, 8)".
+inline std::string shape_of(const py::array& a) {
+  std::string out = "(";
+  for (py::ssize_t i = 0; i < a.ndim(); ++i) {
+    out += (i > 0 ? ", " : "") + std::to_string(a.shape(i));
+  }
+  return out + (a.ndim() == 1 ? ",)" : ")");
+}
+
 /// `value` as a new C-contiguous float64 array, refusing what numpy would convert by mistake:
 /// text, booleans (alone or among numbers), ragged or non-numeric sequences, complex numbers;
 /// the InvalidArgument is "<name> <rule>, got <repr(value)>".

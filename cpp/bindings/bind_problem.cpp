@@ -32,14 +32,6 @@ Vec8 to_vec8(const Eigen::Ref<const Eigen::VectorXd>& v) {
 
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
-std::string shape_of(const Array& a) {
-  std::string out = "(";
-  for (py::ssize_t i = 0; i < a.ndim(); ++i) {
-    out += (i > 0 ? ", " : "") + std::to_string(a.shape(i));
-  }
-  return out + (a.ndim() == 1 ? ",)" : ")");
-}
-
 /// One vector of N entries (an array of shape (N,)) or n of them (the rows of an (n, N)
 /// array): the model's functions take either, and answer in the same form.
 template <int N>
@@ -236,7 +228,7 @@ bool has_bool(const py::handle& value, int depth = 0) {
 }
 
 std::string shape_repr(const py::array& a) {
-  return "an array of shape " + py::repr(py::getattr(a, "shape")).cast<std::string>();
+  return "an array of shape " + shape_of(a);
 }
 
 bool is_limit(std::string_view field) {

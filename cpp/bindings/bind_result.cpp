@@ -229,10 +229,44 @@ else ``(8,) + t.shape``; ValueError for times that are not real, finite and in [
       .def(py::pickle(&pickle_state<Result>, &from_pickle_state<Result>));
 }
 
+/// Shooting's starting nodes from ``initial_guess``: node values of shape (segments, 8).
+RowsOf<8> nodes_of_values(const Problem& problem, const py::handle& guess, int segments) {
+  const std::string rule = "must be a Solution or node values of shape (segments, 8) with 1 to " +
+                           std::to_string(kMaxSegments) + " rows";
+  const py::array_t<double> values = real_array(guess, "initial_guess", rule);
+  const py::ssize_t rows = values.ndim() == 2 ? values.shape(0) : 0;
+  if (values.ndim() != 2 || values.shape(1) != 8 || rows < 1 || rows > kMaxSegments) {
+    throw InvalidArgument("initial_guess " + rule + ", got an array of shape " + shape_of(values));
+  }
+  RowsOf<8> nodes = Eigen::Map<const RowsOf<8>>(values.data(), rows, 8);
+  if (!nodes.allFinite()) throw InvalidArgument("initial_guess must have finite node values");
+  if (segments != 0 && segments != rows) {
+    throw InvalidArgument("segments must be None or the " + std::to_string(rows) +
+                          " rows of initial_guess, got " + std::to_string(segments));
+  }
+  nodes.row(0).head<4>() = problem.x0().transpose();
+  return nodes;
+}
+
 }  // namespace
 
 void bind_result(py::module_& m) {
   bind_result_class(m);
+  m.def(
+      "initial_nodes",
+      [](const Problem& problem, const py::object& guess, int segments) {
+        if (py::isinstance<Result>(guess)) {
+          return stack(warm_start_nodes(guess.cast<const Result&>(), problem, segments));
+        }
+        return nodes_of_values(problem, guess, segments);
+      },
+      py::arg("problem"), py::arg("initial_guess"), py::arg("segments"), R"doc(
+Shooting's starting nodes z(t_k), shape (N, 8), from ``initial_guess``: a converged Result for
+the same T (its dense output at its shooting nodes, or at ``segments`` uniform ones when that
+is > 0 and differs), or node values of shape (segments, 8) at t_k = k T / segments. The first
+node's state becomes the problem's x0. ValueError naming ``initial_guess`` (or ``segments``)
+otherwise.
+)doc");
   m.def(
       "solve",
       [](const Problem& problem, const std::string& name, const ShootingOptions& shooting,

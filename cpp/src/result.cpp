@@ -8,7 +8,9 @@
 #include <utility>
 
 #include "ballbeam/error.hpp"
+#include "ballbeam/grid.hpp"
 #include "ballbeam/hamiltonian.hpp"
+#include "ballbeam/options.hpp"
 
 namespace ballbeam {
 namespace {
@@ -112,6 +114,30 @@ void Result::check() const {
   require(collocation.has_value() == collocates, std::string("'collocation' must be ") +
                                                      (collocates ? "set" : "None") +
                                                      " for method " + method_name(method));
+}
+
+std::vector<Vec8> warm_start_nodes(const Result& guess, const Problem& problem, int segments) {
+  if (!guess.converged()) {
+    throw InvalidArgument("initial_guess must be a converged Solution (or node values)");
+  }
+  if (guess.problem.T() != problem.T()) {
+    throw InvalidArgument(
+        "initial_guess must solve a problem with T = " + format_number(problem.T()) +
+        ", got a solution for T = " + format_number(guess.problem.T()));
+  }
+  const int own = guess.shooting ? guess.shooting->segments() : 0;
+  std::vector<double> times;
+  if (own > 0 && (segments == 0 || segments == own)) {
+    times = guess.shooting->node_times;
+  } else {
+    const int fallback = own > 0 ? own : guess.collocation ? guess.collocation->intervals : 1;
+    times =
+        uniform_grid(problem.T(), (segments > 0 ? segments : std::min(fallback, kMaxSegments)) + 1);
+  }
+  times.pop_back();
+  std::vector<Vec8> nodes = guess.evaluate(times);
+  nodes.front().head<4>() = problem.x0();
+  return nodes;
 }
 
 }  // namespace ballbeam

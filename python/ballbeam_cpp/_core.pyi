@@ -33,6 +33,7 @@ __all__: list[str] = [
     "hamiltonian",
     "hamiltonian_jacobian",
     "hamiltonian_rhs",
+    "initial_nodes",
     "linear_feedback",
     "linearise_at_target",
     "make_result",
@@ -580,6 +581,9 @@ def hamiltonian_jacobian(
 def hamiltonian_rhs(
     problem: Problem, z: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]
 ) -> typing.Any: ...
+def initial_nodes(
+    problem: Problem, initial_guess: typing.Any, segments: typing.SupportsInt | typing.SupportsIndex
+) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"]: ...
 def linear_feedback(
     K: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"],
     xf: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"],

@@ -239,6 +239,10 @@ class Solution:
             self._result, self._problem, tol=self._tol, options=self._options, start=start
         )
 
+    result: _Field[_core.Result] = _Field(
+        "The C++ core's result this solution is a view of.", "_result"
+    )
+
     # -- the core result's fields, documented there ---------------------------------------
     converged: _Field[bool] = _Field()
     message: _Field[str] = _Field()

@@ -174,56 +174,13 @@ def default_method(problem: Problem) -> str:
 def _initial_nodes(
     guess: object, problem: Problem, method: str, segments: int
 ) -> npt.NDArray[np.float64] | None:
-    """Shooting's starting nodes z(t_k), k = 0..N-1, on N uniform segments, from a previous
-    solution (its dense output, on its own nodes unless ``segments`` asks for others) or
-    from node values; the first node's state becomes the problem's x0."""
+    """Shooting's starting nodes from a previous solution or node values (see the core)."""
     if guess is None:
         return None
     if method != "shooting":
         raise ValueError(f"initial_guess applies to method 'shooting' only, got method {method!r}")
-    if isinstance(guess, Solution):
-        if not guess.converged:
-            raise ValueError("initial_guess must be a converged Solution (or node values)")
-        if guess.problem.T != problem.T:
-            raise ValueError(
-                f"initial_guess must solve a problem with T = {problem.T!r}, "
-                f"got a solution for T = {guess.problem.T!r}"
-            )
-        own = guess.node_times  # a shooting solution's nodes; collocation has its mesh
-        count = segments or min(guess.segments or guess.intervals or 1, _HIGHEST["segments"])
-        if own is None or segments not in (0, guess.segments):
-            own = _core.uniform_grid(problem.T, count + 1)
-        times = own[:-1]
-        nodes = np.ascontiguousarray(guess(times).T)
-    else:
-        nodes = np.array(guess, dtype=np.float64) if _is_numeric(guess) else np.empty(0)
-        rows = nodes.shape[0] if nodes.ndim == 2 else 0
-        if nodes.ndim != 2 or nodes.shape[1] != 8 or not 1 <= rows <= _HIGHEST["segments"]:
-            raise ValueError(
-                "initial_guess must be a Solution or node values of shape (segments, 8) "
-                f"with 1 to {_HIGHEST['segments']} rows, got {_describe(guess)}"
-            )
-        if not np.all(np.isfinite(nodes)):
-            raise ValueError("initial_guess must have finite node values")
-        if segments not in (0, rows):
-            raise ValueError(
-                f"segments must be None or the {rows} rows of initial_guess, got {segments}"
-            )
-    nodes[0, :4] = problem.x0
-    return nodes
-
-
-def _is_numeric(value: object) -> bool:
-    try:
-        return np.asarray(value).dtype.kind in "iuf"
-    except (TypeError, ValueError):  # ragged sequences
-        return False
-
-
-def _describe(value: object) -> str:
-    if _is_numeric(value):
-        return f"an array of shape {np.asarray(value).shape}"
-    return type(value).__name__
+    source = guess.result if isinstance(guess, Solution) else guess
+    return _core.initial_nodes(problem, source, segments)
 
 
 #: The keyword options of :func:`solve` in the order they are checked, with their defaults.

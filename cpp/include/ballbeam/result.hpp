@@ -75,6 +75,16 @@ Result make_result(Solution shooting);
 Result make_result(CollocationResult collocation, const Problem& problem);
 Result make_result(HybridResult hybrid);
 
+/**
+ * @brief Shooting's starting nodes z(t_k), k = 0..N-1, from a converged result for the same
+ *        horizon: its dense output at its own shooting nodes or, when `segments` (> 0) asks
+ *        for another count or the guess has none (collocation), at N uniform nodes (N =
+ *        `segments`, else the guess's intervals, at most kMaxSegments). The first node's
+ *        state becomes the problem's x0.
+ * @throws InvalidArgument if the guess did not converge or solved another horizon.
+ */
+std::vector<Vec8> warm_start_nodes(const Result& guess, const Problem& problem, int segments);
+
 }  // namespace ballbeam
 
 #endif  // BALLBEAM_RESULT_HPP
