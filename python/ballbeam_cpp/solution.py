@@ -65,9 +65,7 @@ def json_list(array: npt.NDArray[np.float64]) -> list[Any]:
     """
     if array.ndim == 0:
         raise ValueError("json_list needs an array with at least one dimension")
-    if array.ndim == 1:
-        return [_json_float(v) for v in array.tolist()]
-    return [json_list(row) for row in array]
+    return list(np.where(np.isfinite(array), array, np.array(None)).tolist())
 
 
 def _json(value: Any) -> Any:

@@ -37,18 +37,12 @@ _TABLE: Final[dict[tuple[str, str], dict[str, Any]]] = {
     (row["scope"], row["name"]): row for row in _core.option_table()
 }
 
-#: Which options struct of the core each keyword of :func:`solve` is checked against (the
-#: ranges of the names both structs have agree).
-_SCOPE: Final[dict[str, str]] = {
-    "tol": "shooting",
-    "max_iter": "shooting",
-    "segments": "shooting",
-    "output_points": "shooting",
-    "continuation": "shooting",
-    "verbose": "shooting",
-    "max_time": "shooting",
-    "intervals": "collocation",
-    "mesh_tol": "collocation",
+#: The keyword options of :func:`solve` in the order they are checked, with their defaults.
+_KEYWORDS: Final[dict[str, Any]] = {
+    **dict.fromkeys(("max_iter", "segments", "output_points")),
+    "continuation": True,
+    "verbose": False,
+    **dict.fromkeys(("intervals", "mesh_tol", "max_time", "cancel", "initial_guess")),
 }
 
 #: What ``None`` means for an option the core gives no ``unset`` value (Python's convention).
@@ -61,7 +55,9 @@ def _options_struct(method: str) -> str:
 
 
 def _spec(name: str) -> dict[str, Any]:
-    return _TABLE[(_SCOPE[name], name)]
+    """The table's row of a keyword of :func:`solve`: the shooting struct's where it has one
+    (the ranges of the names both structs have agree)."""
+    return _TABLE.get(("shooting", name)) or _TABLE[("collocation", name)]
 
 
 #: Loosest tolerance accepted (the core's kMaxTol).
@@ -97,7 +93,9 @@ def _rule(name: str) -> str:
 OPTION_RULES: Final[dict[str, str]] = {
     "method": "must be one of " + ", ".join(repr(m) for m in METHODS),
     "cancel": "must be None or a ballbeam_cpp.CancelToken",
-    **{name: _rule(name) for name in _SCOPE},
+    **{
+        name: _rule(name) for name in ("tol", *_KEYWORDS) if name not in ("cancel", "initial_guess")
+    },
 }
 
 
@@ -181,15 +179,6 @@ def _initial_nodes(
         raise ValueError(f"initial_guess applies to method 'shooting' only, got method {method!r}")
     source = guess.result if isinstance(guess, Solution) else guess
     return _core.initial_nodes(problem, source, segments)
-
-
-#: The keyword options of :func:`solve` in the order they are checked, with their defaults.
-_KEYWORDS: Final[dict[str, Any]] = {
-    **dict.fromkeys(("max_iter", "segments", "output_points")),
-    "continuation": True,
-    "verbose": False,
-    **dict.fromkeys(("intervals", "mesh_tol", "max_time", "cancel", "initial_guess")),
-}
 
 
 def _checked(problem: object, method: object, tol: object, **options: Any) -> dict[str, Any]:
