@@ -291,12 +291,14 @@ Shooting reads ``shooting_options``, collocation ``collocation_options``, the hy
 shape its coarse solve). Runs without the GIL; Ctrl-C on the main thread stops the solve and
 raises KeyboardInterrupt.
 )doc");
+  // A method's own result, as pickles of earlier versions hold it; collocation's does not
+  // hold its problem.
   m.def(
-      "make_result", [](const Solution& s) { return make_result(s); }, py::arg("result"),
-      "The Result of a ShootingResult (e.g. one read from an old pickle).");
+      "make_result", [](const Solution& s, const Problem&) { return make_result(s); },
+      py::arg("result"), py::arg("problem"), "The Result of a ShootingResult.");
   m.def(
-      "make_result", [](const HybridResult& h) { return make_result(h); }, py::arg("result"),
-      "The Result of a HybridResult.");
+      "make_result", [](const HybridResult& h, const Problem&) { return make_result(h); },
+      py::arg("result"), py::arg("problem"), "The Result of a HybridResult.");
   m.def(
       "make_result",
       [](const CollocationResult& c, const Problem& problem) { return make_result(c, problem); },

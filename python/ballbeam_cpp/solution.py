@@ -6,7 +6,7 @@ import enum
 import math
 import operator
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any, Generic, TypeVar, Union
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -81,25 +81,9 @@ def _json(value: Any) -> Any:
 #: Values of :attr:`Solution.start`: how :func:`ballbeam_cpp.solve_many` started a solve.
 _STARTS = (None, "warm", "cold", "fallback")
 
-#: What the C++ core's solvers return, and pickles of earlier versions hold.
-CoreResult = Union[
-    "_core.Result", "_core.ShootingResult", "_core.CollocationResult", "_core.HybridResult"
-]
-
-
-def _as_result(result: CoreResult, problem: Problem) -> _core.Result:
-    """The core's one result type, from any of its solvers' results."""
-    if isinstance(result, _core.Result):
-        return result
-    if isinstance(result, _core.CollocationResult):
-        return _core.make_result(result, problem.to_core())
-    if isinstance(result, (_core.ShootingResult, _core.HybridResult)):
-        return _core.make_result(result)
-    raise TypeError(f"not a result of the C++ core: {type(result).__name__}")
-
 
 def _restore(
-    result: CoreResult,
+    result: Any,
     problem: Problem,
     method: str,
     tol: float,
@@ -108,7 +92,9 @@ def _restore(
 ) -> Solution:
     """Rebuild a pickled :class:`Solution` (``method`` is the result's own; kept so that
     pickles of earlier versions, which hold a method's own result, still load)."""
-    return Solution(_as_result(result, problem), problem, tol=tol, options=options, start=start)
+    if not isinstance(result, _core.Result):  # a method's own result, from an earlier version
+        result = _core.make_result(result, problem.to_core())
+    return Solution(result, problem, tol=tol, options=options, start=start)
 
 
 _T = TypeVar("_T")
