@@ -84,6 +84,35 @@ void bind_simulation_result(py::module_& m) {
           "Saturated controls at those times, shape (n,).");
 }
 
+void bind_join_simulations(py::module_& m) {
+  m.def("join_simulations", &join_simulations, py::arg("parts"), py::arg("starts"), R"doc(
+Join the simulations of consecutive intervals into one result over their union.
+
+Part k's times are offset by ``starts[k]`` and, for k > 0, its first point (the last point of
+part k - 1) is dropped. ``cost`` and ``steps`` are the parts' sums; ``status``, ``message`` and
+``terminal_error`` are the last part's, and ``diverged_at`` is the last part's offset by its
+start. The peaks are those of the joined trajectory.
+
+Parameters
+----------
+parts : list of SimulationResult
+    The simulations, in order, each started from the state at which the one before ended;
+    not empty.
+starts : list of float
+    The start time of each part, as many as parts.
+
+Returns
+-------
+SimulationResult
+    The joined result, as one simulation over the union would report it.
+
+Raises
+------
+ValueError
+    If ``parts`` is empty or ``starts`` has another length.
+)doc");
+}
+
 void bind_controllers(py::module_& m) {
   py::class_<Controller>(m, "Controller", R"doc(
 Opaque built-in control law u = k(t, x), made by linear_feedback, time_varying_feedback,
@@ -142,6 +171,7 @@ void bind_simulate(py::module_& m) {
   bind_simulation_status(m);
   bind_simulation_options(m);
   bind_simulation_result(m);
+  bind_join_simulations(m);
   bind_controllers(m);
 
   m.def(

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <exception>
 #include <memory>
 #include <string>
@@ -129,6 +130,25 @@ void check_table(const std::vector<double>& t, std::size_t n_values, const char*
       throw InvalidArgument("t must be strictly increasing (entry " + std::to_string(i) + ")");
     }
   }
+}
+
+/// max |u| over the finite controls, max |x3| and max |x1| over the recorded trajectory.
+void record_peaks(SimulationResult& res) {
+  res.peak_u = res.peak_theta = res.peak_r = 0.0;
+  for (double u : res.u) {
+    if (std::isfinite(u)) res.peak_u = std::max(res.peak_u, std::abs(u));
+  }
+  for (const Vec4& x : res.x) {
+    res.peak_theta = std::max(res.peak_theta, std::abs(x[2]));
+    res.peak_r = std::max(res.peak_r, std::abs(x[0]));
+  }
+}
+
+/// Append `from` to `to`, without its first `skip` entries (fewer if it is shorter).
+template <typename T>
+void append(std::vector<T>& to, const std::vector<T>& from, std::size_t skip) {
+  to.insert(to.end(), from.begin() + static_cast<std::ptrdiff_t>(std::min(skip, from.size())),
+            from.end());
 }
 
 /// One run of simulate(): the state of its callbacks, the result it fills, and its stages.
@@ -287,10 +307,8 @@ void Simulation::finish(double t_end, const Vec4& x_end, double cost) {
     double u = controller_(res_.t[i], res_.x[i]);
     if (std::isfinite(u) && options_.umax) u = std::clamp(u, -*options_.umax, *options_.umax);
     res_.u.push_back(u);
-    if (std::isfinite(u)) res_.peak_u = std::max(res_.peak_u, std::abs(u));
-    res_.peak_theta = std::max(res_.peak_theta, std::abs(res_.x[i][2]));
-    res_.peak_r = std::max(res_.peak_r, std::abs(res_.x[i][0]));
   }
+  record_peaks(res_);
   if (!res_.completed()) res_.diverged_at = t_end;
 }
 
@@ -324,6 +342,36 @@ SimulationResult simulate(const Problem& problem, const Controller& controller,
   options.validate();
   if (!controller) throw InvalidArgument("controller must not be empty");
   return Simulation(problem, controller, options).run();
+}
+
+SimulationResult join_simulations(const std::vector<SimulationResult>& parts,
+                                  const std::vector<double>& starts) {
+  if (parts.empty()) throw InvalidArgument("parts must not be empty");
+  if (starts.size() != parts.size()) {
+    throw InvalidArgument("starts must have as many entries as parts (" +
+                          std::to_string(parts.size()) + "), got " + std::to_string(starts.size()));
+  }
+  SimulationResult joined;
+  joined.cost = 0.0;
+  for (std::size_t k = 0; k < parts.size(); ++k) {
+    const SimulationResult& part = parts[k];
+    // Each later part starts from the point at which the one before ended.
+    const std::size_t skip = k == 0 ? 0 : 1;
+    for (std::size_t i = std::min(skip, part.t.size()); i < part.t.size(); ++i) {
+      joined.t.push_back(starts[k] + part.t[i]);
+    }
+    append(joined.x, part.x, skip);
+    append(joined.u, part.u, skip);
+    joined.cost += part.cost;
+    joined.steps += part.steps;
+  }
+  const SimulationResult& last = parts.back();
+  joined.status = last.status;
+  joined.message = last.message;
+  joined.diverged_at = starts.back() + last.diverged_at;
+  joined.terminal_error = last.terminal_error;
+  record_peaks(joined);
+  return joined;
 }
 
 Controller linear_feedback(const Vec4& K, const Vec4& xf) {

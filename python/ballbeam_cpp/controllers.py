@@ -69,7 +69,7 @@ class Controller:
 
     def run(
         self, problem: Problem, options: _core.SimulationOptions | None = None
-    ) -> _core.SimulationResult | _SampledResult:
+    ) -> _core.SimulationResult:
         """Simulate the closed loop on ``problem`` (saturated at ``problem.umax``)."""
         if options is None:
             options = simulation_options(problem)
@@ -268,7 +268,7 @@ class RecedingHorizon(Controller):
 
     def run(
         self, problem: Problem, options: _core.SimulationOptions | None = None
-    ) -> _core.SimulationResult | _SampledResult:
+    ) -> _core.SimulationResult:
         """Simulate each sampling interval on its own, under the replay of the held solution."""
         if options is None:
             options = simulation_options(problem)
@@ -299,29 +299,7 @@ class RecedingHorizon(Controller):
             if not parts[-1].completed:
                 break
             x = np.array(parts[-1].x[-1])
-        return _SampledResult(samples, parts)
-
-
-class _SampledResult:
-    """Simulations of consecutive intervals stitched into one, with SimulationResult's fields."""
-
-    def __init__(self, starts: list[float], parts: list[_core.SimulationResult]) -> None:
-        # Each part's first point repeats the last point of the part before.
-        skip = [0] + [1] * (len(parts) - 1)
-        self.t = np.concatenate([s + np.asarray(p.t)[k:] for s, p, k in zip(starts, parts, skip)])
-        self.x = np.concatenate([np.asarray(p.x)[k:] for p, k in zip(parts, skip)])
-        self.u = np.concatenate([np.asarray(p.u)[k:] for p, k in zip(parts, skip)])
-        self.cost = float(sum(p.cost for p in parts))
-        self.steps = sum(p.steps for p in parts)
-        last = parts[-1]  # only the last part can have ended early
-        self.status = last.status
-        self.completed = last.completed
-        self.message = last.message
-        self.diverged_at = starts[len(parts) - 1] + last.diverged_at  # NaN when completed
-        self.terminal_error = last.terminal_error
-        self.peak_u = float(np.max(np.abs(self.u), where=np.isfinite(self.u), initial=0.0))
-        self.peak_theta = float(np.max(np.abs(self.x[:, 2])))
-        self.peak_r = float(np.max(np.abs(self.x[:, 0])))
+        return _core.join_simulations(parts, samples[: len(parts)])
 
 
 def optimal_feedback(

@@ -1,11 +1,14 @@
 // Closed-loop simulation: open-loop replay of the optimum reproduces J*, linear feedback in the
 // linear regime reproduces the Lyapunov cost x0' P x0, and every way a run can go wrong
-// (divergence, NaN control, a throwing controller) ends cleanly.
+// (divergence, NaN control, a throwing controller) ends cleanly; and joining the runs of
+// consecutive intervals gives the fields computed by hand.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "ballbeam/error.hpp"
 #include "ballbeam/hamiltonian.hpp"
@@ -240,4 +243,116 @@ TEST(Simulate, StatusNamesAreTheTablesInOrder) {
                "integration_failure");
   EXPECT_STREQ(bb::simulation_status_name(static_cast<bb::SimulationStatus>(4)), "unknown");
   EXPECT_EQ(bb::kSimulationStatusNames.size(), 4u);
+}
+
+namespace {
+
+/// The paper's problem with another horizon and initial state: one sampling interval.
+bb::Problem interval(const bb::Problem& p, double T, const bb::Vec4& x0) {
+  return bb::Problem(p.alpha(), p.beta(), T, x0, p.xf(), p.Q(), p.R());
+}
+
+}  // namespace
+
+TEST(JoinSimulations, TwoPartsAreStitchedIntoOne) {
+  const bb::Problem p;
+  const bb::Controller k = bb::linear_feedback(pole_placement_gain(p), p.xf());
+  const double start = 2.0;
+  const bb::SimulationResult a = bb::simulate(interval(p, start, p.x0()), k);
+  ASSERT_TRUE(a.completed()) << a.message;
+  const bb::SimulationResult b = bb::simulate(interval(p, p.T() - start, a.x.back()), k);
+  ASSERT_TRUE(b.completed()) << b.message;
+
+  const bb::SimulationResult j = bb::join_simulations({a, b}, {0.0, start});
+  // b's first point repeats a's last one, and is dropped.
+  ASSERT_EQ(j.t.size(), a.t.size() + b.t.size() - 1);
+  ASSERT_EQ(j.x.size(), j.t.size());
+  ASSERT_EQ(j.u.size(), j.t.size());
+  for (std::size_t i = 0; i < a.t.size(); ++i) {
+    EXPECT_EQ(j.t[i], a.t[i]);
+    EXPECT_EQ(j.x[i], a.x[i]);
+    EXPECT_EQ(j.u[i], a.u[i]);
+  }
+  for (std::size_t i = 1; i < b.t.size(); ++i) {
+    const std::size_t at = a.t.size() + i - 1;
+    EXPECT_EQ(j.t[at], start + b.t[i]);
+    EXPECT_EQ(j.x[at], b.x[i]);
+    EXPECT_EQ(j.u[at], b.u[i]);
+  }
+  EXPECT_EQ(j.t.back(), p.T());
+  EXPECT_EQ(j.cost, a.cost + b.cost);
+  EXPECT_EQ(j.steps, a.steps + b.steps);
+  EXPECT_EQ(j.status, bb::SimulationStatus::Completed);
+  EXPECT_EQ(j.message, b.message);
+  EXPECT_EQ(j.terminal_error, b.terminal_error);
+  EXPECT_TRUE(std::isnan(j.diverged_at));
+  // A time-invariant law: the dropped point's control equals a's last one, so the peaks are the
+  // parts' largest.
+  EXPECT_EQ(j.peak_u, std::max(a.peak_u, b.peak_u));
+  EXPECT_EQ(j.peak_theta, std::max(a.peak_theta, b.peak_theta));
+  EXPECT_EQ(j.peak_r, std::max(a.peak_r, b.peak_r));
+}
+
+TEST(JoinSimulations, PeaksAreThoseOfTheJoinedTrajectory) {
+  const bb::Problem p;
+  const bb::Controller k = bb::linear_feedback(pole_placement_gain(p), p.xf());
+  const bb::SimulationResult a = bb::simulate(interval(p, 1.0, p.x0()), k);
+  // Part b's control is largest at its first point, which the join drops: the joined peak_u is
+  // that of what remains, not b's.
+  const bb::Controller kick = [&](double t, const bb::Vec4& x) { return t == 0.0 ? 1e3 : k(t, x); };
+  const bb::SimulationResult b = bb::simulate(interval(p, 1.0, a.x.back()), kick);
+  ASSERT_TRUE(a.completed() && b.completed());
+  ASSERT_EQ(b.peak_u, 1e3);
+  const bb::SimulationResult j = bb::join_simulations({a, b}, {0.0, 1.0});
+  double peak_u = 0.0;
+  for (double u : j.u) peak_u = std::max(peak_u, std::abs(u));
+  EXPECT_LT(j.peak_u, 1e3);
+  EXPECT_EQ(j.peak_u, peak_u);
+}
+
+TEST(JoinSimulations, OnePartIsUnchanged) {
+  const bb::Problem p;
+  const bb::SimulationResult a =
+      bb::simulate(p, bb::linear_feedback(pole_placement_gain(p), p.xf()));
+  const bb::SimulationResult j = bb::join_simulations({a}, {0.0});
+  EXPECT_EQ(j.t, a.t);
+  EXPECT_EQ(j.x, a.x);
+  EXPECT_EQ(j.u, a.u);
+  EXPECT_EQ(j.cost, a.cost);
+  EXPECT_EQ(j.steps, a.steps);
+  EXPECT_EQ(j.status, a.status);
+  EXPECT_EQ(j.message, a.message);
+  EXPECT_EQ(j.terminal_error, a.terminal_error);
+  EXPECT_TRUE(std::isnan(j.diverged_at));
+  EXPECT_EQ(j.peak_u, a.peak_u);
+  EXPECT_EQ(j.peak_theta, a.peak_theta);
+  EXPECT_EQ(j.peak_r, a.peak_r);
+}
+
+TEST(JoinSimulations, AnEarlyEndedLastPartKeepsItsStatus) {
+  const bb::Problem p;
+  const double start = 1.5;
+  const bb::SimulationResult a =
+      bb::simulate(interval(p, start, p.x0()), bb::linear_feedback(pole_placement_gain(p), p.xf()));
+  ASSERT_TRUE(a.completed()) << a.message;
+  const bb::SimulationResult b = bb::simulate(interval(p, p.T() - start, a.x.back()),
+                                              bb::linear_feedback(-bb::Vec4::Ones(), p.xf()));
+  ASSERT_EQ(b.status, bb::SimulationStatus::Diverged) << b.message;
+
+  const bb::SimulationResult j = bb::join_simulations({a, b}, {0.0, start});
+  EXPECT_FALSE(j.completed());
+  EXPECT_EQ(j.status, bb::SimulationStatus::Diverged);
+  EXPECT_EQ(j.message, b.message);
+  EXPECT_EQ(j.diverged_at, start + b.diverged_at);
+  EXPECT_EQ(j.t.back(), j.diverged_at);
+  EXPECT_EQ(j.terminal_error, b.terminal_error);
+  EXPECT_EQ(j.cost, a.cost + b.cost);
+}
+
+TEST(JoinSimulations, InvalidInputsAreRejected) {
+  const bb::Problem p;
+  const bb::SimulationResult a =
+      bb::simulate(p, bb::linear_feedback(pole_placement_gain(p), p.xf()));
+  EXPECT_THROW(bb::join_simulations({}, {}), bb::InvalidArgument);
+  EXPECT_THROW(bb::join_simulations({a, a}, {0.0}), bb::InvalidArgument);
 }

@@ -130,6 +130,23 @@ SimulationResult simulate(const Problem& problem, const Controller& controller,
                           const SimulationOptions& options = {});
 
 /**
+ * @brief Join the simulations of consecutive intervals into one result over their union, e.g.
+ *        those of a sampled controller, each interval simulated on its own (its time from 0)
+ *        from the state at which the one before ended.
+ *
+ * Part k's times are offset by starts[k], and its first point is dropped for k > 0 (it repeats
+ * the last point of part k - 1). The cost and the steps are the parts' sums; the status, the
+ * message and the terminal error are the last part's (only the last part may have ended early),
+ * and diverged_at is the last part's offset by its start (NaN when it completed). The peaks
+ * are those of the joined trajectory, computed as simulate() computes them.
+ * @param parts   the simulations, in order; not empty
+ * @param starts  the start time of each part, as many as parts
+ * @throws InvalidArgument if parts is empty or starts has another length.
+ */
+SimulationResult join_simulations(const std::vector<SimulationResult>& parts,
+                                  const std::vector<double>& starts);
+
+/**
  * @brief Constant-gain state feedback u = -K . (x - xf).
  * @throws InvalidArgument if K or xf is not finite.
  */
