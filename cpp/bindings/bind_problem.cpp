@@ -355,6 +355,26 @@ dict
 )doc");
 }
 
+/// A Problem from Python values, each field read and checked in kProblemFields' order, so
+/// the first invalid one is the one reported.
+Problem problem_of(const py::object& alpha, const py::object& beta, const py::object& T,
+                   const py::object& x0, const py::object& xf, const py::object& Q,
+                   const py::object& R, const py::object& umax, const py::object& theta_max,
+                   const py::object& r_max) {
+  const double a = scalar_field("alpha", alpha);
+  const double b = scalar_field("beta", beta);
+  const double t = scalar_field("T", T);
+  const Vec4 start = vector_field("x0", x0);
+  const Vec4 target = vector_field("xf", xf);
+  const Vec4 weights = vector_field("Q", Q);
+  const double r = scalar_field("R", R);
+  Limits limits;
+  limits.umax = limit_field("umax", umax);
+  limits.theta_max = limit_field("theta_max", theta_max);
+  limits.r_max = limit_field("r_max", r_max);
+  return Problem(a, b, t, start, target, weights, r, limits);
+}
+
 }  // namespace
 
 py::array_t<double> real_array(const py::handle& value, const std::string& name,
@@ -402,27 +422,8 @@ earlier builds still loads).
       return view(self, (self.cast<const Problem&>().*get)().data(), {4}, {1});
     };
   };
-  cls.def(py::init([](const py::object& alpha, const py::object& beta, const py::object& T,
-                      const py::object& x0, const py::object& xf, const py::object& Q,
-                      const py::object& R, const py::object& umax, const py::object& theta_max,
-                      const py::object& r_max) {
-            // One field after another, so the first invalid one (in kProblemFields' order) is
-            // the one reported.
-            const double a = scalar_field("alpha", alpha);
-            const double b = scalar_field("beta", beta);
-            const double t = scalar_field("T", T);
-            const Vec4 start = vector_field("x0", x0);
-            const Vec4 target = vector_field("xf", xf);
-            const Vec4 weights = vector_field("Q", Q);
-            const double r = scalar_field("R", R);
-            Limits limits;
-            limits.umax = limit_field("umax", umax);
-            limits.theta_max = limit_field("theta_max", theta_max);
-            limits.r_max = limit_field("r_max", r_max);
-            return Problem(a, b, t, start, target, weights, r, limits);
-          }),
-          py::arg("alpha"), py::arg("beta"), py::arg("T"), py::arg("x0"), py::arg("xf"),
-          py::arg("Q"), py::arg("R"), py::kw_only(), py::arg("umax") = py::none(),
+  cls.def(py::init(&problem_of), py::arg("alpha"), py::arg("beta"), py::arg("T"), py::arg("x0"),
+          py::arg("xf"), py::arg("Q"), py::arg("R"), py::kw_only(), py::arg("umax") = py::none(),
           py::arg("theta_max") = py::none(), py::arg("r_max") = py::none())
       .def(py::init<>(), "The paper's problem.")
       .def_property_readonly("alpha", &Problem::alpha, "Mass and inertia factor of the ball.")

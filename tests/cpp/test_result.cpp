@@ -110,3 +110,36 @@ TEST(Result, CheckRefusesInconsistentFields) {
   r.method = bb::Method::Collocation;  // has shooting's diagnostics, not collocation's
   EXPECT_THROW(r.check(), bb::InvalidArgument);
 }
+
+// A warm start from a result: its dense output at its own nodes, or at uniform ones when
+// another count is asked for (or the guess is collocation's); x(0) is the new problem's.
+TEST(Result, WarmStartNodesComeFromTheDenseOutput) {
+  const bb::Result paper = bb::make_result(bb::solve_shooting(bb::Problem{}));
+  const bb::Problem neighbour(0.7143, 9.81, 6.0, bb::Vec4(2.1, 0.0, 0.0, 0.0), bb::Vec4::Zero(),
+                              bb::Vec4::Ones(), 1.0);
+  std::vector<double> times = paper.shooting->node_times;
+  times.pop_back();
+  std::vector<bb::Vec8> expected = paper.evaluate(times);
+  expected.front().head<4>() = neighbour.x0();
+  EXPECT_EQ(bb::warm_start_nodes(paper, neighbour, 0), expected);
+  EXPECT_EQ(bb::warm_start_nodes(paper, neighbour, paper.shooting->segments()), expected);
+
+  const std::vector<bb::Vec8> other = bb::warm_start_nodes(paper, neighbour, 5);
+  ASSERT_EQ(other.size(), 5u);
+  EXPECT_EQ(other[3], paper.evaluate({3.0 * 6.0 / 5.0}).front());  // t_3 = 3 T / 5
+  EXPECT_EQ(other.front().head<4>(), neighbour.x0());
+}
+
+TEST(Result, WarmStartRefusesAFailedOrForeignGuess) {
+  const bb::Result paper = bb::make_result(bb::solve_shooting(bb::Problem{}));
+  const bb::Problem shorter(0.7143, 9.81, 5.0, bb::Vec4(2.0, 0.0, 0.0, 0.0), bb::Vec4::Zero(),
+                            bb::Vec4::Ones(), 1.0);
+  EXPECT_THROW(bb::warm_start_nodes(paper, shorter, 0), bb::InvalidArgument);
+  bb::ShootingOptions starved;
+  starved.max_iter = 1;
+  starved.continuation = false;
+  starved.segments = 2;
+  const bb::Result failed = bb::make_result(bb::solve_shooting(bb::Problem{}, starved));
+  ASSERT_FALSE(failed.converged());
+  EXPECT_THROW(bb::warm_start_nodes(failed, bb::Problem{}, 0), bb::InvalidArgument);
+}
