@@ -13,7 +13,7 @@ from typing import Any, Final, Union
 import numpy as np
 import numpy.typing as npt
 
-from . import _core
+from . import _core, _display
 from .controllers import Controller, simulation_options
 from .problem import Problem
 from .solution import Solution, json_list
@@ -75,6 +75,12 @@ class ControllerRun:
             document.update(t=json_list(self.t), x=json_list(self.x), u=json_list(self.u))
         return document
 
+    def _cell(self, name: str) -> str:
+        """Field ``name`` as text for a table (the violations joined by commas)."""
+        if name == "violations":
+            return ", ".join(self.violations) or _display.MISSING
+        return _display.number(getattr(self, name))
+
 
 #: The fields of a run's summary: all but the trajectory (``repr=False``).
 _SUMMARY: Final[tuple[str, ...]] = tuple(f.name for f in fields(ControllerRun) if f.repr)
@@ -84,7 +90,12 @@ CSV_COLUMNS: Final[tuple[str, ...]] = tuple(name for name in _SUMMARY if name !=
 
 @dataclass(frozen=True)
 class ComparisonReport:
-    """The result of :func:`compare`: the optimum and one :class:`ControllerRun` each."""
+    """The result of :func:`compare`: the optimum and one :class:`ControllerRun` each.
+
+    Printed (``str``), and in IPython, it is a table of the runs; in Jupyter the table comes
+    with a small figure of the runs over the optimum when matplotlib is installed.
+    :meth:`to_pandas` gives the runs as a DataFrame.
+    """
 
     problem: Problem
     optimum: Solution = field(repr=False)
@@ -107,6 +118,74 @@ class ComparisonReport:
             "method": self.optimum.method,
             "controllers": [run.to_dict(trajectory) for run in self.runs],
         }
+
+    def to_pandas(self) -> Any:
+        """Return the runs as a pandas DataFrame, one row per controller, in order.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index ``name``; columns the other fields of :class:`ControllerRun` but the
+            trajectory: ``status``, ``message``, ``cost``, ``ratio``, ``terminal_error``,
+            ``peak_u``, ``peak_theta``, ``peak_r``, ``violations`` (a tuple of names),
+            ``diverged`` and ``diverged_at`` (NaN for a run that reached ``T``). The numbers
+            are the runs' own, bit for bit.
+
+        Raises
+        ------
+        ImportError
+            If pandas is not installed (``pip install "ballbeam-cpp[pandas]"``).
+
+        Examples
+        --------
+        >>> import ballbeam_cpp
+        >>> from ballbeam_cpp import controllers
+        >>> problem = ballbeam_cpp.Problem()
+        >>> report = ballbeam_cpp.compare(problem, {"lqr": controllers.lqr(problem)})
+        >>> frame = report.to_pandas()
+        >>> frame.index.name, list(frame.index)
+        ('name', ['lqr'])
+        >>> bool(frame.loc["lqr", "ratio"] >= 1.0)  # no controller beats the optimum
+        True
+        """
+        pandas = _display.require("pandas", "pandas", "ComparisonReport.to_pandas")
+        columns: dict[str, list[Any]] = {name: [] for name in _SUMMARY if name != "name"}
+        for run in self.runs:
+            for name, values in columns.items():
+                value = getattr(run, name)
+                values.append(math.nan if name == "diverged_at" and value is None else value)
+        index = pandas.Index([run.name for run in self.runs], name="name", dtype=object)
+        return pandas.DataFrame(columns, index=index)
+
+    def _summary(self) -> _display.Summary:
+        """J*, the optimum's method and one row of :data:`CSV_COLUMNS` per run."""
+        diverged = sum(run.diverged for run in self.runs)
+        broke = sum(bool(run.violations) for run in self.runs)
+        status = f"{len(self.runs)} controllers, {diverged} diverged, {broke} broke limits"
+        optimum = _display.Table(
+            (
+                ("J*", _display.number(self.optimal_cost, 13)),
+                ("method", self.optimum.method),
+                ("problem", repr(self.problem)),
+            )
+        )
+        rows = tuple(tuple(map(run._cell, CSV_COLUMNS)) for run in self.runs)
+        tables = (optimum, _display.Table(rows, CSV_COLUMNS))
+        return _display.Summary("ComparisonReport", status, diverged == broke == 0, tables)
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: J*, the runs' table and, with matplotlib, their trajectories."""
+        lines = [("optimum", self.optimum.t, self.optimum.x, self.optimum.u)]
+        lines += [(run.name, run.t, run.x, run.u) for run in self.runs]
+        return self._summary().html(_display.trajectory_figure(lines, self.problem.limits))
+
+    def _repr_pretty_(self, printer: Any, cycle: bool) -> None:
+        """IPython's plain-text view: :meth:`__str__`."""
+        printer.text(str(self))
+
+    def __str__(self) -> str:
+        """The report as text: J*, the optimum's method and a table of the runs."""
+        return self._summary().text()
 
     def write_csv(self, path: str | os.PathLike[str]) -> None:
         """Write the summary, one row per controller, columns :data:`CSV_COLUMNS`

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any, Generic, TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from . import _core
+from . import _core, _display
 from .problem import Problem
 
 __all__ = ["Solution", "Status"]
@@ -97,6 +97,13 @@ def _restore(
     return Solution(result, problem, tol=tol, options=options, start=start)
 
 
+def _trajectory_columns() -> tuple[str, ...]:
+    """``t``, the state, costate and control as the CSV file names them, and ``H``."""
+    from .io import CSV_HEADER  # io imports this module
+
+    return (*CSV_HEADER.split(","), "H")
+
+
 _T = TypeVar("_T")
 
 
@@ -159,6 +166,10 @@ class Solution:
 
     Solutions are picklable (to return them from worker processes, e.g. with Dask): every
     field and the dense output of the copy equal the original's exactly.
+
+    In Jupyter a solution shows its key numbers, status, ``z0`` and, when matplotlib is
+    installed, a small figure of ``r``, ``theta`` and ``u``; :meth:`to_pandas` gives the
+    trajectory as a DataFrame.
     """
 
     __slots__ = ("_options", "_problem", "_result", "_start", "_tol")
@@ -328,6 +339,73 @@ class Solution:
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
         state = (self._result, self._problem, self.method, self._tol, self._options, self._start)
         return (_restore, state)
+
+    def to_pandas(self) -> Any:
+        """Return the trajectory as a pandas DataFrame, one row per point of the output grid.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index ``t`` (:attr:`t`) and the columns of the CSV file that
+            :func:`ballbeam_cpp.io.write_output` writes (:data:`ballbeam_cpp.io.CSV_HEADER`):
+            the state ``x1`` to ``x4`` (``r``, ``r'``, ``theta``, ``theta'``; :attr:`x`), the
+            costate ``lambda1`` to ``lambda4`` (:attr:`costate`) and the control ``u``
+            (:attr:`u`), then the Hamiltonian ``H`` (:attr:`hamiltonian`). Copies of the
+            solution's arrays, equal to them bit for bit; no rows for a solve that failed
+            without a trajectory.
+
+        Raises
+        ------
+        ImportError
+            If pandas is not installed (``pip install "ballbeam-cpp[pandas]"``).
+
+        Examples
+        --------
+        >>> import ballbeam_cpp
+        >>> frame = ballbeam_cpp.solve().to_pandas()
+        >>> list(frame.columns)
+        ['x1', 'x2', 'x3', 'x4', 'lambda1', 'lambda2', 'lambda3', 'lambda4', 'u', 'H']
+        >>> frame.index.name, len(frame)
+        ('t', 301)
+        >>> float(frame["x1"].iloc[0])  # r(0) of the paper's problem
+        2.0
+        """
+        pandas = _display.require("pandas", "pandas", "Solution.to_pandas")
+        time, *names = _trajectory_columns()
+        values = [*self.x, *self.costate, self.u, self.hamiltonian]
+        index = pandas.Index(self.t, name=time, copy=True)
+        return pandas.DataFrame(dict(zip(names, values)), index=index, copy=True)
+
+    #: A method's own scalar diagnostics, shown where the method has them.
+    _DIAGNOSTICS = (
+        *("segments", "boundary_residual", "continuation_steps"),
+        *("intervals", "max_defect", "ipopt_iterations", "ipopt_status"),
+    )
+
+    def _summary(self) -> _display.Summary:
+        """The key numbers, the status and ``z0`` (headed as :meth:`to_pandas`'s columns)."""
+        number = _display.number
+        present = [name for name in self._DIAGNOSTICS if getattr(self, name) is not None]
+        rows = [
+            ("method", self.method),
+            ("message", self.message),
+            ("cost J*", number(self.cost, 13)),
+            ("iterations", number(self.iterations)),
+            ("solve time", f"{number(self.solve_time_s, 3)} s"),
+            ("tol", number(self._tol, 3)),
+            ("Hamiltonian spread", number(self.hamiltonian_spread, 3)),
+            *((name, number(getattr(self, name), 3)) for name in present),
+            *((("start", self._start),) if self._start else ()),
+            ("problem", repr(self._problem)),
+        ]
+        z0 = _display.Table((tuple(number(v, 10) for v in self.z0),), _trajectory_columns()[1:9])
+        tables = (_display.Table(tuple(rows)), z0)
+        return _display.Summary("Solution", self.status.value, self.converged, tables)
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: the key numbers, ``z0`` and, with matplotlib, the trajectory."""
+        figure = _display.trajectory_figure([("", self.t, self.x, self.u)], self.limits)
+        return self._summary().html(figure)
 
     def __repr__(self) -> str:
         if self.method == "collocation":

@@ -22,6 +22,7 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
+from . import _display
 from .batch import Batch, progress_bar
 from .io import check_file_name
 from .problem import LIMITS, Problem
@@ -361,6 +362,9 @@ class _Table:
 class SweepResult:
     """The table of a sweep: one row per grid point, in grid order.
 
+    In Jupyter it shows its size, axes and statuses; :meth:`to_pandas` gives the table as
+    a pandas DataFrame and :meth:`to_xarray` the grid as an xarray Dataset.
+
     Attributes
     ----------
     columns : dict of str to ndarray
@@ -368,7 +372,9 @@ class SweepResult:
         grid (C order: the last varied parameter fastest).
     axes : dict of str to ndarray
         The values of each varied parameter, in grid order (empty when unknown, for a CSV
-        table read back with :func:`read_sweep`).
+        table read back with :func:`read_sweep`). Superseded by the coordinates of
+        :meth:`to_xarray`, which are these arrays; kept for code without xarray (such as
+        :func:`ballbeam_cpp.plot.plot_sweep`).
     """
 
     def __init__(
@@ -400,11 +406,155 @@ class SweepResult:
         return int(np.count_nonzero(~self.columns["converged"]))
 
     def grid(self, name: str) -> npt.NDArray[Any]:
-        """Column ``name`` arranged on the grid, shape :attr:`shape` (a complete sweep)."""
+        """Column ``name`` arranged on the grid.
+
+        Superseded by :meth:`to_xarray`, whose data variables are these arrays with their
+        coordinates; kept for code without xarray (such as
+        :func:`ballbeam_cpp.plot.plot_sweep`).
+
+        Parameters
+        ----------
+        name : str
+            A column of :data:`COLUMNS`, or ``"Q"`` (the ``Q_1`` column).
+
+        Returns
+        -------
+        ndarray
+            A view of the column, shape :attr:`shape`.
+
+        Raises
+        ------
+        ValueError
+            If the table is not that of a complete sweep with known :attr:`axes`.
+        """
+        self._check_grid("grid()")
+        return self[name].reshape(self.shape)
+
+    def _check_grid(self, what: str) -> None:
+        """Refuse to arrange an incomplete table or one without axes on the grid."""
         complete = np.array_equal(self.columns["index"], np.arange(len(self)))
         if not self.axes or not complete or len(self) != math.prod(self.shape):
-            raise ValueError("grid() needs the table of a complete sweep with known axes")
-        return self[name].reshape(self.shape)
+            raise ValueError(
+                f"{what} needs the table of a complete sweep with known axes "
+                "(a CSV table read back has none: write NPZ or Parquet to keep them)"
+            )
+
+    def to_pandas(self) -> Any:
+        """Return the table as a pandas DataFrame, one row per point, in grid order.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index ``index`` (the point's position in the grid) and the other columns of
+            :data:`COLUMNS`, with their types (``int64``, ``float64``, ``bool``, strings);
+            copies of :attr:`columns`, equal to them bit for bit.
+
+        Raises
+        ------
+        ImportError
+            If pandas is not installed (``pip install "ballbeam-cpp[pandas]"``).
+
+        Examples
+        --------
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import ballbeam_cpp
+        >>> folder = tempfile.TemporaryDirectory()
+        >>> vary = {"x0_1": [1.0, 2.0]}
+        >>> path = Path(folder.name) / "sweep.csv"
+        >>> table = ballbeam_cpp.run_sweep(ballbeam_cpp.Problem(), vary, path, progress=False)
+        >>> frame = table.to_pandas()
+        >>> frame.index.name, frame["x0_1"].tolist(), frame["status"].tolist()
+        ('index', [1.0, 2.0], ['converged', 'converged'])
+        >>> folder.cleanup()
+        """
+        pandas = _display.require("pandas", "pandas", "SweepResult.to_pandas")
+        index = pandas.Index(self.columns["index"], name="index", copy=True)
+        columns = {name: self.columns[name] for name in _NAMES if name != "index"}
+        return pandas.DataFrame(columns, index=index, copy=True)
+
+    def to_xarray(self) -> Any:
+        """Return the grid of the sweep as an xarray Dataset.
+
+        Returns
+        -------
+        xarray.Dataset
+            One dimension per varied parameter, in grid order, with :attr:`axes` as its
+            coordinates; every other column of :data:`COLUMNS` as a data variable on the
+            grid (the arrays of :meth:`grid`), with its type. A varied parameter's column is its
+            coordinate; the columns ``Q_1`` to ``Q_4`` stay data variables when ``Q``
+            varies. Copies, equal to the table bit for bit.
+
+        Raises
+        ------
+        ImportError
+            If xarray is not installed (``pip install "ballbeam-cpp[xarray]"``).
+        ValueError
+            If the table is not that of a complete sweep with known axes (as :meth:`grid`).
+
+        Examples
+        --------
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import ballbeam_cpp
+        >>> folder = tempfile.TemporaryDirectory()
+        >>> vary = {"x0_1": [1.0, 2.0], "T": [5.0, 6.0, 7.0]}
+        >>> path = Path(folder.name) / "sweep.npz"
+        >>> grid = ballbeam_cpp.run_sweep(ballbeam_cpp.Problem(), vary, path, progress=False)
+        >>> dataset = grid.to_xarray()
+        >>> dict(dataset.sizes)
+        {'x0_1': 2, 'T': 3}
+        >>> round(float(dataset["cost"].sel(x0_1=2.0, T=6.0)), 6)  # the paper's J*
+        8.36495
+        >>> folder.cleanup()
+        """
+        xarray = _display.require("xarray", "xarray", "SweepResult.to_xarray")
+        self._check_grid("to_xarray()")
+        shape, names = self.shape, [name for name in _NAMES if name not in self.axes]
+        variables = {name: (self.varied, self[name].reshape(shape).copy()) for name in names}
+        coordinates = {name: values.copy() for name, values in self.axes.items()}
+        return xarray.Dataset(variables, coords=coordinates)
+
+    def _summary(self) -> _display.Summary:
+        """The size, method, J*'s range, the axes and the statuses."""
+        number = _display.number
+        costs = self.columns["cost"][self.columns["converged"]]
+        cost_range = f"{number(costs.min(), 10)} to {number(costs.max(), 10)}"
+        rows = (
+            ("points", str(len(self))),
+            ("grid", " x ".join(map(str, self.shape)) or "unknown (a CSV table)"),
+            ("method", ", ".join(dict.fromkeys(self.columns["method"].tolist()))),
+            ("J* of the converged", cost_range if costs.size else _display.MISSING),
+        )
+        axes = tuple(
+            (name, str(values.size), number(values[0]), number(values[-1]))
+            for name, values in self.axes.items()
+        )
+        names, counts = np.unique(self.columns["status"], return_counts=True)
+        statuses = tuple((str(n), str(c)) for n, c in zip(names.tolist(), counts.tolist()))
+        tables = (
+            _display.Table(rows),
+            *((_display.Table(axes, ("varied", "values", "first", "last")),) if axes else ()),
+            _display.Table(statuses, ("status", "points")),
+        )
+        status = f"{len(self)} points, {self.failed} failed"
+        return _display.Summary("SweepResult", status, self.failed == 0, tables)
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: the size, method, J*'s range, the axes and the statuses."""
+        return self._summary().html()
+
+    def _repr_pretty_(self, printer: Any, cycle: bool) -> None:
+        """IPython's plain-text view: :meth:`__str__`."""
+        printer.text(str(self))
+
+    def __str__(self) -> str:
+        """The summary as text: the size, method, J*'s range, the axes and the statuses."""
+        return self._summary().text()
+
+    def __repr__(self) -> str:
+        shape = dict(zip(self.varied, self.shape))
+        return f"SweepResult(points={len(self)}, varied={shape!r}, failed={self.failed})"
 
 
 def read_sweep(path: str | os.PathLike[str]) -> SweepResult:
