@@ -77,6 +77,10 @@ def test_importing_the_package_does_not_import_matplotlib() -> None:
 def test_missing_matplotlib_says_how_to_install_it(
     paper: bb.Solution, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    # Hide matplotlib and every submodule an earlier test imported, so the result does not
+    # depend on the order the tests run in.
+    for name in [n for n in sys.modules if n == "matplotlib" or n.startswith("matplotlib.")]:
+        monkeypatch.setitem(sys.modules, name, None)
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     with pytest.raises(ImportError, match=r"ballbeam-cpp\[plot\]"):
         plot.plot_solution(paper, tmp_path / "figure.png")
