@@ -2,7 +2,8 @@
 
 Usage::
 
-    .venv/bin/python tools/bench.py [--repeats N] [--scipy-repeats M] [--json FILE]
+    .venv/bin/python tools/bench.py [--repeats N] [--scipy-repeats M] [--json FILE] [--docs FILE]
+    .venv/bin/python tools/bench.py --from-json FILE --docs FILE
 
 Everything runs in one process. For each case both solvers are run once to warm up,
 then timed ``--repeats`` times (ours) and ``--scipy-repeats`` times (scipy, which is
@@ -38,7 +39,11 @@ cases, and, when CasADi is installed (optional, benchmark only), a third one com
 Hermite-Simpson collocation with CasADi's Opti + Ipopt on the same transcription and mesh
 (``tools/casadi_peer.py``).
 
-Progress goes to stderr; the table to stdout.
+``--docs docs/bench/solve.md`` writes the documentation site's page from the run (with the
+machine, commit and date); ``--from-json`` writes it from a run saved with ``--json``, running
+nothing.
+
+Progress goes to stderr; the tables to stdout, in Markdown.
 """
 
 from __future__ import annotations
@@ -60,7 +65,8 @@ import ballbeam_cpp as bb
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 
-import colnew_runner  # noqa: E402  (tools/ is not a package)
+import bench_page  # noqa: E402  (tools/ is not a package)
+import colnew_runner  # noqa: E402
 
 TOL = 1e-10
 REFERENCE_TOL = 1e-12
@@ -70,6 +76,15 @@ REFERENCE_TOL = 1e-12
 OURS_TOLS = (1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
 COLNEW_TOLS = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-12)
 COLNEW_REFERENCE_TOL = 1e-13
+
+#: The page's title, and the command that writes it.
+PAGE_TITLE = "Single solves: against scipy, COLNEW and CasADi"
+PAGE_COMMAND = "tools/bench.py --docs docs/bench/solve.md"
+#: What the page says when a peer did not run.
+NO_COLNEW = (
+    "COLNEW was not built, so its comparison is skipped (bash ../shared/peers/colnew_build.sh)."
+)
+NO_CASADI = "CasADi is not installed: the collocation-vs-CasADi comparison is skipped."
 
 
 def _load_reference():
@@ -187,13 +202,15 @@ def bench_case(name: str, case: dict, repeats: int, scipy_repeats: int) -> dict:
     }
 
 
-def print_table(rows: list[dict]) -> None:
-    header = (
-        f"{'case':<18} {'ours ms':>9} {'core ms':>9} {'scipy ms':>10} {'scipy/ours':>11} "
-        f"{'ours err':>9} {'scipy err':>9} {'ours@1e-12':>10}  reference"
-    )
-    print(header)
-    print("-" * len(header))
+def _number(value: float | None, spec: str) -> str:
+    """``value`` formatted by ``spec``; "n/a" for a number a failed solve left unknown (NaN,
+    or ``null`` in the JSON results)."""
+    return "n/a" if value is None or not np.isfinite(value) else format(value, spec)
+
+
+def cases_table(rows: list[dict]) -> str:
+    """Ours against scipy's ``solve_bvp`` on each case, as Markdown."""
+    lines = []
     for row in rows:
         failed = [
             label
@@ -204,21 +221,32 @@ def print_table(rows: list[dict]) -> None:
             )
             if not ok
         ]
-        flag = f"  NOT CONVERGED: {', '.join(failed)}" if failed else ""
         # A speed ratio against a solve that failed means nothing.
-        ratio = (
-            f"{row['scipy_ms'] / row['ours_ms']:11.1f}"
-            if row["ours_converged"] and row["scipy_success"]
-            else f"{'n/a':>11}"
+        both = row["ours_converged"] and row["scipy_success"]
+        lines.append(
+            [
+                row["case"],
+                f"{row['ours_ms']:.3f}",
+                f"{row['core_ms']:.3f}",
+                f"{row['scipy_ms']:.1f}",
+                f"{row['scipy_ms'] / row['ours_ms']:.1f}x" if both else "n/a",
+                _number(row["ours_z0_error"], ".1e"),
+                _number(row["scipy_z0_error"], ".1e"),
+                _number(row["ours_tight_z0_error"], ".1e"),
+                row["reference"] + (f"; NOT CONVERGED: {', '.join(failed)}" if failed else ""),
+            ]
         )
-        print(
-            f"{row['case']:<18} {row['ours_ms']:9.3f} {row['core_ms']:9.3f} "
-            f"{row['scipy_ms']:10.1f} {ratio} "
-            f"{row['ours_z0_error']:9.1e} {row['scipy_z0_error']:9.1e} "
-            f"{row['ours_tight_z0_error']:10.1e}  {row['reference']}{flag}"
-        )
-    print()
-    print(f"Times are medians (tol = {TOL:g} for both solvers); errors are max |z0 - reference|.")
+    header = ["case", "ours ms", "core ms", "scipy ms", "scipy / ours", "ours err"]
+    header += ["scipy err", "ours@1e-12 err", "reference"]
+    return (
+        bench_page.table(header, lines)
+        + f"\n\nTimes are medians (tol = {TOL:g} for both solvers); errors are "
+        "max |z0 - reference|."
+    )
+
+
+def print_table(rows: list[dict]) -> None:
+    print(cases_table(rows))
 
 
 #: Accuracy target of each case in the COLNEW comparison: ("abs", e) asks max |dz0| <= e,
@@ -306,19 +334,10 @@ def _ratios(picked: dict) -> list[str]:
     ]
 
 
-def print_colnew(rows: list[dict]) -> None:
-    print()
-    print(
-        "COLNEW against ours at equal achieved accuracy: the fastest run of each solver over its "
-        "tolerance ladder that meets the case's target; errors are relative/absolute max over "
-        f"z(0), against our shooting at tol {COLNEW_REFERENCE_TOL:g}:"
-    )
-    print()
-    print(
-        "| case | target | reference vs COLNEW 1e-12 (rel/abs) | COLNEW | shooting | hybrid "
-        "| COLNEW / shooting | COLNEW / hybrid |"
-    )
-    print("|---|---|---|---|---|---|---|---|")
+def colnew_tables(rows: list[dict]) -> str:
+    """COLNEW against our shooting and hybrid, at equal achieved accuracy and at equal nominal
+    tol, as Markdown."""
+    achieved = []
     for row in rows:
         target = (row["target"][0], row["target"][1])
         best = {key: _fastest(row[key], target) for key in ("colnew", "shooting", "hybrid")}
@@ -326,27 +345,36 @@ def print_colnew(rows: list[dict]) -> None:
         # Without a converged reference no error is known, so no run can meet the target.
         missing = "target not met" if row["reference_converged"] else "no reference"
         cells = [_cell(best[key], missing) for key in ("colnew", "shooting", "hybrid")]
-        ratios = _ratios(best)
-        print(
-            f"| {row['case']} | {target[0]} {target[1]:g} | "
-            f"{f'{check[1]:.1e}/{check[0]:.1e}' if check else 'n/a'} | {' | '.join(cells)} | "
-            f"{ratios[0]} | {ratios[1]} |"
+        checked = f"{check[1]:.1e}/{check[0]:.1e}" if check else "n/a"
+        achieved.append(
+            [row["case"], f"{target[0]} {target[1]:g}", checked, *cells, *_ratios(best)]
         )
-    print()
-    print(f"At equal nominal tol {TOL:g} (errors relative/absolute, as above):")
-    print()
-    print("| case | COLNEW | shooting | hybrid | COLNEW / shooting | COLNEW / hybrid |")
-    print("|---|---|---|---|---|---|")
+    nominal = []
     for row in rows:
         at = {
             key: next((r for r in row[key] if r["tol"] == TOL and r["converged"]), None)
             for key in ("colnew", "shooting", "hybrid")
         }
-        ratios = _ratios(at)
-        cells = [
-            _cell(at[key], "failed", with_tol=False) for key in ("colnew", "shooting", "hybrid")
+        cells = [_cell(at[k], "failed", with_tol=False) for k in ("colnew", "shooting", "hybrid")]
+        nominal.append([row["case"], *cells, *_ratios(at)])
+    solvers = ["COLNEW", "shooting", "hybrid", "COLNEW / shooting", "COLNEW / hybrid"]
+    return "\n\n".join(
+        [
+            "COLNEW against ours at equal achieved accuracy: the fastest run of each solver over "
+            "its tolerance ladder that meets the case's target; errors are relative/absolute max "
+            f"over z(0), against our shooting at tol {COLNEW_REFERENCE_TOL:g}:",
+            bench_page.table(
+                ["case", "target", "reference vs COLNEW 1e-12 (rel/abs)", *solvers], achieved
+            ),
+            f"At equal nominal tol {TOL:g} (errors relative/absolute, as above):",
+            bench_page.table(["case", *solvers], nominal),
         ]
-        print(f"| {row['case']} | {' | '.join(cells)} | {ratios[0]} | {ratios[1]} |")
+    )
+
+
+def print_colnew(rows: list[dict]) -> None:
+    print()
+    print(colnew_tables(rows))
 
 
 def _load_casadi_peer():
@@ -382,22 +410,29 @@ def bench_methods(name: str, case: dict, repeats: int) -> dict:
     return row
 
 
+def methods_table(rows: list[dict]) -> str:
+    """Our three methods on each case, as Markdown."""
+    methods = ("shooting", "collocation", "hybrid")
+    lines = []
+    for row in rows:
+        cells = [row["case"]]
+        for method in methods:
+            r = row[method]
+            cells.append(f"{r['ms']:.1f}" if r["converged"] else "FAILED")
+            cells += [_number(r["z0_error"], ".1e"), _number(r["cost_rel_error"], ".1e")]
+        lines.append(cells)
+    header = ["case"]
+    for method in methods:
+        header += [f"{method} ms", "z0 err", "J rel err"]
+    return (
+        f"Our methods (tol {TOL:g}; errors against our shooting at tol {REFERENCE_TOL:g}):\n\n"
+        + bench_page.table(header, lines)
+    )
+
+
 def print_methods(rows: list[dict]) -> None:
     print()
-    print("Our methods (tol 1e-10; errors against our shooting at tol 1e-12):")
-    header = f"{'case':<18}" + "".join(
-        f" {m + ' ms':>16} {'z0 err':>8} {'J rel':>8}"
-        for m in ("shooting", "collocation", "hybrid")
-    )
-    print(header)
-    print("-" * len(header))
-    for row in rows:
-        cells = ""
-        for method in ("shooting", "collocation", "hybrid"):
-            r = row[method]
-            ms = f"{r['ms']:.1f}" if r["converged"] else "FAILED"
-            cells += f" {ms:>16} {r['z0_error']:8.1e} {r['cost_rel_error']:8.1e}"
-        print(f"{row['case']:<18}{cells}")
+    print(methods_table(rows))
 
 
 def bench_casadi(peer, intervals: list[int], repeats: int) -> list[dict]:
@@ -435,23 +470,34 @@ def bench_casadi(peer, intervals: list[int], repeats: int) -> list[dict]:
     return rows
 
 
+def casadi_table(rows: list[dict]) -> str:
+    """Our collocation against CasADi's on the same mesh, as Markdown."""
+    lines = [
+        [
+            r["intervals"],
+            f"{r['ours_ms']:.1f}",
+            f"{r['casadi_ms']:.1f}",
+            f"{r['casadi_ms'] / r['ours_ms']:.2f}x",
+            f"{r['ours_cost_error']:.1e}",
+            f"{r['casadi_cost_error']:.1e}",
+            f"{r['ours_lambda0_error']:.1e}",
+            f"{r['casadi_lambda0_error']:.1e}",
+            f"{r['ours_iterations']} / {r['casadi_iterations']}",
+        ]
+        for r in rows
+    ]
+    header = ["N", "ours ms", "CasADi ms", "CasADi / ours", "ours J err", "CasADi J err"]
+    header += ["ours lambda(0) err", "CasADi lambda(0) err", "Ipopt iterations ours / CasADi"]
+    return (
+        f"Hermite-Simpson collocation + Ipopt on the paper's problem, same mesh (tol {TOL:g}); "
+        "CasADi's time is its Opti build plus solve, ours the whole `bb.solve` call:\n\n"
+        + bench_page.table(header, lines)
+    )
+
+
 def print_casadi(rows: list[dict]) -> None:
     print()
-    print("Hermite-Simpson collocation + Ipopt on the paper's problem, same mesh (tol 1e-10);")
-    print("CasADi's time is its Opti build plus solve, ours the whole bb.solve call:")
-    header = (
-        f"{'N':>6} {'ours ms':>9} {'CasADi ms':>10} {'CasADi/ours':>12} {'ours J err':>11} "
-        f"{'CasADi J err':>13} {'ours lam0':>10} {'CasADi lam0':>12} {'iters':>7}"
-    )
-    print(header)
-    print("-" * len(header))
-    for r in rows:
-        print(
-            f"{r['intervals']:>6} {r['ours_ms']:9.1f} {r['casadi_ms']:10.1f} "
-            f"{r['casadi_ms'] / r['ours_ms']:12.2f} {r['ours_cost_error']:11.1e} "
-            f"{r['casadi_cost_error']:13.1e} {r['ours_lambda0_error']:10.1e} "
-            f"{r['casadi_lambda0_error']:12.1e} {r['ours_iterations']:>3}/{r['casadi_iterations']}"
-        )
+    print(casadi_table(rows))
 
 
 def _finite(value):
@@ -465,20 +511,32 @@ def _finite(value):
     return value
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--repeats", type=int, default=21, help="timed runs of ours (21)")
-    parser.add_argument(
-        "--scipy-repeats", type=int, default=5, help="timed runs of scipy's solve_bvp (5)"
-    )
-    parser.add_argument("--json", type=Path, metavar="FILE", help="also save results as JSON")
-    parser.add_argument(
-        "--cases", nargs="+", choices=list(CASES), default=list(CASES), help="cases to run"
-    )
-    args = parser.parse_args(argv)
-    if args.repeats < 1 or args.scipy_repeats < 1:
-        parser.error("--repeats and --scipy-repeats must be >= 1")
+def page(document: dict) -> str:
+    """The docs page's body (Markdown) from a run's results (the ``--json`` document)."""
+    cases = ", ".join(f"`{row['case']}`" for row in document["cases"])
+    parts = [
+        f"The cases ({cases}): `paper` is the paper's problem (T = 6, x0 = (2, 0, 0, 0)), "
+        "`long_horizon` the same with T = 20, `large_x0_weights` x0 = (-3, .5, .3, -.5), "
+        "Q = (10, 1, 10, 1), R = 0.1, and `hard` the same with T = 20. Errors are against the "
+        "paper's z(0) for its case (itself rounded to about 5e-12), otherwise against scipy "
+        "re-solved on a mesh with every interval halved. Our tolerance is relative to "
+        "max(|z|, 1). "
+        f"Ours timed {document['repeats']} times, scipy {document['scipy_repeats']} times.",
+        "## Against scipy's solve_bvp",
+        cases_table(document["cases"]),
+        "## Our three methods",
+        methods_table(document["methods"]),
+        "## Against COLNEW, the paper's solver",
+        colnew_tables(document["colnew"]) if document["colnew"] else NO_COLNEW,
+        "## Collocation against CasADi",
+        casadi_table(document["casadi"]) if document["casadi"] else NO_CASADI,
+    ]
+    return "\n\n".join(parts)
 
+
+def _run(args: argparse.Namespace) -> dict:
+    """Run the benchmarks, printing each table as it is done; return the results."""
+    record = bench_page.provenance()
     rows = [bench_case(name, CASES[name], args.repeats, args.scipy_repeats) for name in args.cases]
     print_table(rows)
     method_repeats = max(1, min(args.repeats, 7))
@@ -494,30 +552,54 @@ def main(argv: list[str] | None = None) -> int:
     peer = _load_casadi_peer()
     casadi_rows: list[dict] = []
     if peer is None:
-        print("\nCasADi is not installed: the collocation-vs-CasADi comparison is skipped.")
+        print(f"\n{NO_CASADI}")
     else:
         casadi_rows = bench_casadi(peer, [100, 400, 480], method_repeats)
         print_casadi(casadi_rows)
+    return {
+        "tol": TOL,
+        "reference_tol": REFERENCE_TOL,
+        "repeats": args.repeats,
+        "scipy_repeats": args.scipy_repeats,
+        "versions": {
+            "ballbeam_cpp": bb.__version__,
+            "scipy": scipy.__version__,
+            "numpy": np.__version__,
+            "python": platform.python_version(),
+        },
+        "machine": platform.platform(),
+        "provenance": record,
+        "cases": rows,
+        "methods": methods,
+        "colnew": colnew_rows,
+        "casadi": casadi_rows,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeats", type=int, default=21, help="timed runs of ours (21)")
+    parser.add_argument(
+        "--scipy-repeats", type=int, default=5, help="timed runs of scipy's solve_bvp (5)"
+    )
+    parser.add_argument("--json", type=Path, metavar="FILE", help="also save results as JSON")
+    parser.add_argument(
+        "--cases", nargs="+", choices=list(CASES), default=list(CASES), help="cases to run"
+    )
+    bench_page.add_arguments(parser)
+    args = parser.parse_args(argv)
+    if bench_page.page_only(args, parser, page, PAGE_TITLE, PAGE_COMMAND):
+        return 0
+    if args.repeats < 1 or args.scipy_repeats < 1:
+        parser.error("--repeats and --scipy-repeats must be >= 1")
+
+    document = _finite(_run(args))
     if args.json is not None:
-        document = {
-            "tol": TOL,
-            "reference_tol": REFERENCE_TOL,
-            "repeats": args.repeats,
-            "scipy_repeats": args.scipy_repeats,
-            "versions": {
-                "ballbeam_cpp": bb.__version__,
-                "scipy": scipy.__version__,
-                "numpy": np.__version__,
-                "python": platform.python_version(),
-            },
-            "machine": platform.platform(),
-            "cases": rows,
-            "methods": methods,
-            "colnew": colnew_rows,
-            "casadi": casadi_rows,
-        }
-        args.json.write_text(json.dumps(_finite(document), indent=2, allow_nan=False) + "\n")
+        args.json.write_text(json.dumps(document, indent=2, allow_nan=False) + "\n")
         _progress(f"saved {args.json}")
+    if args.docs is not None:
+        bench_page.write_page(args.docs, PAGE_TITLE, PAGE_COMMAND, document, page(document))
+        _progress(f"wrote {args.docs}")
     return 0
 
 

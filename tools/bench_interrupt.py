@@ -2,7 +2,12 @@
 
 Usage::
 
-    .venv/bin/python tools/bench_interrupt.py [--repeats 7] [--json FILE]
+    .venv/bin/python tools/bench_interrupt.py [--repeats 7] [--json FILE] [--docs FILE]
+    .venv/bin/python tools/bench_interrupt.py --from-json FILE --docs FILE
+
+``--docs docs/bench/interrupt.md`` writes the documentation site's page from the run (with
+the machine, commit and date); ``--from-json`` writes it from a run saved with ``--json``,
+running nothing.
 
 The tests (tests/python/test_interrupt.py, tests/cpp/test_stop.cpp) check promptness by
 counting work: a stop is seen at the next poll, and nothing runs after it. This measures
@@ -39,6 +44,10 @@ from typing import Any
 
 import ballbeam_cpp as bb
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import bench_page  # tools/ is not a package: found through sys.path
+
 HARD = bb.Problem(T=20.0, x0=(-3.0, 0.5, 0.3, -0.5), Q=(10.0, 1.0, 10.0, 1.0), R=0.1)
 CASES: dict[str, tuple[bb.Problem, dict[str, Any]]] = {
     "shooting": (HARD.replace(R=0.01), {}),
@@ -46,6 +55,10 @@ CASES: dict[str, tuple[bb.Problem, dict[str, Any]]] = {
     "hybrid": (HARD.replace(R=0.01), {}),
 }
 MAX_TIME_S = 0.05
+
+#: The page's title, and the command that writes it.
+PAGE_TITLE = "Stopping a solve: latency"
+PAGE_COMMAND = "tools/bench_interrupt.py --docs docs/bench/interrupt.md"
 
 
 def _progress(message: str) -> None:
@@ -113,13 +126,44 @@ def max_time_overrun(problem: bb.Problem, method: str, options: dict[str, Any]) 
     return took - MAX_TIME_S
 
 
+def _table(document: dict[str, Any]) -> str:
+    """The latencies of a run's results as a Markdown table, in ms: median (largest)."""
+    rows = [
+        [method]
+        + [f"{1e3 * statistics.median(v):.1f} ({1e3 * max(v):.1f})" for v in measures.values()]
+        for method, measures in document["latency_s"].items()
+    ]
+    header = ["method", "Ctrl-C to `KeyboardInterrupt`", "`cancel.set()` to return"]
+    header.append(f"`max_time={document['max_time_s']:g}` overrun")
+    return bench_page.table(header, rows)
+
+
+def page(document: dict[str, Any]) -> str:
+    """The docs page's body (Markdown) from a run's results (the ``--json`` document)."""
+    return "\n\n".join(
+        [
+            "How long after Ctrl-C, a `CancelToken` or `max_time` a solve returns, on long solves "
+            "like the tests' (T = 20, x0 = (-3, .5, .3, -.5), Q = (10, 1, 10, 1); R = 0.01 for "
+            "shooting and the hybrid, collocation with R = 0.1 refined from 400 intervals), with "
+            "the interrupts spread over 0.05-0.5 s into the solve. The tests count polls instead "
+            "(`tests/cpp/test_stop.cpp`); {doc}`../guide/stopping` says where each method polls.",
+            f"Milliseconds, median (largest) of {document['repeats']} runs:",
+            _table(document),
+        ]
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=7, help="runs of each measure (7)")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also save results as JSON")
+    bench_page.add_arguments(parser)
     args = parser.parse_args(argv)
+    if bench_page.page_only(args, parser, page, PAGE_TITLE, PAGE_COMMAND):
+        return 0
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
+    record = bench_page.provenance()
 
     results: dict[str, dict[str, list[float]]] = {}
     for method, (problem, options) in CASES.items():
@@ -133,24 +177,21 @@ def main(argv: list[str] | None = None) -> int:
             measures["max_time"].append(max_time_overrun(problem, method, options))
         results[method] = measures
 
-    print(f"Stop latency, ms: median (largest) of {args.repeats} runs\n")
-    print("| method | Ctrl-C to KeyboardInterrupt | cancel token to return | max_time overrun |")
-    print("|---|---|---|---|")
-    for method, measures in results.items():
-        cells = [
-            f"{1e3 * statistics.median(v):.1f} ({1e3 * max(v):.1f})" for v in measures.values()
-        ]
-        print(f"| {method} | " + " | ".join(cells) + " |")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    document = {
+        "repeats": args.repeats,
+        "max_time_s": MAX_TIME_S,
+        "load_average": load,
+        "latency_s": results,
+        "provenance": record,
+    }
+    print(f"Stop latency, ms: median (largest) of {args.repeats} runs\n")
+    print(_table(document))
     print(f"\n{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, load {load:.1f}")
     if args.json:
-        document = {
-            "repeats": args.repeats,
-            "max_time_s": MAX_TIME_S,
-            "load_average": load,
-            "latency_s": results,
-        }
         args.json.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    if args.docs:
+        bench_page.write_page(args.docs, PAGE_TITLE, PAGE_COMMAND, document, page(document))
     return 0
 
 

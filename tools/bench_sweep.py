@@ -3,7 +3,8 @@
 Usage::
 
     .venv/bin/python tools/bench_sweep.py [--grid 81x41] [--repeats 3] [--scipy-sample 12]
-                                          [--no-dask] [--json FILE]
+                                          [--no-dask] [--json FILE] [--docs FILE]
+    .venv/bin/python tools/bench_sweep.py --from-json FILE --docs FILE
 
 The grid is the issue's: ``x0_1`` in [-4, 4] by ``x0_3`` in [-0.4, 0.4] (81 x 41 = 3321
 points), the paper's other settings (T = 6, Q = 1, R = 1). Everything runs in this one
@@ -26,6 +27,10 @@ Each of our modes is timed ``--repeats`` times over the whole grid; the table sh
 median throughput (solves per second of wall-clock time) and ratios against cold serial
 and against scipy. It also checks the modes agree: warm against cold, and scipy and COLNEW
 against ours, as the largest relative difference of J* and z(0) over the points.
+
+``--docs docs/bench/sweep.md`` writes the documentation site's page from the run (with the
+machine, commit and date); ``--from-json`` writes it from a run saved with ``--json``, running
+nothing.
 
 Progress goes to stderr; the table to stdout.
 """
@@ -50,9 +55,14 @@ import ballbeam_cpp as bb
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 
-import colnew_runner  # noqa: E402  (tools/ is not a package)
+import bench_page  # noqa: E402  (tools/ is not a package)
+import colnew_runner  # noqa: E402
 
 TOL = 1e-10
+
+#: The page's title, and the command that writes it.
+PAGE_TITLE = "Sweeps: throughput"
+PAGE_COMMAND = "tools/bench_sweep.py --docs docs/bench/sweep.md"
 
 
 def _load_reference():
@@ -170,6 +180,102 @@ def _colnew_agreement(colnew: dict, solutions: list[bb.Solution]) -> dict:
     return {"z0": _relative(ours, theirs), "points": len(both)}
 
 
+def _modes_table(document: dict) -> str:
+    """The throughput of each mode, scipy's and COLNEW's, as a Markdown table."""
+    cold_per_s, scipy_per_s = document["modes"][0]["median_per_s"], document["scipy"]["per_s"]
+    rows = [
+        [
+            mode["mode"],
+            f"{mode['median_per_s']:.1f}",
+            f"{mode['median_per_s'] / cold_per_s:.2f}x",
+            f"{mode['median_per_s'] / scipy_per_s:.0f}x",
+            mode["failed"],
+            f"{mode['warm']}/{mode['cold']}/{mode['fallback']}",
+            f"{mode['mean_iterations']:.2f}",
+            mode.get("identical_to_warm_serial", "-"),
+        ]
+        for mode in document["modes"]
+    ]
+    sampled = len(document["scipy"]["indices"])
+    scipy_name = f"scipy solve_bvp (sample of {sampled}, extrapolated)"
+    rows.append(
+        [scipy_name, f"{scipy_per_s:.2f}", f"{scipy_per_s / cold_per_s:.3f}x", "1x", *"----"]
+    )
+    colnew = document["colnew"]
+    if colnew is not None:
+        per_s = colnew["per_s"]
+        failed = document["grid"][0] * document["grid"][1] - colnew["converged"]
+        name = f"COLNEW cold, tol {colnew['tol']:g} (one run)"
+        ratios = [f"{per_s / cold_per_s:.2f}x", f"{per_s / scipy_per_s:.0f}x"]
+        rows.append([name, f"{per_s:.1f}", *ratios, failed, *"---"])
+    header = ["mode", "solves/s (median)", "vs cold serial", "vs scipy", "failed"]
+    header += ["warm/cold/fallback", "mean Newton its", "identical to warm serial"]
+    return bench_page.table(header, rows)
+
+
+def _findings(document: dict) -> list[str]:
+    """The run's ratios and agreements, one sentence each."""
+    cold, warm, threads = document["modes"][:3]
+    found = []
+    colnew, agreement = document["colnew"], document["colnew_vs_ours"]
+    if colnew is None:
+        found.append(
+            "COLNEW was not built: its row is skipped (bash ../shared/peers/colnew_build.sh)"
+        )
+    else:
+        ratios = ", ".join(
+            f"{m['mode']} {m['median_per_s'] / colnew['per_s']:.2f}x" for m in document["modes"]
+        )
+        found.append(f"ours / COLNEW (cold, tol {colnew['tol']:g}) throughput: {ratios}")
+        found.append(
+            f"ours (warm serial) vs COLNEW: max relative difference of z(0) {agreement['z0']:.2g} "
+            f"over {agreement['points']} points converged by both"
+        )
+    speed_up = warm["median_per_s"] / cold["median_per_s"]
+    found.append(
+        f"warm starts cut the wall time per point {speed_up:.2f}x"
+        f" ({1e3 / cold['median_per_s']:.1f} ms cold, {1e3 / warm['median_per_s']:.1f} ms warm;"
+        f" median solve_time_s {cold['median_solve_ms']:.2f} ms cold,"
+        f" {warm['median_solve_ms']:.2f} ms warm)"
+    )
+    found.append(f"2 threads / 1 thread: {threads['median_per_s'] / warm['median_per_s']:.2f}x")
+    found.append(
+        f"warm vs cold: max relative difference J* {document['warm_vs_cold']['cost']:.2g}, "
+        f"z(0) {document['warm_vs_cold']['z0']:.2g}"
+    )
+    scipy, versus = document["scipy"], document["scipy_vs_ours"]
+    found.append(
+        f"ours vs scipy on the sample ({versus['converged']} converged): J* {versus['cost']:.2g}, "
+        f"z(0) {versus['z0']:.2g}; scipy mean {1e3 / scipy['per_s']:.0f} ms, median "
+        f"{1e3 * statistics.median(scipy['times']):.0f} ms per point"
+    )
+    return found
+
+
+def _report(document: dict) -> str:
+    """A run's results in Markdown: what ran, the table, the findings."""
+    rows, columns = document["grid"]
+    what = f"{rows} x {columns} grid over (x0_1, x0_3), T = 6, tol {document['tol']:g}"
+    if document["cold_points"] < rows * columns:
+        what += f"; cold serial timed on a random sample of {document['cold_points']} points"
+    findings = "\n".join(f"- {line}" for line in _findings(document))
+    return f"{what}.\n\n{_modes_table(document)}\n\n{findings}"
+
+
+def page(document: dict) -> str:
+    """The docs page's body (Markdown) from a run's results (the ``--json`` document)."""
+    return (
+        "Throughput of `solve_many` on the value-function grid, `x0_1` in [-4, 4] by `x0_3` in "
+        "[-0.4, 0.4] (the paper's other settings), in one process: cold serial (every point by "
+        "`solve`), warm serial, warm in 2 threads, a Dask `LocalCluster` of 2 single-threaded "
+        "workers on 127.0.0.1 (unless skipped), scipy's `solve_bvp` (tol 1e-10) on a seeded "
+        "sample of the points, extrapolated from its mean time per point, and COLNEW, the "
+        "paper's solver, cold on every point (when it is built). Each of our modes is timed "
+        "over the whole grid; the table gives the medians. {doc}`../design-batch` explains "
+        "the warm starts.\n\n" + _report(document)
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--grid", default="81x41", help="points in x0_1 x x0_3 (81x41)")
@@ -186,7 +292,11 @@ def main(argv: list[str] | None = None) -> int:
         "--colnew-tol", type=float, default=1e-8, help="COLNEW's tolerance on the grid (1e-8)"
     )
     parser.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    bench_page.add_arguments(parser)
     args = parser.parse_args(argv)
+    if bench_page.page_only(args, parser, page, PAGE_TITLE, PAGE_COMMAND):
+        return 0
+    record = bench_page.provenance()
     shape = tuple(int(n) for n in args.grid.lower().split("x"))
     if len(shape) != 2 or min(shape) < 1 or args.repeats < 1 or args.scipy_sample < 1:
         parser.error("--grid is NxM with N, M >= 1; --repeats and --scipy-sample >= 1")
@@ -245,88 +355,34 @@ def main(argv: list[str] | None = None) -> int:
         "converged": f"{len(scipy_costs)}/{len(sample['indices'])}",
     }
 
-    print(f"# Sweep benchmark: {shape[0]} x {shape[1]} grid over (x0_1, x0_3), T = 6, tol 1e-10")
-    if len(cold_points) < len(problems):
-        print(f"# cold serial timed on a random sample of {len(cold_points)} points")
+    colnew_vs_ours = None if colnew is None else _colnew_agreement(colnew, warm["solutions"])
+    document = {
+        "grid": list(shape),
+        "tol": TOL,
+        "cold_points": len(cold_points),
+        "modes": [{k: v for k, v in m.items() if k != "solutions"} for m in modes],
+        "scipy": {
+            "per_s": scipy_per_s,
+            "times": sample["times"],
+            "indices": sample["indices"],
+        },
+        "warm_vs_cold": warm_vs_cold,
+        "scipy_vs_ours": scipy_vs_ours,
+        "colnew": None
+        if colnew is None
+        else {"tol": colnew["tol"], "per_s": colnew["per_s"], "converged": colnew["converged"]},
+        "colnew_vs_ours": colnew_vs_ours,
+        "provenance": record,
+    }
+    print(_report(document))
     print(
-        f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+        f"\n{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"Python {platform.python_version()}, ballbeam-cpp {bb.__version__}"
     )
-    print()
-    print(
-        "| mode | solves/s (median) | vs cold serial | vs scipy | failed | warm/cold/fallback "
-        "| mean Newton its | identical to warm serial |"
-    )
-    print("|---|---|---|---|---|---|---|---|")
-    for mode in modes:
-        print(
-            f"| {mode['mode']} | {mode['median_per_s']:.1f} | "
-            f"{mode['median_per_s'] / cold['median_per_s']:.2f}x | "
-            f"{mode['median_per_s'] / scipy_per_s:.0f}x | {mode['failed']} | "
-            f"{mode['warm']}/{mode['cold']}/{mode['fallback']} | "
-            f"{mode['mean_iterations']:.2f} | {mode.get('identical_to_warm_serial', '-')} |"
-        )
-    print(
-        f"| scipy solve_bvp (sample of {len(sample['indices'])}, extrapolated) | "
-        f"{scipy_per_s:.2f} | {scipy_per_s / cold['median_per_s']:.3f}x | 1x | - | - | - | - |"
-    )
-    colnew_vs_ours = None
-    if colnew is not None:
-        colnew_vs_ours = _colnew_agreement(colnew, warm["solutions"])
-        print(
-            f"| COLNEW cold, tol {colnew['tol']:g} (one run) | {colnew['per_s']:.1f} | "
-            f"{colnew['per_s'] / cold['median_per_s']:.2f}x | "
-            f"{colnew['per_s'] / scipy_per_s:.0f}x | {len(problems) - colnew['converged']} | "
-            "- | - | - |"
-        )
-    print()
-    if colnew is not None and colnew_vs_ours is not None:
-        print(
-            f"ours / COLNEW (cold, tol {colnew['tol']:g}) throughput: "
-            + ", ".join(f"{m['mode']} {m['median_per_s'] / colnew['per_s']:.2f}x" for m in modes)
-        )
-        print(
-            f"ours (warm serial) vs COLNEW: max relative difference of z(0) "
-            f"{colnew_vs_ours['z0']:.2g} over {colnew_vs_ours['points']} points converged by both"
-        )
-    else:
-        print("COLNEW is not built: its row is skipped (bash ../shared/peers/colnew_build.sh)")
-    threads = modes[2]["median_per_s"] / warm["median_per_s"]
-    print(
-        f"warm starts cut the wall time per point"
-        f" {warm['median_per_s'] / cold['median_per_s']:.2f}x"
-        f" ({1e3 / cold['median_per_s']:.1f} ms cold, {1e3 / warm['median_per_s']:.1f} ms warm;"
-        f" median solve_time_s {cold['median_solve_ms']:.2f} ms cold,"
-        f" {warm['median_solve_ms']:.2f} ms warm)"
-    )
-    print(f"2 threads / 1 thread: {threads:.2f}x")
-    print(
-        f"warm vs cold: max relative difference J* {warm_vs_cold['cost']:.2g}, "
-        f"z(0) {warm_vs_cold['z0']:.2g}"
-    )
-    print(
-        f"ours vs scipy on the sample ({scipy_vs_ours['converged']} converged): J* "
-        f"{scipy_vs_ours['cost']:.2g}, z(0) {scipy_vs_ours['z0']:.2g}; scipy mean "
-        f"{1e3 / scipy_per_s:.0f} ms, median {1e3 * statistics.median(sample['times']):.0f} ms "
-        "per point"
-    )
     if args.json:
-        document = {
-            "grid": list(shape),
-            "modes": [{k: v for k, v in m.items() if k != "solutions"} for m in modes],
-            "scipy": {
-                "per_s": scipy_per_s,
-                "times": sample["times"],
-                "indices": sample["indices"],
-            },
-            "warm_vs_cold": warm_vs_cold,
-            "scipy_vs_ours": scipy_vs_ours,
-            "colnew": None
-            if colnew is None
-            else {"tol": colnew["tol"], "per_s": colnew["per_s"], "converged": colnew["converged"]},
-            "colnew_vs_ours": colnew_vs_ours,
-        }
         Path(args.json).write_text(json.dumps(document, indent=2), encoding="utf-8")
+    if args.docs:
+        bench_page.write_page(args.docs, PAGE_TITLE, PAGE_COMMAND, document, page(document))
     return 0
 
 
