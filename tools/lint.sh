@@ -14,8 +14,8 @@ log() { echo "lint.sh: $*" >&2; }
 
 mapfile -t cpp_files < <(git ls-files '*.cpp' '*.hpp')
 if [[ "${1:-}" == "--fix" ]]; then
-  "$bin/ruff" check --fix python tests tools
-  "$bin/ruff" format python tests tools
+  "$bin/ruff" check --fix python tests tools docs/conf.py docs/_ext docs/examples
+  "$bin/ruff" format python tests tools docs/conf.py docs/_ext docs/examples
   "$bin/clang-format" -i "${cpp_files[@]}"
   bash tools/stubs.sh
   "$bin/python" tools/options_doc.py
@@ -26,8 +26,8 @@ status=0
 run() {
   if "$@"; then log "ok: $*"; else log "FAILED: $*"; status=1; fi
 }
-run "$bin/ruff" check python tests tools
-run "$bin/ruff" format --check python tests tools
+run "$bin/ruff" check python tests tools docs/conf.py docs/_ext docs/examples
+run "$bin/ruff" format --check python tests tools docs/conf.py docs/_ext docs/examples
 run "$bin/mypy"
 run "$bin/clang-format" --dry-run --Werror "${cpp_files[@]}"
 run bash tools/stubs.sh --check
