@@ -93,6 +93,7 @@ make_root() {
   fi
   command -v debootstrap >/dev/null || {
     log "installing debootstrap"
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends debootstrap
   }
   # The same Debian mirror as apt's own sources, so debootstrap reaches what apt reaches.
