@@ -163,12 +163,14 @@ check_root_is_bare
 mount_root
 log "the root's Python: $(in_root python3 --version)"
 
-# The venv, made anew; the tests and their configuration ([tool.pytest.ini_options]) beside it.
+# The venv, made anew; the tests, their configuration ([tool.pytest.ini_options]) and the
+# tools' scripts some tests run (the benchmark page writers) beside it, as in the sdist.
 rm -rf "$fresh/work"
 mkdir -p "$fresh/work/src/tests"
 cp "$wheel" "$policy" tools/wheel_libs.py "$fresh/work/"
 cp pyproject.toml "$fresh/work/src/"
 cp -r tests/python "$fresh/work/src/tests/"
+cp -r tools "$fresh/work/src/"
 start=$SECONDS
 log "installing $(basename "$wheel")[test,plot,parquet,dask] into a fresh venv in the root"
 in_root python3 -m venv /work/venv
