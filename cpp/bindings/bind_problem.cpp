@@ -269,6 +269,64 @@ std::optional<double> limit_field(std::string_view field, const py::handle& valu
   return scalar_field(field, value);
 }
 
+/// free_final: distinct 1-based components, as a mask.
+int free_mask_of(const py::handle& value) {
+  const std::string rule = problem_field_rule("free_final");
+  const auto invalid = [&] {
+    return invalid_problem_field("free_final", py::repr(value).cast<std::string>());
+  };
+  if (py::isinstance<py::str>(value) || !py::isinstance<py::iterable>(value)) throw invalid();
+  int mask = 0;
+  for (const py::handle item : value) {
+    if (py::isinstance<py::bool_>(item) ||
+        !py::isinstance(item, py::module_::import("numbers").attr("Integral"))) {
+      throw invalid();
+    }
+    const long component = item.cast<long>();
+    if (component < 1 || component > 4 || (mask & (1 << (component - 1))) != 0) throw invalid();
+    mask |= 1 << (component - 1);
+  }
+  return mask;
+}
+
+/// S: four weights, or one number for every free component (zero where fixed).
+Vec4 terminal_weights_of(const py::handle& value, int mask) {
+  const py::array_t<double> a = real_array(value, "S", problem_field_rule("S"));
+  if (a.ndim() != 0) return vector_field("S", a);
+  const double weight = *a.data();
+  if (!std::isfinite(weight) || weight < 0.0) {
+    throw invalid_problem_field("S", format_number(weight));
+  }
+  Vec4 S = Vec4::Zero();
+  for (int i = 0; i < 4; ++i) {
+    if ((mask >> i) & 1) S[i] = weight;
+  }
+  return S;
+}
+
+/// free_T and time_weight (None: 0, which is right only when T is fixed).
+FinalConditions final_conditions_of(const py::handle& free_final, const py::handle& S,
+                                    const py::handle& free_T, const py::handle& time_weight) {
+  FinalConditions out;
+  out.free_mask = free_mask_of(free_final);
+  out.S = terminal_weights_of(S, out.free_mask);
+  if (!py::isinstance<py::bool_>(free_T) &&
+      !py::isinstance(free_T, py::module_::import("numpy").attr("bool_"))) {
+    throw invalid_problem_field("free_T", py::repr(free_T).cast<std::string>());
+  }
+  out.free_T = free_T.cast<bool>();
+  if (time_weight.is_none()) {
+    if (out.free_T) throw invalid_problem_field("time_weight", "None");
+  } else {
+    const py::array_t<double> a =
+        real_array(time_weight, "time_weight", problem_field_rule("time_weight"));
+    if (a.ndim() != 0) throw invalid_problem_field("time_weight", shape_repr(a));
+    out.time_weight = *a.data();
+  }
+  check_final_conditions(out);
+  return out;
+}
+
 /// The fields that are set, by name, in the order of kProblemFields: floats, and tuples of 4
 /// floats for the vectors.
 py::dict fields_of(const Problem& p) {
@@ -286,6 +344,19 @@ py::dict fields_of(const Problem& p) {
         std::pair{"r_max", p.limits().r_max}}) {
     if (limit) out[name] = *limit;
   }
+  const FinalConditions& f = p.final_conditions();
+  if (f.free_mask != 0) {
+    py::list components;
+    for (int i = 0; i < 4; ++i) {
+      if (f.free(i)) components.append(i + 1);
+    }
+    out["free_final"] = py::tuple(components);
+    out["S"] = tuple_of(f.S);
+  }
+  if (f.free_T) {
+    out["free_T"] = true;
+    out["time_weight"] = f.time_weight;
+  }
   return out;
 }
 
@@ -294,7 +365,9 @@ std::string repr_of(const Problem& p) {
   for (const auto& [name, value] : fields_of(p)) {
     if (out.size() > 8) out += ", ";
     out += name.cast<std::string>() + "=";
-    if (py::isinstance<py::tuple>(value)) {
+    if (name.cast<std::string>() == "free_final" || py::isinstance<py::bool_>(value)) {
+      out += py::repr(value).cast<std::string>();
+    } else if (py::isinstance<py::tuple>(value)) {
       std::string entries;
       for (const py::handle x : value)
         entries += (entries.empty() ? "" : ", ") + format_number(x.cast<double>());
@@ -351,7 +424,9 @@ Returns
 dict
     ``{"alpha": float, "beta": float, "T": float, "x0": [4 floats], "xf": [...],
     "Q": [...], "R": float}`` plus ``umax``, ``theta_max``, ``r_max`` (floats) for the
-    limits that are set; ``Problem(**problem.as_dict()) == problem``.
+    limits that are set, ``free_final`` (list of 1-based components) and ``S`` when some
+    final state is free, ``free_T`` and ``time_weight`` when T is free;
+    ``Problem(**problem.as_dict()) == problem``.
 )doc");
 }
 
@@ -360,7 +435,8 @@ dict
 Problem problem_of(const py::object& alpha, const py::object& beta, const py::object& T,
                    const py::object& x0, const py::object& xf, const py::object& Q,
                    const py::object& R, const py::object& umax, const py::object& theta_max,
-                   const py::object& r_max) {
+                   const py::object& r_max, const py::object& free_final, const py::object& S,
+                   const py::object& free_T, const py::object& time_weight) {
   const double a = scalar_field("alpha", alpha);
   const double b = scalar_field("beta", beta);
   const double t = scalar_field("T", T);
@@ -372,7 +448,8 @@ Problem problem_of(const py::object& alpha, const py::object& beta, const py::ob
   limits.umax = limit_field("umax", umax);
   limits.theta_max = limit_field("theta_max", theta_max);
   limits.r_max = limit_field("r_max", r_max);
-  return Problem(a, b, t, start, target, weights, r, limits);
+  const FinalConditions ends = final_conditions_of(free_final, S, free_T, time_weight);
+  return Problem(a, b, t, start, target, weights, r, limits, ends);
 }
 
 }  // namespace
@@ -413,8 +490,8 @@ void bind_problem(py::module_& m) {
 Immutable ball-and-beam optimal control problem, validated on construction; the fields and
 their rules are :class:`ballbeam_cpp.Problem`'s (which is this class, keyword-only).
 
-Picklable; the state is the dict ``{"__version__": 2, "alpha": ..., ..., "R": ...,
-"limits": {...}}`` of its named fields (the tuple ``(alpha, beta, T, x0, xf, Q, R)`` of
+Picklable; the state is the dict ``{"__version__": 3, "alpha": ..., ..., "R": ...,
+"limits": {...}, "final_conditions": {...}}`` of its named fields (the tuple ``(alpha, beta, T, x0, xf, Q, R)`` of
 earlier builds still loads).
 )doc");
   const auto vector = [](const Vec4& (Problem::*get)() const) {
@@ -424,7 +501,9 @@ earlier builds still loads).
   };
   cls.def(py::init(&problem_of), py::arg("alpha"), py::arg("beta"), py::arg("T"), py::arg("x0"),
           py::arg("xf"), py::arg("Q"), py::arg("R"), py::kw_only(), py::arg("umax") = py::none(),
-          py::arg("theta_max") = py::none(), py::arg("r_max") = py::none())
+          py::arg("theta_max") = py::none(), py::arg("r_max") = py::none(),
+          py::arg("free_final") = py::tuple(), py::arg("S") = 0.0, py::arg("free_T") = false,
+          py::arg("time_weight") = py::none())
       .def(py::init<>(), "The paper's problem.")
       .def_property_readonly("alpha", &Problem::alpha, "Mass and inertia factor of the ball.")
       .def_property_readonly("beta", &Problem::beta, "Gravitational acceleration.")
@@ -445,6 +524,27 @@ earlier builds still loads).
       .def_property_readonly(
           "r_max", [](const Problem& p) { return p.limits().r_max; },
           "Limit ``|x1| <= r_max`` on the ball position, or None.")
+      .def_property_readonly(
+          "free_final",
+          [](const Problem& p) {
+            py::list out;
+            for (int i = 0; i < 4; ++i) {
+              if (p.free_final(i)) out.append(i + 1);
+            }
+            return py::tuple(out);
+          },
+          "The components (1-based) of x(T) that are free, penalised by S; () when all are fixed.")
+      .def_property_readonly("S", vector(&Problem::S),
+                             "Terminal weights S_i of (x_i(T) - xf_i)^2, read-only array of "
+                             "shape (4,); zero where x_i(T) is fixed.")
+      .def_property_readonly("free_T", &Problem::free_T,
+                             "Whether the final time is free (T is then the initial guess).")
+      .def_property_readonly(
+          "time_weight",
+          [](const Problem& p) {
+            return p.free_T() ? std::optional(p.time_weight()) : std::nullopt;
+          },
+          "The weight w of the cost term w T when T is free, else None.")
       .def(py::pickle(&pickle_state<Problem>, &from_pickle_state<Problem>));
   bind_problem_values(cls);
 

@@ -2,16 +2,17 @@
  * @file pickle_state.cpp
  * @brief Pickled states by named, versioned fields.
  *
- * Format version 2 (kVersion): a state is a dict of the type's fields by name, plus the
+ * Format version 3 (kVersion): a state is a dict of the type's fields by name, plus the
  * format version under "__version__" (a name no C++ member can have):
  *
- *     Problem         {"__version__": 2, "alpha": 0.7143, "beta": 9.81, "T": 6.0,
+ *     Problem         {"__version__": 3, "alpha": 0.7143, "beta": 9.81, "T": 6.0,
  *                      "x0": array([2., 0., 0., 0.]), "xf": ..., "Q": ..., "R": 1.0,
- *                      "limits": {"umax": None, "theta_max": 0.1, "r_max": None}}
- *     ShootingResult  {"__version__": 2, "status": 0, "message": "...", "problem": {"alpha":
+ *                      "limits": {"umax": None, "theta_max": 0.1, "r_max": None},
+ *                      "final_conditions": {"free_mask": 0, "S": ..., "free_T": False, ...}}
+ *     ShootingResult  {"__version__": 3, "status": 0, "message": "...", "problem": {"alpha":
  *                      ...}, "z0": array([...]), ..., "stats": {"steps": 812, ...}, ...}
- *     HybridResult    {"__version__": 2, "solution": {...}, "collocation": {...}}
- *     Result          {"__version__": 2, "method": 0, ..., "shooting": {...} or None,
+ *     HybridResult    {"__version__": 3, "solution": {...}, "collocation": {...}}
+ *     Result          {"__version__": 3, "method": 0, ..., "shooting": {...} or None,
  *                      "collocation": {...} or None}
  *
  * The fields are each type's table below, listed once, which drives both directions. Values:
@@ -29,10 +30,10 @@
  * ("ShootingResult state 'stats': 'steps' must be an int, got str"). Adding a field: append
  * it to its table and raise kVersion, so that older builds refuse the new states by version.
  *
- * History: version 1 had no Problem limits (they were collocation options). Version 0,
- * written up to commit 92e7f10: every state, nested ones too, the tuple of the fields of its
- * table as it was at version 1, in table order (kVersion0Fields of them). It is read by naming
- * the entries, then as a dict.
+ * History: version 2 had no Problem final_conditions (every end fixed, T fixed); version 1 had no
+ * Problem limits (they were collocation options). Version 0, written up to commit 92e7f10: every
+ * state, nested ones too, the tuple of the fields of its table as it was at version 1, in table
+ * order (kVersion0Fields of them). It is read by naming the entries, then as a dict.
  */
 #include "pickle_state.hpp"
 
@@ -58,7 +59,7 @@
 namespace ballbeam::bindings {
 namespace {
 
-constexpr int kVersion = 2;
+constexpr int kVersion = 3;
 constexpr const char* kVersionKey = "__version__";
 
 // -- the field tables ---------------------------------------------------------------------
@@ -82,8 +83,9 @@ struct Field {
 #define FIELD(member) Field(#member, &Self::member)
 
 TABLE(Limits, FIELD(umax), FIELD(theta_max), FIELD(r_max))
+TABLE(FinalConditions, FIELD(free_mask), FIELD(S), FIELD(free_T), FIELD(time_weight))
 TABLE(Problem, FIELD(alpha), FIELD(beta), FIELD(T), FIELD(x0), FIELD(xf), FIELD(Q), FIELD(R),
-      FIELD(limits))
+      FIELD(limits), FIELD(final_conditions))
 TABLE(IntegratorStats, FIELD(steps), FIELD(rhs_evals), FIELD(sens_rhs_evals), FIELD(jac_evals),
       FIELD(linear_setups), FIELD(sens_nonlinear_iters), FIELD(sens_nonlinear_fails),
       FIELD(nonlinear_iters), FIELD(error_test_fails), FIELD(integrations))

@@ -76,6 +76,41 @@ double running_cost(const Problem& p, const Vec8& z) {
   return running_cost(p, z.head<4>(), optimal_control(p, z));
 }
 
+double terminal_cost(const Problem& p, const Vec4& xT, double T) {
+  const double phi = p.S().dot((xT - p.xf()).cwiseAbs2());  // S_i = 0 where fixed
+  return p.free_T() ? phi + p.time_weight() * T : phi;
+}
+
+Eigen::Matrix<double, 4, 8> terminal_matrix(const Problem& p) {
+  Eigen::Matrix<double, 4, 8> E = Eigen::Matrix<double, 4, 8>::Zero();
+  for (int i = 0; i < 4; ++i) {
+    if (p.free_final(i)) {
+      E(i, 4 + i) = 1.0;
+      E(i, i) = -2.0 * p.S()[i];
+    } else {
+      E(i, i) = 1.0;
+    }
+  }
+  return E;
+}
+
+Vec4 terminal_residual(const Problem& p, const Vec8& zT) {
+  Vec4 out;
+  for (int i = 0; i < 4; ++i) {
+    const double dx = zT[i] - p.xf()[i];
+    out[i] = p.free_final(i) ? zT[4 + i] - 2.0 * p.S()[i] * dx : dx;
+  }
+  return out;
+}
+
+Vec8 hamiltonian_gradient(const Problem& p, const Vec8& z) {
+  const Vec8 F = hamiltonian_rhs(p, z);
+  Vec8 g;
+  g.head<4>() = -F.tail<4>();
+  g.tail<4>() = F.head<4>();
+  return g;
+}
+
 double hamiltonian(const Problem& p, const Vec8& z, double u) {
   const Vec4 x = z.head<4>();
   return running_cost(p, x, u) + z.tail<4>().dot(dynamics(p, x, u));

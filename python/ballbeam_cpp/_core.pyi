@@ -82,6 +82,10 @@ class Problem:
         umax: typing.Any = None,
         theta_max: typing.Any = None,
         r_max: typing.Any = None,
+        free_final: typing.Any = (),
+        S: typing.Any = 0.0,
+        free_T: typing.Any = False,
+        time_weight: typing.Any = None,
     ) -> None: ...
     @typing.overload
     def __init__(self) -> None: ...
@@ -94,17 +98,25 @@ class Problem:
     @property
     def R(self) -> float: ...
     @property
+    def S(self) -> numpy.ndarray: ...
+    @property
     def T(self) -> float: ...
     @property
     def alpha(self) -> float: ...
     @property
     def beta(self) -> float: ...
     @property
+    def free_T(self) -> bool: ...
+    @property
+    def free_final(self) -> tuple: ...
+    @property
     def limits(self) -> dict: ...
     @property
     def r_max(self) -> float | None: ...
     @property
     def theta_max(self) -> float | None: ...
+    @property
+    def time_weight(self) -> float | None: ...
     @property
     def umax(self) -> float | None: ...
     @property
@@ -658,5 +670,9 @@ PROBLEM_FIELD_RULES: dict = {
     "umax": "must be None (no limit) or a finite number > 0",
     "theta_max": "must be None (no limit) or a finite number > 0",
     "r_max": "must be None (no limit) or a finite number > 0",
+    "free_final": "must list distinct components among 1, 2, 3, 4",
+    "S": "must be a finite number >= 0 or have 4 finite entries >= 0, zero where the final state is fixed",
+    "free_T": "must be True or False",
+    "time_weight": "must be a finite number > 0 when T is free",
 }
 __version__: str = "0.1.0"

@@ -6,7 +6,10 @@ The problem (Palmer & Feng 1999, eqs. (1), (3)-(4), in their weighted form) is::
     J = int_0^T  sum_i Q_i (x_i - xf_i)^2 + R u^2  dt,   x(0) = x0,  x(T) = xf,
 
 optionally with the limits ``|u| <= umax``, ``|theta| = |x3| <= theta_max`` and
-``|r| = |x1| <= r_max`` (only the collocation method models them).
+``|r| = |x1| <= r_max`` (only the collocation method models them), and with the paper's
+general cost, eq. (3): ``J = phi(x(T), T) + int_0^T L dt``, where some components of x(T) may
+be free with the terminal penalty ``phi = sum_i S_i (x_i(T) - xf_i)^2`` and T may be free,
+priced by ``time_weight * T``.
 
 :class:`Problem` is the C++ core's problem with keyword arguments: the core checks every
 field, naming it and its allowed range.
@@ -14,7 +17,7 @@ field, naming it and its allowed range.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from types import MappingProxyType
 from typing import Any, Final, Union
 
@@ -46,7 +49,7 @@ def _restore(fields: dict[str, Any]) -> Problem:
 
 
 class Problem(_core.Problem):
-    """An immutable fixed-final-time ball-and-beam optimal control problem.
+    """An immutable ball-and-beam optimal control problem.
 
     The defaults are the paper's problem (Palmer & Feng 1999, Sections 2 and 4).
 
@@ -72,6 +75,17 @@ class Problem(_core.Problem):
         Limit ``|x3| <= theta_max`` on the beam angle; ``None`` for none; finite, > 0.
     r_max : float, optional
         Limit ``|x1| <= r_max`` on the ball position; ``None`` for none; finite, > 0.
+    free_final : sequence of int, default ()
+        The components of x(T), numbered 1 to 4, that are free instead of fixed at ``xf``;
+        each is penalised by ``S_i (x_i(T) - xf_i)^2`` instead.
+    S : float or array_like, shape (4,), default 0
+        Terminal weights, each finite and >= 0 (0: fully free), zero where x(T) is fixed; a
+        scalar is the weight of every free component.
+    free_T : bool, default False
+        Whether the final time is free: the solve minimises ``J + time_weight * T`` over T too,
+        from ``T`` as the initial guess, and reports the optimal T.
+    time_weight : float, optional
+        The price w > 0 of time when ``free_T`` (required then); ``None`` otherwise.
 
     Raises
     ------
@@ -92,6 +106,8 @@ class Problem(_core.Problem):
     4.0
     >>> Problem(Q=2.0).Q
     array([2., 2., 2., 2.])
+    >>> Problem(free_final=(3, 4), S=(0, 0, 1, 1)).S
+    array([0., 0., 1., 1.])
     """
 
     __slots__ = ()
@@ -109,8 +125,27 @@ class Problem(_core.Problem):
         umax: RealLike | None = None,
         theta_max: RealLike | None = None,
         r_max: RealLike | None = None,
+        free_final: Sequence[int] = (),
+        S: npt.ArrayLike = 0.0,
+        free_T: bool = False,
+        time_weight: RealLike | None = None,
     ) -> None:
-        super().__init__(alpha, beta, T, x0, xf, Q, R, umax=umax, theta_max=theta_max, r_max=r_max)
+        super().__init__(
+            alpha,
+            beta,
+            T,
+            x0,
+            xf,
+            Q,
+            R,
+            umax=umax,
+            theta_max=theta_max,
+            r_max=r_max,
+            free_final=free_final,
+            S=S,
+            free_T=free_T,
+            time_weight=time_weight,
+        )
 
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"Problem is immutable; use Problem.replace({name}=...) instead")

@@ -264,9 +264,13 @@ def restore(cls: str, state: Any) -> Any:
 def test_a_state_is_a_dict_of_named_fields_with_a_version() -> None:
     problem = Problem(alpha=0.5, T=3.25, x0=(1.0, -0.1, 0.2, 0.0), Q=(1.0, 2.0, 3.0, 4.0))
     state = problem.to_core().__getstate__()
-    assert list(state) == ["__version__", "alpha", "beta", "T", "x0", "xf", "Q", "R", "limits"]
-    assert (state["__version__"], state["alpha"], state["T"], state["R"]) == (2, 0.5, 3.25, 1.0)
+    fields = ["alpha", "beta", "T", "x0", "xf", "Q", "R", "limits", "final_conditions"]
+    assert list(state) == ["__version__", *fields]
+    assert (state["__version__"], state["alpha"], state["T"], state["R"]) == (3, 0.5, 3.25, 1.0)
     assert state["limits"] == {"umax": None, "theta_max": None, "r_max": None}
+    ends = state["final_conditions"]
+    assert list(ends) == ["free_mask", "S", "free_T", "time_weight"]
+    assert (ends["free_mask"], ends["free_T"], ends["time_weight"]) == (0, False, 0.0)
     assert_same_bits(state["Q"], np.array([1.0, 2.0, 3.0, 4.0]))
     # Nested records are dicts of their fields, under the top-level version only.
     shooting = named_state("ShootingResult")
@@ -311,6 +315,20 @@ def test_limits_round_trip_and_a_version_1_problem_has_none() -> None:
         restore("Problem", {**state, "limits": {"umax": "1"}})
 
 
+def test_final_conditions_round_trip_and_a_version_2_problem_has_fixed_ends() -> None:
+    free = Problem(free_final=(2, 4), S=(0.0, 3.0, 0.0, 0.5), free_T=True, time_weight=2.0)
+    copy = pickle.loads(pickle.dumps(free.to_core()))
+    assert copy == free and (copy.free_final, copy.time_weight) == ((2, 4), 2.0)
+    assert_same_bits(copy.S, np.array([0.0, 3.0, 0.0, 0.5]))
+    # Version 2 (before the final conditions) had every end fixed and T fixed.
+    state = {k: v for k, v in free.to_core().__getstate__().items() if k != "final_conditions"}
+    old = restore("Problem", {**state, "__version__": 2})
+    assert (old.free_final, old.free_T, old.time_weight) == ((), False, None)
+    with pytest.raises(ValueError, match=r"S .* where component 1 is fixed"):
+        ends = {"free_mask": 0, "S": np.array([1.0, 0.0, 0.0, 0.0]), "free_T": False}
+        restore("Problem", {**state, "final_conditions": ends})
+
+
 def replaced_field(state: dict[str, Any], *path: str, value: Any) -> dict[str, Any]:
     """A copy of a named state with the field at `path` (then nested fields) set to `value`."""
     inner = value if len(path) == 1 else replaced_field(state[path[0]], *path[1:], value=value)
@@ -323,7 +341,7 @@ NAMED_CORRUPTIONS = [
     ("Problem", lambda s: {**s, "gamma": 1.0}, "Problem state: unknown field 'gamma'"),
     ("Problem", lambda s: {**s, 2: 1.0}, "Problem state: unknown field 2"),
     ("Problem", lambda s: {k: v for k, v in s.items() if k != "__version__"}, "no '__version__'"),
-    ("Problem", lambda s: {**s, "__version__": 3}, "'__version__' is 3, newer than the 2"),
+    ("Problem", lambda s: {**s, "__version__": 4}, "'__version__' is 4, newer than the 3"),
     ("Problem", lambda s: {**s, "__version__": "1"}, "'__version__' must be an int, got str"),
     ("Problem", lambda s: {**s, "__version__": 0}, "'__version__' must be >= 1 in a dict"),
     ("Problem", lambda s: {**s, "alpha": -1.0}, "Problem state: alpha must be a finite number"),
@@ -437,5 +455,5 @@ def test_a_version_0_pickle_pickles_again_in_the_named_format(name: str) -> None
         assert_same_solution(value, copy)
         value, copy = value._result, copy._result
     state = value.__getstate__()
-    assert state["__version__"] == 2
+    assert state["__version__"] == 3
     assert_same_bits(copy.__getstate__(), state)

@@ -59,6 +59,24 @@ double hamiltonian(const Problem& p, const Vec8& z, double u);
 /// optimal trajectory because the problem is autonomous.
 double hamiltonian(const Problem& p, const Vec8& z);
 
+/// Terminal cost phi(x(T), T) = sum_{i free} S_i (x_i(T) - xf_i)^2 + w T (w T only when T is
+/// free); zero for the fixed-end problem.
+double terminal_cost(const Problem& p, const Vec4& xT, double T);
+
+/**
+ * @brief The four end conditions at t = T, zero on the solution: x_i(T) - xf_i for a fixed
+ *        component, the transversality condition lambda_i(T) - 2 S_i (x_i(T) - xf_i) for a
+ *        free one. They are linear in z(T): E z(T) - e with E = terminal_matrix(p).
+ */
+Vec4 terminal_residual(const Problem& p, const Vec8& zT);
+
+/// d terminal_residual / d z(T), a constant 4x8 matrix.
+Eigen::Matrix<double, 4, 8> terminal_matrix(const Problem& p);
+
+/// Gradient of the optimal-control Hamiltonian H(z) (paper eq. 5 at u = -lambda4 / 2R):
+/// dH/dx = 2 Q (x - xf) + A^T lambda = -lambda', dH/dlambda = f = x' (envelope theorem).
+Vec8 hamiltonian_gradient(const Problem& p, const Vec8& z);
+
 /**
  * @brief Linearisation of the state/costate system about (x, lambda) = (xf, 0):
  *        z' ~ M (z - zf) + c with zf = [xf, 0].
