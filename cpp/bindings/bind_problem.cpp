@@ -297,6 +297,11 @@ Vec4 terminal_weights_of(const py::handle& value, int mask) {
   if (!std::isfinite(weight) || weight < 0.0) {
     throw invalid_problem_field("S", format_number(weight));
   }
+  if (weight != 0.0 && mask == 0) {
+    throw invalid_problem_field("S", format_number(weight) +
+                                         ", but no component is free (set "
+                                         "free_final)");
+  }
   Vec4 S = Vec4::Zero();
   for (int i = 0; i < 4; ++i) {
     if ((mask >> i) & 1) S[i] = weight;

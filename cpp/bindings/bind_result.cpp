@@ -1,4 +1,5 @@
 #include <cmath>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -137,6 +138,13 @@ void bind_sides(py::class_<Result>& cls) {
                              for_shooting[5].c_str());
 }
 
+/// Half of the trajectory's last state/costate (`first` 0: x(T), 4: lambda(T)), a new array.
+Eigen::VectorXd end_half(const py::object& s, int first) {
+  const std::vector<Vec8>& z = of(s).z;
+  if (z.empty()) return Eigen::VectorXd::Constant(4, std::numeric_limits<double>::quiet_NaN());
+  return z.back().segment<4>(first);
+}
+
 void bind_trajectory(py::class_<Result>& cls) {
   cls.def_property_readonly(
          "z0", [](const py::object& s) { return view(s, of(s).z0.data(), {8}, {1}); },
@@ -167,7 +175,21 @@ void bind_trajectory(py::class_<Result>& cls) {
       .def_property_readonly(
           "hamiltonian", [](const py::object& s) { return view(s, of(s).hamiltonian); },
           "Hamiltonian ``L + lambda^T f`` on the grid at ``u``, shape (n,); constant along an "
-          "exact optimal trajectory.");
+          "exact optimal trajectory.")
+      .def_property_readonly(
+          "T_opt",
+          [](const Result& r) {
+            return r.problem.free_T() && !r.converged() ? std::numeric_limits<double>::quiet_NaN()
+                                                        : r.problem.T();
+          },
+          "The final time of the trajectory: the optimal one when T is free (NaN when such a "
+          "solve did not converge), else the problem's T.")
+      .def_property_readonly(
+          "x_T", [](const py::object& s) { return end_half(s, 0); },
+          "The final state ``x(T)``, shape (4,); NaN when the solve did not converge.")
+      .def_property_readonly(
+          "costate_T", [](const py::object& s) { return end_half(s, 4); },
+          "The final costate ``lambda(T)``, shape (4,); NaN when the solve did not converge.");
 }
 
 void bind_result_class(py::module_& m) {
@@ -188,7 +210,10 @@ both (its collocation is the coarse solve that seeded shooting).
       .def_property_readonly("converged", &Result::converged,
                              "Whether the solver met its tolerance.")
       .def_readonly("problem", &Result::problem, "The problem that was solved.")
-      .def_readonly("cost", &Result::cost, "The cost ``J*``; NaN when the solve did not converge.")
+      .def_readonly(
+          "cost", &Result::cost,
+          "The cost ``J*``, the terminal cost ``phi`` (and ``w T``) included when the problem has "
+          "one; NaN when the solve did not converge.")
       .def_readonly("hamiltonian_spread", &Result::hamiltonian_spread,
                     "Largest ``|H(t) - H(0)|`` on the output grid.")
       .def_readonly("solve_time_s", &Result::solve_time_s,

@@ -81,21 +81,52 @@ double scaled_norm(const Vec& v, const Vec& scale) {
 
 /**
  * The multiple-shooting system for one boundary condition x(0) = x0 (the homotopy moves x0).
- * Unknowns S = [lambda(0), z_1, ..., z_{N-1}]; residual and Jacobian as in shooting.hpp.
+ * Unknowns S = [lambda(0), z_1, ..., z_{N-1}] and, when T is free, T last; residual and
+ * Jacobian as in shooting.hpp. A free T keeps the nodes at fixed fractions tau_k = t_k / T of
+ * the horizon (time scaled onto [0, 1]); since the system is autonomous, the end of segment
+ * k, phi over T (tau_{k+1} - tau_k) from z_k, moves with T by (tau_{k+1} - tau_k) F(end),
+ * and the extra condition is H(z_0) + w = 0 (H is constant along a solution, so this is
+ * H(T) = -w), whose derivative in lambda(0) is dH/dlambda = f(x0, u) (envelope theorem).
  */
 class ShootingSystem {
  public:
   ShootingSystem(const Problem& problem, std::vector<double> node_times)
-      : problem_(problem), t_(std::move(node_times)), n_seg_(static_cast<int>(t_.size()) - 1) {}
+      : problem_(problem),
+        t_(std::move(node_times)),
+        n_seg_(static_cast<int>(t_.size()) - 1),
+        free_T_(problem.free_T()),
+        E_(terminal_matrix(problem)) {
+    if (free_T_) {
+      for (double t : t_) tau_.push_back(t / t_.back());
+      tau_.back() = 1.0;
+    }
+  }
 
-  int size() const { return 8 * n_seg_ - 4; }
+  int size() const { return 8 * n_seg_ - 4 + (free_T_ ? 1 : 0); }
   int segments() const { return n_seg_; }
-  const std::vector<double>& times() const { return t_; }
+  bool free_T() const { return free_T_; }
+  /// The node times at the unknowns S (those of the mesh when T is fixed).
+  std::vector<double> times(const Vec& S) const {
+    if (!free_T_) return t_;
+    std::vector<double> t(tau_.size());
+    const double T = S[size() - 1];
+    for (std::size_t k = 0; k < t.size(); ++k) t[k] = T * tau_[k];
+    return t;
+  }
+  /// The node times for the final time T (the mesh scaled onto [0, T] when T is free).
+  std::vector<double> times_at(double T) const {
+    Vec S = Vec::Zero(size());
+    if (free_T_) S[size() - 1] = T;
+    return times(S);
+  }
+  /// The final time at S: the mesh's when fixed, the unknown when free.
+  double final_time(const Vec& S) const { return free_T_ ? S[size() - 1] : t_.back(); }
 
   Vec pack(const std::vector<Vec8>& nodes) const {
     Vec S(size());
     S.head<4>() = nodes[0].tail<4>();
     for (int k = 1; k < n_seg_; ++k) S.segment<8>(4 + 8 * (k - 1)) = nodes[k];
+    if (free_T_) S[size() - 1] = t_.back();
     return S;
   }
 
@@ -111,37 +142,79 @@ class ShootingSystem {
   Vec residual(const std::vector<Vec8>& nodes, const std::vector<Vec8>& ends) const {
     Vec F(size());
     for (int k = 0; k + 1 < n_seg_; ++k) F.segment<8>(8 * k) = ends[k] - nodes[k + 1];
-    F.tail<4>() = ends[n_seg_ - 1].head<4>() - problem_.xf();
+    F.segment<4>(8 * n_seg_ - 8) = terminal_residual(problem_, ends[n_seg_ - 1]);
+    if (free_T_) F[size() - 1] = hamiltonian(problem_, nodes[0]) + problem_.time_weight();
     return F;
   }
 
-  /// Block-bidiagonal Jacobian from the sensitivity matrices G_k.
-  SpMat jacobian(const std::vector<Mat8>& G) const {
+  /// Block-bidiagonal Jacobian from the sensitivity matrices G_k (and, when T is free, its
+  /// column from the segments' ends and its row from H's gradient at the first node).
+  SpMat jacobian(const std::vector<Mat8>& G, const std::vector<Vec8>& nodes,
+                 const std::vector<Vec8>& ends) const {
     std::vector<Eigen::Triplet<double>> trips;
-    trips.reserve(static_cast<std::size_t>(72 * n_seg_));
-    auto col_of = [](int k) { return k == 0 ? 0 : 4 + 8 * (k - 1); };
+    trips.reserve(static_cast<std::size_t>(81 * n_seg_ + 4));
     for (int k = 0; k < n_seg_; ++k) {
-      const int row = 8 * k;
-      const int rows = (k + 1 < n_seg_) ? 8 : 4;
-      const int first_col = (k == 0) ? 4 : 0;  // z_0's state part is fixed by x0
-      for (int j = first_col; j < 8; ++j) {
-        for (int i = 0; i < rows; ++i) {
-          trips.emplace_back(row + i, col_of(k) + j - first_col, G[k](i, j));
-        }
-      }
-      if (k + 1 < n_seg_) {
-        for (int i = 0; i < 8; ++i) trips.emplace_back(row + i, col_of(k + 1) + i, -1.0);
+      const bool last = k + 1 == n_seg_;
+      // The last block's rows are the end conditions E z(T) (rows of G where fixed).
+      const Eigen::Matrix<double, 8, 8> block = last ? end_rows(G[k]) : G[k];
+      add_block(trips, k, block, last ? 4 : 8);
+      if (!last) {
+        for (int i = 0; i < 8; ++i) trips.emplace_back(8 * k + i, col_of(k + 1) + i, -1.0);
       }
     }
+    if (free_T_) add_time_terms(trips, nodes, ends);
     SpMat J(size(), size());
     J.setFromTriplets(trips.begin(), trips.end());
     return J;
   }
 
+  /// The part of a segment end's change explained by a change dT of the final time.
+  Vec8 end_shift(int k, const Vec8& end, double dT) const {
+    if (!free_T_ || dT == 0.0) return Vec8::Zero();
+    return (tau_[k + 1] - tau_[k]) * dT * hamiltonian_rhs(problem_, end);
+  }
+
  private:
+  static int col_of(int k) { return k == 0 ? 0 : 4 + 8 * (k - 1); }
+
+  /// G's rows of the end conditions: row i of G where x_i(T) is fixed, row i of E G where free.
+  Eigen::Matrix<double, 8, 8> end_rows(const Mat8& G) const {
+    Eigen::Matrix<double, 8, 8> out = G;
+    for (int i = 0; i < 4; ++i) {
+      if (problem_.free_final(i)) out.row(i) = E_.row(i) * G;
+    }
+    return out;
+  }
+
+  void add_block(std::vector<Eigen::Triplet<double>>& trips, int k, const Mat8& block,
+                 int rows) const {
+    const int first_col = (k == 0) ? 4 : 0;  // z_0's state part is fixed by x0
+    for (int j = first_col; j < 8; ++j) {
+      for (int i = 0; i < rows; ++i) {
+        trips.emplace_back(8 * k + i, col_of(k) + j - first_col, block(i, j));
+      }
+    }
+  }
+
+  void add_time_terms(std::vector<Eigen::Triplet<double>>& trips, const std::vector<Vec8>& nodes,
+                      const std::vector<Vec8>& ends) const {
+    const int col_T = size() - 1;
+    for (int k = 0; k < n_seg_; ++k) {
+      Vec8 d = end_shift(k, ends[k], 1.0);
+      const int rows = k + 1 < n_seg_ ? 8 : 4;
+      if (rows == 4) d.head<4>() = E_ * d;
+      for (int i = 0; i < rows; ++i) trips.emplace_back(8 * k + i, col_T, d[i]);
+    }
+    const Vec8 gradient = hamiltonian_gradient(problem_, nodes[0]);
+    for (int j = 0; j < 4; ++j) trips.emplace_back(col_T, j, gradient[4 + j]);
+  }
+
   const Problem& problem_;
   std::vector<double> t_;
   int n_seg_;
+  bool free_T_;
+  Eigen::Matrix<double, 4, 8> E_;
+  std::vector<double> tau_;  ///< node fractions of T, when T is free
 };
 
 /// A sparse LU whose pattern analysis is done once per system.
@@ -211,6 +284,7 @@ struct NewtonOutcome {
   int iterations = 0;
   int jacobians = 0;
   std::vector<Vec8> nodes;
+  double T = 0.0;  ///< the final time of `nodes` (the free one's value when T is free)
   /// When the guess itself could not be integrated: how long its failing segment lasted.
   double guess_survived = -1.0;
 };
@@ -270,7 +344,7 @@ class Newton {
       const Step step = damped_step(it, trial);
       if (step == Step::Failed) return failure_;
       if (step == Step::RetryFresh) {
-        if (!refresh_jacobian(sys_.unpack(S_, x0_), it)) return failure_;
+        if (!refresh_jacobian(S_, sys_.unpack(S_, x0_), it)) return failure_;
         prev_norm_ = 0.0;
         continue;
       }
@@ -294,6 +368,7 @@ class Newton {
     out_.status = status;
     out_.message = std::move(why);
     out_.nodes = sys_.unpack(S_, x0_);
+    out_.T = sys_.final_time(S_);
     return out_;
   }
 
@@ -311,7 +386,7 @@ class Newton {
     // The guess's own integration gets a budget too (kFirstPassSteps per segment): an LQ
     // guess far from the nonlinear solution can drive the beam into ever faster spinning.
     flows_.residual.set_max_steps(kFirstPassSteps);
-    if (!residual_at(guess, current_)) {
+    if (!residual_at(S_, guess, current_)) {
       if (current_.stopped) return stopped(0);
       out_.guess_survived = current_.survived;
       return fail(Status::IntegrationFailure,
@@ -327,26 +402,27 @@ class Newton {
     // secant updates correct them and no CVODES pass is needed until a step fails with them.
     if (approximate_G.size() == guess.size()) {
       G_ = approximate_G;
-      if (lu_.factorize(sys_.jacobian(G_))) {
+      if (lu_.factorize(sys_.jacobian(G_, guess, current_.ends))) {
         fresh_ = false;
         return std::nullopt;
       }
     }
-    if (!refresh_jacobian(guess, 0)) return failure_;
+    if (!refresh_jacobian(S_, guess, 0)) return failure_;
     return std::nullopt;
   }
 
-  bool residual_at(const std::vector<Vec8>& z, Propagation& prop) {
-    prop = propagate(flows_.residual, sys_.times(), z, false);
+  bool residual_at(const Vec& S, const std::vector<Vec8>& z, Propagation& prop) {
+    if (!valid_time(S, prop)) return false;
+    prop = propagate(flows_.residual, sys_.times(S), z, false);
     return prop.ok;
   }
 
   /// A CVODES sensitivity pass and the factorisation of its Newton matrix; false (with
   /// failure_ set) when either fails.
-  bool refresh_jacobian(const std::vector<Vec8>& z, int it) {
+  bool refresh_jacobian(const Vec& S, const std::vector<Vec8>& z, int it) {
     const double jtol = settings_.jacobian_tol;
     flows_.sensitivity.set_tolerances(jtol, jtol);
-    Propagation prop = propagate(flows_.sensitivity, sys_.times(), z, true);
+    Propagation prop = propagate(flows_.sensitivity, sys_.times(S), z, true);
     ++out_.jacobians;
     fresh_ = true;
     const std::string where =
@@ -361,7 +437,7 @@ class Newton {
       return false;
     }
     G_ = std::move(prop.G);
-    if (!lu_.factorize(sys_.jacobian(G_))) {
+    if (!lu_.factorize(sys_.jacobian(G_, z, prop.ends))) {
       failure_ = fail(Status::SingularJacobian, "the Newton matrix is singular" + where);
       return false;
     }
@@ -384,7 +460,7 @@ class Newton {
     while (true) {
       trial.S = S_ + lambda_ * dx_;
       trial.nodes = sys_.unpack(trial.S, x0_);
-      const bool integrated = residual_at(trial.nodes, trial.prop);
+      const bool integrated = residual_at(trial.S, trial.nodes, trial.prop);
       if (trial.prop.stopped) {
         failure_ = stopped(it);
         return Step::Failed;
@@ -476,6 +552,7 @@ class Newton {
                                                  std::to_string(kStallIterations) + " iterations)");
     }
     const std::vector<Vec8> old_nodes = sys_.unpack(S_, x0_);
+    const double dT = sys_.final_time(trial.S) - sys_.final_time(S_);
     S_ = trial.S;
     F_ = sys_.residual(trial.nodes, trial.prop.ends);
     // Convergence is judged with a Jacobian that a CVODES pass stands behind: the linearised
@@ -485,7 +562,7 @@ class Newton {
     const bool done = converged(trial);
     if (done && out_.jacobians == 0) {
       current_ = std::move(trial.prop);
-      if (!refresh_jacobian(trial.nodes, it)) return failure_;
+      if (!refresh_jacobian(trial.S, trial.nodes, it)) return failure_;
       prev_norm_ = 0.0;
       return std::nullopt;
     }
@@ -494,14 +571,15 @@ class Newton {
       out_.status = Status::Converged;
       out_.message = "converged in " + std::to_string(it) + " Newton iterations";
       out_.nodes = sys_.unpack(S_, x0_);
+      out_.T = sys_.final_time(S_);
       return out_;
     }
     // Every accepted step updates the Jacobian: a residual pass costs a fiftieth of a
     // sensitivity pass, so slow contraction is cheaper than a fresh Jacobian.
-    secant_update(old_nodes, trial);
+    secant_update(old_nodes, dT, trial);
     current_ = std::move(trial.prop);
-    if (!lu_.factorize(sys_.jacobian(G_))) {
-      if (!refresh_jacobian(trial.nodes, it)) return failure_;
+    if (!lu_.factorize(sys_.jacobian(G_, trial.nodes, current_.ends))) {
+      if (!refresh_jacobian(trial.S, trial.nodes, it)) return failure_;
     } else {
       fresh_ = false;
     }
@@ -511,15 +589,29 @@ class Newton {
     return std::nullopt;
   }
 
-  /// Secant update of each block: G_k dz_k must reproduce the observed change of phi_k.
-  void secant_update(const std::vector<Vec8>& old_nodes, const Trial& trial) {
+  /// Secant update of each block: G_k dz_k must reproduce the observed change of phi_k, less
+  /// the part a change dT of a free final time explains.
+  void secant_update(const std::vector<Vec8>& old_nodes, double dT, const Trial& trial) {
     for (std::size_t k = 0; k < G_.size(); ++k) {
       const Vec8 dz = trial.nodes[k] - old_nodes[k];
       const double dz2 = dz.squaredNorm();
       if (dz2 > 0.0) {
-        G_[k] += ((trial.prop.ends[k] - current_.ends[k]) - G_[k] * dz) * dz.transpose() / dz2;
+        const Vec8 change = trial.prop.ends[k] - current_.ends[k] -
+                            sys_.end_shift(static_cast<int>(k), current_.ends[k], dT);
+        G_[k] += (change - G_[k] * dz) * dz.transpose() / dz2;
       }
     }
+  }
+
+  /// A free final time must stay in (0, kMaxHorizon]: a trial beyond fails like a trial that
+  /// does not integrate (and is damped).
+  bool valid_time(const Vec& S, Propagation& prop) const {
+    const double T = sys_.final_time(S);
+    if (T > 0.0 && T <= kMaxHorizon) return true;
+    prop = Propagation{};
+    prop.message =
+        "the free final time left (0, " + format_number(kMaxHorizon) + "]: T = " + format_number(T);
+    return false;
   }
 
   const ShootingSystem& sys_;
@@ -569,6 +661,7 @@ void finish(Solution& sol, Flow& flow, const ShootingOptions& options) {
   sol.z.reserve(sol.t.size());
 
   double cost = 0.0, residual = 0.0;
+  Vec8 zT = Vec8::Zero();
   std::size_t i = 0;
   for (int k = 0; k < n_seg; ++k) {
     const double t0 = sol.node_times[k], t1 = sol.node_times[k + 1];
@@ -591,12 +684,18 @@ void finish(Solution& sol, Flow& flow, const ShootingOptions& options) {
     cost += res.cost;
     sol.z.insert(sol.z.end(), res.outputs.begin(), res.outputs.end());
     const double defect = (k + 1 < n_seg) ? (res.z1 - sol.nodes[k + 1]).cwiseAbs().maxCoeff()
-                                          : (res.z1.head<4>() - p.xf()).cwiseAbs().maxCoeff();
+                                          : terminal_residual(p, res.z1).cwiseAbs().maxCoeff();
     residual = std::max(residual, defect);
+    zT = res.z1;
   }
-  sol.cost = cost;
+  sol.cost = cost + terminal_cost(p, zT.head<4>(), p.T());
   sol.boundary_residual =
       std::max(residual, (sol.nodes[0].head<4>() - p.x0()).cwiseAbs().maxCoeff());
+  if (p.free_T()) {
+    // The free final time's condition H(T) = -w, at the integrated end.
+    sol.boundary_residual =
+        std::max(sol.boundary_residual, std::abs(hamiltonian(p, zT) + p.time_weight()));
+  }
   sol.hamiltonian.resize(sol.z.size());
   double spread = 0.0;
   for (std::size_t j = 0; j < sol.z.size(); ++j) {
@@ -678,7 +777,8 @@ LqSolution lq_solution(const Problem& p, const std::vector<double>& t) {
   }
   NewtonMatrix lu;
   Vec dS;
-  if (!lu.factorize(sys.jacobian(G)) || !lu.correction(sys.residual(nodes, ends), dS)) {
+  if (!lu.factorize(sys.jacobian(G, nodes, ends)) ||
+      !lu.correction(sys.residual(nodes, ends), dS)) {
     throw Error("the linear-quadratic guess is singular");
   }
   return {sys.unpack(sys.pack(nodes) + dS, p.x0()), std::move(G)};
@@ -786,6 +886,7 @@ NewtonOutcome continuation(const Problem& problem, const ShootingSystem& sys, Fl
 /// (x0_1, x0_2) to (xf_1, 0): a lower bound on the time the ball needs when it moves toward the
 /// pivot (xf_1 between 0 and x0_1), since alpha x1 x4^2 then opposes the motion. 0 otherwise.
 double minimum_time_hint(const Problem& p) {
+  if (p.free_final(0)) return 0.0;  // the ball need not reach xf1
   const double x1 = p.x0()[0], target = p.xf()[0];
   const bool inward =
       (x1 >= 0.0) ? (target >= 0.0 && target <= x1) : (target <= 0.0 && target >= x1);
@@ -907,6 +1008,127 @@ void continue_if_failed(const Problem& problem, const ShootingOptions& options, 
                              mesh.continuation_steps, stop);
 }
 
+/// The problem with T fixed at its value (the free-T solve's starting problem).
+Problem fixed_time(const Problem& p) {
+  FinalConditions ends = p.final_conditions();
+  ends.free_T = false;
+  ends.time_weight = 0.0;
+  return Problem(p.alpha(), p.beta(), p.T(), p.x0(), p.xf(), p.Q(), p.R(), p.limits(), ends);
+}
+
+/// Fixed-T solves of a free-T problem's outer iteration: at most this many, and close enough
+/// for the Newton method with T as an unknown once H is within kFreeTimeClose (relative) of -w.
+constexpr int kFreeTimeSolves = 40;
+constexpr double kFreeTimeClose = 0.05;
+
+/// One fixed-T solve of the outer iteration: its outcome and r = ln(-H) - ln(w), which falls
+/// as T grows (H rises towards 0 from below; H >= 0 counts as -infinity: T is too long).
+struct FixedTimeSolve {
+  MeshOutcome mesh;
+  double T = 0.0;
+  double r = 0.0;
+};
+
+FixedTimeSolve solve_fixed_time(const Problem& problem, double T, const ShootingOptions& options,
+                                const std::vector<Vec8>& warm, Flows& flows, StopCondition& stop) {
+  const Problem fixed = fixed_time(problem.with_T(T));
+  FixedTimeSolve out;
+  out.T = T;
+  if (!warm.empty()) {
+    ShootingOptions from_warm = options;
+    from_warm.initial_nodes = warm;
+    out.mesh = mesh_ladder(fixed, from_warm, flows, stop);
+  }
+  if (warm.empty() || (out.mesh.result.status != Status::Converged && !stop.stopped())) {
+    out.mesh = mesh_ladder(fixed, options, flows, stop);
+    continue_if_failed(fixed, options, flows, stop, out.mesh);
+  }
+  if (out.mesh.result.status == Status::Converged) {
+    const double H = hamiltonian(fixed, out.mesh.result.nodes[0]);
+    out.r = H < 0.0 ? std::log(-H) - std::log(problem.time_weight())
+                    : -std::numeric_limits<double>::infinity();
+  }
+  return out;
+}
+
+/// The next T of the outer iteration: a secant step in r, kept inside the bracket of the root
+/// (bisected when it leaves it) and within a factor 2 of the last T.
+double next_free_time(const FixedTimeSolve& last, const FixedTimeSolve* before, double low,
+                      double high) {
+  double T = last.r > 0.0 ? 1.5 * last.T : last.T / 1.5;
+  if (before != nullptr && std::isfinite(last.r) && std::isfinite(before->r) &&
+      last.r != before->r) {
+    T = last.T - last.r * (last.T - before->T) / (last.r - before->r);
+  }
+  T = std::clamp(T, 0.5 * last.T, 2.0 * last.T);
+  if (!(T > low && T < high)) T = std::isfinite(high) ? 0.5 * (low + high) : 2.0 * low;
+  return std::min(T, kMaxHorizon);
+}
+
+/**
+ * A free final time. The fixed-T optimum J*(T) has the derivative H, so the optimal T solves
+ * H(T) = -w. An outer iteration of fixed-T solves (each warm-started from the last) finds a T
+ * whose H is within kFreeTimeClose of -w, by a safeguarded secant method on ln(-H), which is
+ * nearly linear in T (H decays like exp(-2 mu T) with the system's slowest stable rate mu);
+ * then the Newton method with T as an unknown (time scaled onto [0, 1]) converges from its
+ * nodes. Its Jacobian is taken at the integration tolerance: dT/dlambda(0) is a small
+ * difference of the sensitivities, which jacobian_tol's looser passes blur.
+ */
+MeshOutcome free_time_outcome(const Problem& problem, const ShootingOptions& options, Flows& flows,
+                              StopCondition& stop) {
+  FixedTimeSolve last = solve_fixed_time(problem, problem.T(), options, {}, flows, stop);
+  std::optional<FixedTimeSolve> before;
+  double low = 0.0, high = std::numeric_limits<double>::infinity();
+  int solves = 1, iterations = last.mesh.iterations;
+  const auto failed = [&](const std::string& why) {
+    if (last.mesh.result.status == Status::Converged) {
+      last.mesh.result.status = Status::ContinuationFailure;
+    }
+    last.mesh.result.message = "with T free, " + why + ": " + last.mesh.result.message;
+    last.mesh.iterations = iterations;
+    return last.mesh;
+  };
+  while (std::abs(last.r) > kFreeTimeClose) {
+    if (last.mesh.result.status != Status::Converged || stop.stopped()) {
+      return failed("the fixed-T problem at T = " + format_number(last.T));
+    }
+    (last.r > 0.0 ? low : high) = last.T;
+    if (solves >= kFreeTimeSolves || (std::isfinite(high) && !(high - low > 1e-9 * high))) {
+      return failed("no T with H(T) = -w found in " + std::to_string(solves) +
+                    " fixed-T solves (last T = " + format_number(last.T) + ")");
+    }
+    const double T = next_free_time(last, before ? &*before : nullptr, low, high);
+    FixedTimeSolve next =
+        solve_fixed_time(problem, T, options, last.mesh.result.nodes, flows, stop);
+    if (options.verbose) {
+      std::fprintf(stderr, "free T: T = %.10g, ln(-H/w) = %.3e (%s)\n", T, next.r,
+                   next.mesh.result.message.c_str());
+    }
+    ++solves;
+    iterations += next.mesh.iterations;
+    before = std::move(last);
+    last = std::move(next);
+  }
+  if (last.mesh.result.status != Status::Converged || stop.stopped()) {
+    return failed("the fixed-T problem at T = " + format_number(last.T));
+  }
+  const ShootingSystem sys(problem, last.mesh.t);
+  NewtonSettings settings = newton_settings(options);
+  settings.jacobian_tol = integration_tol_for(options.tol);
+  MeshOutcome mesh = last.mesh;
+  mesh.result = newton(sys, flows, problem.x0(), last.mesh.result.nodes, settings, stop);
+  mesh.iterations = iterations + mesh.result.iterations;
+  const std::string start =
+      std::to_string(solves) + " fixed-T solves to T = " + format_number(last.T);
+  if (mesh.result.status == Status::Converged) {
+    mesh.t = sys.times_at(mesh.result.T);
+    mesh.result.message += " with T free (after " + start + ")";
+  } else {
+    mesh.result.message = "with T free, after " + start + ": " + mesh.result.message;
+  }
+  return mesh;
+}
+
 /// The final pass over the converged nodes (trajectory, cost, diagnostics) and the
 /// independent check of what the Newton method claims.
 IntegratorStats certify(Solution& sol, const ShootingOptions& options, StopCondition& stop) {
@@ -967,8 +1189,13 @@ Solution solve_shooting(const Problem& problem, const ShootingOptions& options,
   flows.residual.set_stop(&stop);
   flows.sensitivity.set_stop(&stop);
 
-  MeshOutcome mesh = mesh_ladder(problem, options, flows, stop);
-  continue_if_failed(problem, options, flows, stop, mesh);
+  MeshOutcome mesh;
+  if (problem.free_T()) {
+    mesh = free_time_outcome(problem, options, flows, stop);
+  } else {
+    mesh = mesh_ladder(problem, options, flows, stop);
+    continue_if_failed(problem, options, flows, stop, mesh);
+  }
 
   sol.status = mesh.result.status;
   sol.message = mesh.result.message;
@@ -977,6 +1204,7 @@ Solution solve_shooting(const Problem& problem, const ShootingOptions& options,
   sol.integrator = sensitivity_settings(options);
   IntegratorStats final_stats;
   if (sol.converged()) {
+    if (problem.free_T()) sol.problem = problem.with_T(mesh.result.T);
     sol.node_times = mesh.t;
     sol.nodes = mesh.result.nodes;
     sol.z0 = sol.nodes[0];

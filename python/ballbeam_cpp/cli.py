@@ -97,9 +97,14 @@ def _numbers(text: str) -> list[float]:
 
 
 def _weights(text: str) -> float | list[float]:
-    """Q's comma-separated numbers; a single number stays a scalar (four equal weights)."""
+    """Q's or S's comma-separated numbers; a single number stays a scalar (four equal weights)."""
     values = _numbers(text)
     return values[0] if len(values) == 1 else values
+
+
+def _components(text: str) -> list[int]:
+    """--free-final's comma-separated components, 1 to 4."""
+    return [int(item) for item in text.split(",")]
 
 
 #: What the flags of :func:`_add_command` take besides their metavar, type and help, by name.
@@ -119,9 +124,11 @@ _FLAG_OPTIONS: Final[dict[str, dict[str, Any]]] = {
 
 def _type(dest: str) -> Callable[[str], Any] | None:
     """The type of a problem field's or a solver option's flag (None: a string)."""
+    if dest == "free_final":
+        return _typed(_components, dest, f"{FIELD_RULES[dest]} (comma-separated, e.g. 3,4)")
     if dest in _VECTORS:
         rule = f"{FIELD_RULES[dest]} (comma-separated numbers)"
-        return _typed(_weights if dest == "Q" else _numbers, dest, rule)
+        return _typed(_weights if dest in ("Q", "S") else _numbers, dest, rule)
     if dest in FIELD_RULES:
         return _typed(float, dest, FIELD_RULES[dest])
     if dest in OPTION_RULES and dest != "method":
@@ -165,18 +172,33 @@ _PROBLEM_FLAGS: Final = {
     "umax": "limit |u| <= UMAX on the control, > 0",
     "theta_max": "limit |x3| <= THETA_MAX on the beam angle, > 0",
     "r_max": "limit |x1| <= R_MAX on the ball position, > 0",
+    "free_final": "components of x(T), 1 to 4, left free with the terminal penalty "
+    "S_i (x_i(T) - xf_i)^2 instead of fixed at xf",
+    "S": "terminal weights of the --free-final components, 4 numbers or one for all, each >= 0 "
+    "(0: fully free)",
+    "free_T": "minimise J + W T over the final time too, from --T as the initial guess "
+    "(needs --time-weight)",
+    "time_weight": "the price W > 0 of time with --free-T",
 }
-_VECTORS: Final = ("x0", "xf", "Q")
+_VECTORS: Final = ("x0", "xf", "Q", "S")
+#: Problem flags that are switches, and the metavars of those that are not numbers.
+_SWITCHES: Final = ("free_T",)
+_PROBLEM_METAVARS: Final = {"free_final": "I,J", "time_weight": "W"}
 
 
 def _problem_flags() -> dict[str, str]:
     """The problem flags' help; their defaults are the paper's."""
     paper, flags = Problem(), {}
     for name, help_text in _PROBLEM_FLAGS.items():
-        default, vector = getattr(paper, name), name in _VECTORS
+        flag = f"--{name.replace('_', '-')}"
+        if name in _SWITCHES:
+            flags[flag] = help_text
+            continue
+        default, vector = getattr(paper, name), name in _VECTORS or name == "free_final"
         shown = ",".join(f"{v:g}" for v in default) if vector else repr(default)
-        spec = f"--{name.replace('_', '-')} {'V' if vector else 'NUM'}"
-        flags[spec] = f"{help_text} (default: {'none' if default is None else shown})"
+        metavar = _PROBLEM_METAVARS.get(name, "V" if vector else "NUM")
+        shown = "none" if default is None else shown
+        flags[f"{flag} {metavar}"] = f"{help_text} (default: {shown or 'none'})"
     return flags
 
 

@@ -255,6 +255,9 @@ class Solution:
         return self._result.z0[4:]
 
     cost: _Field[float] = _Field()
+    T_opt: _Field[float] = _Field()
+    x_T: _Field[_Array] = _Field()
+    costate_T: _Field[_Array] = _Field()
     t: _Field[_Array] = _Field()
     x: _Field[_Array] = _Field()
     costate: _Field[_Array] = _Field()
@@ -300,7 +303,8 @@ class Solution:
     # -- export ---------------------------------------------------------------------------
     #: The keys of :meth:`to_dict` after ``problem``, ``limits``, ``tol`` and ``options``.
     _SUMMARY = (
-        *("z0", "costate0", "cost", "boundary_residual", "hamiltonian_spread", "iterations"),
+        *("z0", "costate0", "cost", "T_opt", "x_T", "costate_T", "boundary_residual"),
+        *("hamiltonian_spread", "iterations"),
         *("continuation_steps", "segments", "node_times", "solve_time_s", "stats"),
         *("intervals", "max_defect", "ipopt_iterations", "ipopt_status", "start"),
     )
@@ -313,8 +317,8 @@ class Solution:
         dict
             Keys ``version``, ``method``, ``converged``, ``status``, ``message``,
             ``problem`` (all parameters, with the limits that are set), ``limits``, ``tol``,
-            ``options``, then the attributes ``z0``, ``costate0``, ``cost``,
-            ``boundary_residual``, ``hamiltonian_spread``, ``iterations``,
+            ``options``, then the attributes ``z0``, ``costate0``, ``cost``, ``T_opt``,
+            ``x_T``, ``costate_T``, ``boundary_residual``, ``hamiltonian_spread``, ``iterations``,
             ``continuation_steps``, ``segments``, ``node_times``, ``solve_time_s``,
             ``stats``, ``intervals``, ``max_defect``, ``ipopt_iterations``,
             ``ipopt_status`` and ``start``. Plain Python types only; a method's missing
