@@ -14,6 +14,7 @@ add_library(ballbeam_core STATIC
   src/collocation.cpp
   src/ipopt_journal.cpp
   src/simulate.cpp
+  src/controllers.cpp
   src/stop.cpp
   src/options.cpp
 )
@@ -38,6 +39,7 @@ if(BALLBEAM_BUILD_PYTHON)
     bindings/bind_collocation.cpp
     bindings/bind_result.cpp
     bindings/bind_simulate.cpp
+    bindings/bind_controllers.cpp
     bindings/pickle_state.cpp
     bindings/bind_stop.cpp
     bindings/bind_options.cpp

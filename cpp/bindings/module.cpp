@@ -15,4 +15,5 @@ PYBIND11_MODULE(_core, m) {
   ballbeam::bindings::bind_collocation(m);
   ballbeam::bindings::bind_result(m);  // after the per-method results it is made from
   ballbeam::bindings::bind_simulate(m);
+  ballbeam::bindings::bind_literature_controllers(m);  // returns the Controller bound above
 }

@@ -32,6 +32,8 @@ void bind_grid(py::module_& m);
 void bind_shooting(py::module_& m);
 void bind_collocation(py::module_& m);
 void bind_simulate(py::module_& m);
+/// The controllers of the literature (controllers.hpp); after bind_simulate (their Controller).
+void bind_literature_controllers(py::module_& m);
 void bind_result(py::module_& m);
 
 /// The method named `name` ("shooting", ...); InvalidArgument (ValueError) otherwise.

@@ -12,10 +12,12 @@ __all__: list[str] = [
     "PROBLEM_FIELD_RULES",
     "BallBeamError",
     "CancelToken",
+    "CascadePdSettings",
     "CollocationOptions",
     "CollocationResult",
     "Controller",
     "Corrector",
+    "HauserSettings",
     "HybridResult",
     "Linearisation",
     "Lmm",
@@ -30,10 +32,13 @@ __all__: list[str] = [
     "automatic_intervals",
     "automatic_output_points",
     "automatic_segments",
+    "cascade_pd",
     "dynamics",
     "hamiltonian",
     "hamiltonian_jacobian",
     "hamiltonian_rhs",
+    "hauser",
+    "hauser_coordinates",
     "initial_nodes",
     "join_simulations",
     "linear_feedback",
@@ -566,9 +571,36 @@ class Controller:
         x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"],
     ) -> float: ...
 
+class HauserSettings:
+    gain_names: typing.ClassVar[tuple] = ("k1", "k2", "k3", "k4")
+
+    def __init__(
+        self, gains: typing.Any = None, cos_min: typing.SupportsFloat | typing.SupportsIndex = 0.1
+    ) -> None: ...
+    def __repr__(self) -> str: ...
+    @property
+    def cos_min(self) -> float: ...
+    @property
+    def gains(self) -> tuple[float, float, float, float]: ...
+
+class CascadePdSettings:
+    gain_names: typing.ClassVar[tuple] = ("kp_r", "kd_r", "kp_t", "kd_t")
+
+    def __init__(
+        self,
+        gains: typing.Any = None,
+        theta_ref_max: typing.SupportsFloat | typing.SupportsIndex = 0.5,
+    ) -> None: ...
+    def __repr__(self) -> str: ...
+    @property
+    def gains(self) -> tuple[float, float, float, float]: ...
+    @property
+    def theta_ref_max(self) -> float: ...
+
 def automatic_intervals(problem: Problem) -> int: ...
 def automatic_output_points(T: typing.SupportsFloat | typing.SupportsIndex) -> int: ...
 def automatic_segments(problem: Problem) -> int: ...
+def cascade_pd(problem: Problem, settings: CascadePdSettings = ...) -> Controller: ...
 def dynamics(
     problem: Problem, x: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], u: typing.Any
 ) -> typing.Any: ...
@@ -583,6 +615,10 @@ def hamiltonian_jacobian(
 def hamiltonian_rhs(
     problem: Problem, z: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]
 ) -> typing.Any: ...
+def hauser(problem: Problem, settings: HauserSettings = ...) -> Controller: ...
+def hauser_coordinates(
+    problem: Problem, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
+) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 1]"]: ...
 def initial_nodes(
     problem: Problem, initial_guess: typing.Any, segments: typing.SupportsInt | typing.SupportsIndex
 ) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"]: ...
