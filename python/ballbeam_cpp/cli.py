@@ -346,6 +346,8 @@ _BUILT_IN: Final[dict[str, Callable[[argparse.Namespace, Problem], Any]]] = {
     "linear": lambda args, problem: controllers.linear(args.gain),
     "optimal-open-loop": lambda args, problem: None,
     "optimal-feedback": lambda args, problem: controllers.optimal_feedback(args.period),
+    "hauser": lambda args, problem: controllers.hauser(problem),
+    "cascade-pd": lambda args, problem: controllers.cascade_pd(problem),
 }
 
 

@@ -3,7 +3,9 @@
 Each is a :class:`Controller`, run in a closed-loop simulation of the nonlinear model (the
 core's ``_core.simulate``) on a :class:`~ballbeam_cpp.Problem`; ``compare`` also accepts any
 callable ``u = f(t, x)``. ``Q = diag(problem.Q)`` and ``R = problem.R`` are the problem's
-weights. :func:`lqr` and :func:`tvlqr` need SciPy. Design notes: docs/design-compare.md.
+weights. :func:`lqr` and :func:`tvlqr` need SciPy. Two come from the literature, their laws
+run in the core: :func:`hauser` (approximate input-output linearisation) and
+:func:`cascade_pd` (a teaching lab's cascade). Design notes: docs/design-compare.md.
 """
 
 from __future__ import annotations
@@ -21,13 +23,21 @@ from .solution import Solution
 from .solve import default_method, solve
 
 __all__ = [
+    "CASCADE_PD_GAINS",
+    "CASCADE_PD_THETA_REF_MAX",
     "DEFAULT_TERMINAL_WEIGHT",
+    "HAUSER_COS_MIN",
+    "HAUSER_GAINS",
     "HOLD_WINDOW",
+    "CascadePD",
     "Controller",
     "Feedback",
+    "Hauser",
     "OpenLoop",
     "RecedingHorizon",
     "TimeVaryingFeedback",
+    "cascade_pd",
+    "hauser",
     "linear",
     "linearisation",
     "lqr",
@@ -42,6 +52,21 @@ DEFAULT_TERMINAL_WEIGHT: Final[float] = 1.0e4
 
 #: :func:`optimal_feedback` holds its last solution, not re-solving, this close to T (seconds).
 HOLD_WINDOW: Final[float] = 0.1
+
+#: Default gains ``(k1, k2, k3, k4)`` of :func:`hauser`: the LQR gain of the paper's problem
+#: mapped into the approximate coordinates, to 4 significant figures (the core's
+#: ``kHauserGains``).
+HAUSER_GAINS: Final[tuple[float, float, float, float]] = _core.HauserSettings().gains
+
+#: Default smallest ``|cos x3|`` :func:`hauser` divides by (``|x3|`` up to about 84 degrees).
+HAUSER_COS_MIN: Final[float] = _core.HauserSettings().cos_min
+
+#: Default gains ``(kp_r, kd_r, kp_t, kd_t)`` of :func:`cascade_pd`: both loops damped at 0.7,
+#: the outer at 0.7 rad/s, the inner 5 times as fast (the core's ``kCascadePdGains``).
+CASCADE_PD_GAINS: Final[tuple[float, float, float, float]] = _core.CascadePdSettings().gains
+
+#: Default largest ``|theta_ref|`` of :func:`cascade_pd`, rad (about 29 degrees).
+CASCADE_PD_THETA_REF_MAX: Final[float] = _core.CascadePdSettings().theta_ref_max
 
 Array = npt.NDArray[np.float64]
 
@@ -227,6 +252,149 @@ def tvlqr(
 def linear(K: npt.ArrayLike) -> Feedback:
     """Constant-gain feedback ``u = -K (x - xf)`` for a user's gain (4 finite numbers)."""
     return Feedback(K)
+
+
+class Hauser(Controller):
+    """Hauser, Sastry & Kokotovic's approximate input-output linearisation; see :func:`hauser`.
+
+    The core checks the gains and ``cos_min`` when it is made (ValueError naming the field).
+    """
+
+    name = "hauser"
+
+    def __init__(self, gains: npt.ArrayLike | None = None, cos_min: float = HAUSER_COS_MIN) -> None:
+        settings = _core.HauserSettings(gains, cos_min)
+        #: ``(k1, k2, k3, k4)`` of the outer loop ``v = -k . (psi(x) - psi(xf))``.
+        self.gains = settings.gains
+        #: Smallest ``|cos x3|`` the law divides by.
+        self.cos_min = settings.cos_min
+
+    def law(self, problem: Problem) -> _core.Controller:
+        return _core.hauser(problem.to_core(), _core.HauserSettings(self.gains, self.cos_min))
+
+    def __repr__(self) -> str:
+        return f"Hauser(gains={self.gains!r}, cos_min={self.cos_min!r})"
+
+
+class CascadePD(Controller):
+    """A teaching lab's cascade PD; see :func:`cascade_pd`.
+
+    The core checks the gains and ``theta_ref_max`` when it is made (ValueError naming the
+    field).
+    """
+
+    name = "cascade-pd"
+
+    def __init__(
+        self, gains: npt.ArrayLike | None = None, theta_ref_max: float = CASCADE_PD_THETA_REF_MAX
+    ) -> None:
+        settings = _core.CascadePdSettings(gains, theta_ref_max)
+        #: ``(kp_r, kd_r, kp_t, kd_t)``.
+        self.gains = settings.gains
+        #: Largest ``|theta_ref|``, rad.
+        self.theta_ref_max = settings.theta_ref_max
+
+    def law(self, problem: Problem) -> _core.Controller:
+        settings = _core.CascadePdSettings(self.gains, self.theta_ref_max)
+        return _core.cascade_pd(problem.to_core(), settings)
+
+    def __repr__(self) -> str:
+        return f"CascadePD(gains={self.gains!r}, theta_ref_max={self.theta_ref_max!r})"
+
+
+def hauser(
+    problem: Problem, gains: npt.ArrayLike | None = None, cos_min: float = HAUSER_COS_MIN
+) -> Hauser:
+    """Approximate input-output linearisation of Hauser, Sastry & Kokotovic (1992).
+
+    With ``c = alpha beta``, neglecting the centrifugal term ``alpha x1 x4^2`` gives the output
+    ``y = x1`` relative degree 4 (where ``cos x3 != 0``), with the approximate coordinates
+    ``psi = (x1, x2, -c sin x3, -c cos x3 x4)`` and ``psi4' = c sin x3 x4^2 - c cos x3 u``. The
+    law makes ``psi4' = v`` for the linear outer loop ``v = -k . (psi(x) - psi(xf))``::
+
+        u = (c sin x3 x4^2 - v) / (c cos_c x3)
+
+    where ``cos_c x3`` is ``cos x3`` moved away from 0 to ``|cos_c x3| >= cos_min``, its sign
+    kept, so that ``u`` is finite at every finite state. The approximate system's error then
+    obeys ``e'''' + k4 e''' + k3 e'' + k2 e' + k1 e = 0``. The simulation saturates ``u`` at
+    ``problem.umax``, as for every controller.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem to control, for the factories' common signature: the law reads ``alpha``,
+        ``beta`` and ``xf`` of the problem it is run on.
+    gains : array_like, optional
+        ``(k1, k2, k3, k4)``, 4 finite numbers; default :data:`HAUSER_GAINS` =
+        ``(7.007, 14.37, 11.24, 4.845)``, the paper's LQR gain ``K`` (Q = I, R = 1) mapped
+        into ``psi``: ``k1 = -c K1``, ``k2 = -c K2``, ``k3 = K3``, ``k4 = K4`` with
+        ``c = 0.7143 * 9.81``. Near ``xf = 0`` the law's linearisation is then that LQR law,
+        so what sets the two apart is the nonlinear part. Poles about ``-0.977 +- 1.653i``,
+        ``-1.011`` and ``-1.880``.
+    cos_min : float
+        Smallest ``|cos x3|`` divided by, in (0, 1]; default :data:`HAUSER_COS_MIN` = 0.1.
+
+    Returns
+    -------
+    Hauser
+        The controller; its law runs in the core (``_core.hauser``).
+
+    Raises
+    ------
+    ValueError
+        If there are not 4 gains, one is not finite, or ``cos_min`` is out of range.
+
+    References
+    ----------
+    J. Hauser, S. Sastry and P. Kokotovic, "Nonlinear control via approximate input-output
+    linearization: the ball and beam example", IEEE Trans. Automatic Control 37(3), 1992.
+    """
+    return Hauser(gains, cos_min)
+
+
+def cascade_pd(
+    problem: Problem, gains: npt.ArrayLike | None = None, theta_ref_max: float | None = None
+) -> CascadePD:
+    """The cascade PD of teaching labs: an outer ball-position loop, an inner beam-angle loop.
+
+    In the deviations ``e = x - xf``, with ``c = alpha beta`` (near rest ``r'' ~ -c theta``)::
+
+        theta_ref = clip((kp_r e1 + kd_r e2) / c, -theta_ref_max, theta_ref_max)
+        u = kp_t (theta_ref - e3) - kd_t e4
+
+    Unclipped and linearised, the closed loop's characteristic polynomial is
+    ``s^4 + kd_t s^3 + kp_t s^2 + kp_t kd_r s + kp_t kp_r``; the outer loop's sign assumes a
+    level target beam (``cos xf3 > 0``). The simulation saturates ``u`` at ``problem.umax``,
+    as for every controller.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem to control; its ``theta_max``, if set, caps the default ``theta_ref_max``.
+        The law reads ``alpha``, ``beta`` and ``xf`` of the problem it is run on.
+    gains : array_like, optional
+        ``(kp_r, kd_r, kp_t, kd_t)``, 4 finite numbers; default :data:`CASCADE_PD_GAINS` =
+        ``(0.49, 0.98, 12.25, 4.9)``: each loop ``s^2 + 2 zeta omega s + omega^2`` with
+        ``zeta = 0.7``, ``omega_r = 0.7`` rad/s outside and ``omega_t = 5 omega_r`` inside
+        (the rule of thumb that lets the outer loop treat the inner one as instantaneous).
+    theta_ref_max : float, optional
+        Largest ``|theta_ref|``, rad, finite and > 0; default the smaller of
+        :data:`CASCADE_PD_THETA_REF_MAX` = 0.5 and ``problem.theta_max``.
+
+    Returns
+    -------
+    CascadePD
+        The controller; its law runs in the core (``_core.cascade_pd``).
+
+    Raises
+    ------
+    ValueError
+        If there are not 4 gains, one is not finite, or ``theta_ref_max`` is out of range.
+    """
+    if theta_ref_max is None:
+        limit = problem.theta_max
+        theta_ref_max = min(CASCADE_PD_THETA_REF_MAX, math.inf if limit is None else limit)
+    return CascadePD(gains, theta_ref_max)
 
 
 def _replay(solution: Solution, start: float, stop: float) -> OpenLoop:
