@@ -230,7 +230,9 @@ SimulationResult Simulation::run() {
   } else {
     res_.status = SimulationStatus::Completed;
     res_.message = "reached T";
-    finish(problem_.T(), view<kNx>(cv.y()), cost);
+    // The problem's terminal cost phi (zero when every end is fixed) completes J_c.
+    const Vec4 x_end = view<kNx>(cv.y());
+    finish(problem_.T(), x_end, cost + terminal_cost(problem_, x_end, problem_.T()));
   }
   return res_;
 }

@@ -118,7 +118,8 @@ class _Solver:
         self, problem: Problem, previous: Solution, before: Solution | None = None, depth: int = 0
     ) -> Solution | None:
         """Warm shooting from ``previous`` (secant from ``before``), bisecting ``depth`` deep."""
-        if not previous.converged or previous.problem.T != problem.T:
+        # A free-T point runs its own search for T (its result's horizon is its T_opt).
+        if not previous.converged or previous.problem.T != problem.T or problem.free_T:
             return None
         step = _extrapolation(before, previous, problem)
         coarse = max(previous.segments or 0, self.min_segments)

@@ -27,7 +27,7 @@ from typing import Any, Final, TypeVar
 import numpy as np
 
 from . import _core, controllers
-from .compare import ComparisonReport, compare
+from .compare import ComparisonReport, compare, require_fixed_time
 from .io import OUTPUT_SUFFIXES, check_file_name, write_output
 from .plot import MAX_FPS, animate, plot_comparison, plot_solution, plot_sweep
 from .problem import FIELD_RULES, Problem
@@ -443,6 +443,8 @@ def _user_controller(spec: str) -> Callable[[float, Any], float]:
 def _controllers(args: argparse.Namespace, problem: Problem) -> tuple[dict[str, Any], Solution]:
     """The ``--controller`` choices by name, checked before the (slower) optimum, and that."""
     names = args.controller or []
+    if names:
+        require_fixed_time(problem)
     if args.gain is None and "linear" in names:
         raise ValueError("--controller linear needs --gain k1,k2,k3,k4")
     if args.gain is not None and names and "linear" not in names:  # animate: none chosen

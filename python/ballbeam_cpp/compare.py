@@ -19,7 +19,14 @@ from .problem import Problem
 from .solution import Solution, json_list
 from .solve import default_method, solve
 
-__all__ = ["CSV_COLUMNS", "ComparisonReport", "ControllerLike", "ControllerRun", "compare"]
+__all__ = [
+    "CSV_COLUMNS",
+    "ComparisonReport",
+    "ControllerLike",
+    "ControllerRun",
+    "compare",
+    "require_fixed_time",
+]
 
 Array = npt.NDArray[np.float64]
 
@@ -248,6 +255,22 @@ def _rate(name: str, problem: Problem, controller: object, optimal_cost: float) 
     )
 
 
+def require_fixed_time(problem: Problem) -> None:
+    """Refuse a free final time: a controller runs over ``[0, T]`` of a fixed ``T``.
+
+    Raises
+    ------
+    ValueError
+        If ``problem.free_T``; the message says how to rate at the optimal T.
+    """
+    if problem.free_T:
+        raise ValueError(
+            "controllers are rated on a fixed final time, but free_T is set: solve the "
+            "free-T problem, then rate on problem.replace(T=solution.T_opt, free_T=False, "
+            "time_weight=None)"
+        )
+
+
 def compare(
     problem: Problem | None,
     controllers: Mapping[str, ControllerLike] | Sequence[ControllerLike],
@@ -276,6 +299,8 @@ def compare(
 
     Raises
     ------
+    ValueError
+        If the problem's final time is free (``free_T``).
     RuntimeError
         If the optimum did not converge.
     TypeError
@@ -284,6 +309,7 @@ def compare(
         Whatever a Python controller raises, unchanged.
     """
     problem = Problem() if problem is None else problem
+    require_fixed_time(problem)
     if optimum is None:
         optimum = solve(problem, method=default_method(problem))
     if not optimum.converged:

@@ -31,13 +31,18 @@ from .solve import DEFAULT_TOL
 
 __all__ = ["PARAMETERS", "SweepResult", "parse_vary", "read_sweep", "run_sweep"]
 
-#: Entries of the vectors x0, xf and Q, as named here (``x0_1`` is r(0)).
+#: Entries of the vectors x0, xf and Q, as named here (``x0_1`` is r(0)), and of S.
 _ENTRIES: Final = tuple(f"{stem}_{i}" for stem in ("x0", "xf", "Q") for i in range(1, 5))
+_S_ENTRIES: Final = tuple(f"S_{i}" for i in range(1, 5))
 _Z0: Final = tuple(f"z0_{i}" for i in range(1, 9))
 
 #: Parameters a sweep can vary: the scalars, each entry of x0, xf and Q, ``Q`` (all four
-#: weights at once) and the limits.
-PARAMETERS: Final = ("T", "alpha", "beta", "R", *_ENTRIES[:8], "Q", *_ENTRIES[8:], *LIMITS)
+#: weights at once), the limits, the terminal weights of free components and the price of a
+#: free final time.
+PARAMETERS: Final = (
+    *("T", "alpha", "beta", "R", *_ENTRIES[:8], "Q", *_ENTRIES[8:], *LIMITS),
+    *(*_S_ENTRIES, "time_weight"),
+)
 
 #: Output formats by file suffix.
 SUFFIXES: Final[tuple[str, ...]] = (".csv", ".npz", ".parquet")
@@ -48,18 +53,29 @@ MAX_POINTS: Final[int] = 10_000_000
 #: Fewest seconds between two snapshots of an NPZ or Parquet table (docs/design-sweep.md).
 _SNAPSHOT_INTERVAL_S: Final[float] = 2.0
 
-_PROBLEM_COLUMNS: Final = ("T", "alpha", "beta", *_ENTRIES, "R", *LIMITS)
+_PROBLEM_COLUMNS: Final = (
+    "T",
+    "alpha",
+    "beta",
+    *_ENTRIES,
+    "R",
+    *LIMITS,
+    *_S_ENTRIES,
+    "time_weight",
+)
 
 #: The table's columns and their types, in order.
 COLUMNS: Final[tuple[tuple[str, str], ...]] = (
     ("index", "int"),
     *((name, "float") for name in _PROBLEM_COLUMNS),
+    ("free_final", "str"),
     ("method", "str"),
     ("tol", "float"),
     ("status", "str"),
     ("converged", "bool"),
     ("start", "str"),
     ("cost", "float"),
+    ("T_opt", "float"),
     *((name, "float") for name in _Z0),
     ("iterations", "int"),
     ("segments", "int"),
@@ -82,7 +98,7 @@ _TYPES: Final[dict[str, tuple[type, Callable[[str], Any]]]] = {
 }
 
 #: Columns that must agree between a table and the sweep that resumes it.
-_IDENTITY: Final[tuple[str, ...]] = ("index", *_PROBLEM_COLUMNS, "method", "tol")
+_IDENTITY: Final[tuple[str, ...]] = ("index", *_PROBLEM_COLUMNS, "free_final", "method", "tol")
 
 _VARIED_KEY: Final = "ballbeam_cpp.varied"
 
@@ -173,7 +189,7 @@ def _point(base: Problem, values: dict[str, float]) -> Problem:
     fields: dict[str, Any] = {}
     for name, value in values.items():
         stem, _, entry = name.partition("_")
-        if name == "Q" or (stem in ("x0", "xf", "Q") and entry.isdigit()):
+        if name == "Q" or (stem in ("x0", "xf", "Q", "S") and entry.isdigit()):
             vector = fields.setdefault(stem, getattr(base, stem).copy())
             vector[int(entry) - 1 if entry else slice(None)] = value
         else:
@@ -189,9 +205,13 @@ def _point(base: Problem, values: dict[str, float]) -> Problem:
 
 
 def _problem_values(problem: Problem) -> dict[str, float]:
-    """The problem's columns (NaN for an unset limit)."""
-    values = dict(zip(_ENTRIES, np.concatenate((problem.x0, problem.xf, problem.Q)).tolist()))
+    """The problem's columns (NaN for an unset limit and a fixed T's time_weight; free_final
+    as its components, e.g. "3,4", "" when every end is fixed)."""
+    vectors = np.concatenate((problem.x0, problem.xf, problem.Q, problem.S)).tolist()
+    values = dict(zip((*_ENTRIES, *_S_ENTRIES), vectors))
     values.update((name, getattr(problem, name)) for name in ("T", "alpha", "beta", "R"))
+    values["time_weight"] = math.nan if problem.time_weight is None else problem.time_weight
+    values["free_final"] = ",".join(map(str, problem.free_final))
     return {**values, **dict.fromkeys(LIMITS, math.nan), **problem.limits}
 
 

@@ -178,3 +178,66 @@ TEST(Shooting, IterationLimitIsReportedNotHidden) {
   EXPECT_EQ(sol.status, bb::Status::MaxIterations);
   EXPECT_FALSE(sol.message.empty());
 }
+
+namespace {
+
+bb::Problem with_final(const bb::FinalConditions& ends, double T = 6.0) {
+  return bb::Problem(0.7143, 9.81, T, bb::Vec4(2.0, 0.0, 0.0, 0.0), bb::Vec4::Zero(),
+                     bb::Vec4::Ones(), 1.0, {}, ends);
+}
+
+}  // namespace
+
+TEST(ShootingFinalConditions, FreeComponentsMeetTheTransversalityCondition) {
+  bb::FinalConditions ends;
+  ends.free_mask = 0b1100;  // x3(T), x4(T) free
+  ends.S = bb::Vec4(0.0, 0.0, 1.0, 3.0);
+  const bb::Problem p = with_final(ends);
+  const bb::Solution sol = bb::solve_shooting(p);
+  ASSERT_TRUE(sol.converged()) << sol.message;
+  const bb::Vec8& zT = sol.z.back();
+  // Fixed x1, x2 reach xf; the free ones satisfy lambda_i(T) = 2 S_i x_i(T). The bound is
+  // the paper case's boundary residual promise (1e-8) at the default tol.
+  EXPECT_LT(std::abs(zT[0]) + std::abs(zT[1]), 1e-8);
+  EXPECT_NEAR(zT[6], 2.0 * 1.0 * zT[2], 1e-8);
+  EXPECT_NEAR(zT[7], 2.0 * 3.0 * zT[3], 1e-8);
+  EXPECT_GT(std::abs(zT[2]), 1e-4);  // the ends really are free (not pinned at 0)
+  EXPECT_LT(sol.boundary_residual, 1e-8);
+  // phi is in the cost: a free end costs less than the fixed one, and J includes phi.
+  EXPECT_LT(sol.cost, kPaperCost);
+  EXPECT_GT(sol.cost, bb::terminal_cost(p, zT.head<4>(), 6.0));
+}
+
+TEST(ShootingFinalConditions, FreeFinalTimeMakesTheHamiltonianMinusTheWeight) {
+  bb::FinalConditions ends;
+  ends.free_T = true;
+  ends.time_weight = 1.0;
+  double T_opt = 0.0;
+  for (double guess : {2.0, 6.0, 20.0}) {
+    const bb::Solution sol = bb::solve_shooting(with_final(ends, guess));
+    ASSERT_TRUE(sol.converged()) << guess << ": " << sol.message;
+    // H is constant and equals -w along the free-T optimum; the certificate is the final
+    // pass's (integration tolerance 1e-12 times the growth over the horizon).
+    for (double H : sol.hamiltonian) EXPECT_NEAR(H, -1.0, 1e-8);
+    EXPECT_EQ(sol.problem.T(), sol.node_times.back());
+    EXPECT_EQ(sol.t.back(), sol.problem.T());
+    if (T_opt == 0.0) T_opt = sol.problem.T();
+    // The same optimum from every guess, to the Newton tolerance (1e-10) times its scale.
+    EXPECT_NEAR(sol.problem.T(), T_opt, 1e-8) << guess;
+  }
+  EXPECT_GT(T_opt, 2.0);
+  EXPECT_LT(T_opt, 6.0);
+}
+
+TEST(ShootingFinalConditions, ARefusedFreeTimeSaysWhy) {
+  bb::FinalConditions ends;
+  ends.free_T = true;
+  ends.time_weight = 0.0;
+  EXPECT_THROW(with_final(ends), bb::InvalidArgument);
+  ends.free_T = false;
+  ends.time_weight = 1.0;
+  EXPECT_THROW(with_final(ends), bb::InvalidArgument);
+  ends = {};
+  ends.S = bb::Vec4(1.0, 0.0, 0.0, 0.0);  // a weight on a fixed component
+  EXPECT_THROW(with_final(ends), bb::InvalidArgument);
+}

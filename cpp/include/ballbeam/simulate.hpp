@@ -97,7 +97,8 @@ struct SimulationResult {
   /// CVODES trial time slightly past the last step.
   double diverged_at = std::numeric_limits<double>::quiet_NaN();
   std::string message;
-  /// J_c over [0, t_end] where t_end = t.back() (= T when completed).
+  /// J_c over [0, t_end] where t_end = t.back() (= T when completed), with the problem's
+  /// terminal cost phi(x(T), T) when completed.
   double cost = std::numeric_limits<double>::quiet_NaN();
   /// max_i |x_i(t_end) - xf_i|.
   double terminal_error = std::numeric_limits<double>::quiet_NaN();
