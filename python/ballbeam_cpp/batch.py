@@ -8,9 +8,9 @@ from __future__ import annotations
 import itertools
 import numbers
 import os
-from collections.abc import Generator, Iterable, Sequence
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-from typing import Any, Final
+from typing import Any, Final, Optional
 
 import numpy as np
 import numpy.typing as npt
@@ -22,6 +22,8 @@ from .solve import DEFAULT_TOL, check_options, solve
 
 __all__ = ["Batch", "progress_bar", "solve_many"]
 
+#: The method a point falls back to when cold shooting fails.
+_FALLBACK: Final = "hybrid"
 #: Methods whose solves can start from shooting nodes (the hybrid polishes by shooting).
 _WARM_METHODS: Final[frozenset[str]] = frozenset({"shooting", "hybrid"})
 
@@ -158,7 +160,10 @@ class _Solver:
         return solution.converged or solution.status is Status.time_limit
 
     def chunk(self, problems: Sequence[Problem]) -> list[Solution]:
-        solutions: list[Solution] = []
+        return list(self.solutions(problems))
+
+    def solutions(self, problems: Sequence[Problem]) -> Iterator[Solution]:
+        """The chunk's solutions one by one; only the last two converged ones are kept."""
         last: Solution | None = None  # the chunk's last converged solution
         before: Solution | None = None  # and the one before it
         for problem in problems:
@@ -168,25 +173,37 @@ class _Solver:
             if solution is None:
                 solution = solve(problem, self.method, **self.options).with_start("cold")
                 if not self._final(solution) and self.method == "shooting":
-                    solution = solve(problem, "hybrid", **self.options).with_start("fallback")
+                    solution = solve(problem, _FALLBACK, **self.options).with_start("fallback")
                     self._final(solution)  # raises if the batch was cancelled meanwhile
-            solutions.append(solution)
+            yield solution
             if solution.converged:
                 before, last = last, solution
-        return solutions
 
 
 #: How a batch solves each chunk: method, tol, warm_start and the solve options.
 _Settings = tuple[str, float, bool, dict[str, Any]]
-#: Chunks (their input indices) with their solutions, as they finish.
-_Stream = Generator[tuple[list[int], list[Solution]], None, None]
+#: What the worker makes of each solution of a chunk, from its input index: a sweep's rows, a
+#: rating map's (rows are small, so that is what comes back); ``None`` keeps the solutions.
+Finish = Optional[Callable[[int, Solution], Any]]
+#: Chunks (their input indices) with what they gave, solutions or ``finish``'s, as they finish.
+_Stream = Generator[tuple[list[int], list[Any]], None, None]
 
 
 def _solve_chunk(
-    problems: Sequence[Problem], settings: _Settings, cancel: _core.CancelToken | None = None
-) -> tuple[str, list[Solution]]:
-    """The worker's package version and the solutions of one chunk."""
-    return str(_core.__version__), _Solver(*settings, cancel).chunk(problems)
+    chunk: Sequence[int],
+    problems: Sequence[Problem],
+    settings: _Settings,
+    finish: Finish = None,
+    cancel: _core.CancelToken | None = None,
+) -> tuple[str, list[Any]]:
+    """The worker's package version and the results of one chunk (its solutions, or what
+    ``finish`` makes of each). Nothing but the chunk's own points goes into them: whichever
+    worker runs a chunk, and however often (Dask re-runs the chunks of a lost worker), the
+    results are the same."""
+    solutions = _Solver(*settings, cancel).solutions(problems)
+    if finish is None:
+        return str(_core.__version__), list(solutions)
+    return str(_core.__version__), [finish(i, s) for i, s in zip(chunk, solutions)]
 
 
 def progress_bar(total: int, done: int, enabled: bool, label: str) -> Any:
@@ -256,6 +273,11 @@ class Batch:
         order = _solve_order(self.problems)
         self.chunks = [order[i : i + size] for i in range(0, len(order), size)]
 
+    def method_of(self, start: str) -> str:
+        """The method of a point's solution, from its ``Solution.start``: the hybrid for a
+        shooting batch's fallback, else the batch's."""
+        return _FALLBACK if start == "fallback" and self.method == "shooting" else self.method
+
     def solve(self, progress: bool) -> list[Solution]:
         """The solutions of all the problems, in their order, with a progress bar."""
         results: dict[int, Solution] = {}
@@ -265,18 +287,21 @@ class Batch:
                 bar.update(len(chunk))
         return [results[index] for index in range(len(self.problems))]
 
-    def stream(self, chunks: Sequence[list[int]]) -> _Stream:
-        """Yield each of ``chunks`` with its solutions as it finishes (in any order), solved in
-        threads or on the Dask client; closing it early (an exception, Ctrl-C) stops and drops
-        the running chunks, cancels the others and waits for the threads."""
+    def stream(self, chunks: Sequence[list[int]], finish: Finish = None) -> _Stream:
+        """Yield each of ``chunks`` with its solutions (or what ``finish``, run by the worker
+        that solved them, makes of each) as it finishes, in any order, solved in threads or on
+        the Dask client; closing it early (an exception, Ctrl-C) stops and drops the running
+        chunks, cancels the others and waits for the threads."""
         if self.client is not None:
-            yield from self._stream_dask(chunks, self.client)
+            yield from self._stream_dask(chunks, self.client, finish)
             return
         cancel = _core.CancelToken()
         pool = ThreadPoolExecutor(max_workers=max(1, min(self.workers, len(chunks))))
         try:
             live = {  # in chunk order
-                pool.submit(_solve_chunk, self._points(chunk), self.settings, cancel): chunk
+                pool.submit(
+                    _solve_chunk, chunk, self._points(chunk), self.settings, finish, cancel
+                ): chunk
                 for chunk in chunks
             }
             while live:
@@ -287,7 +312,7 @@ class Batch:
             cancel.set()  # stops the running solves; the queued chunks never start
             pool.shutdown(wait=True, cancel_futures=True)
 
-    def _stream_dask(self, chunks: Sequence[list[int]], client: Any) -> _Stream:
+    def _stream_dask(self, chunks: Sequence[list[int]], client: Any, finish: Finish) -> _Stream:
         from dask.distributed import as_completed
 
         threads = sum(client.nthreads().values())
@@ -298,7 +323,8 @@ class Batch:
 
         def submit(more: Iterable[list[int]]) -> None:
             for chunk in more:
-                future = client.submit(_solve_chunk, self._points(chunk), self.settings, pure=False)
+                arguments = (chunk, self._points(chunk), self.settings, finish)
+                future = client.submit(_solve_chunk, *arguments, pure=False)
                 live[future] = chunk
                 running.add(future)
 

@@ -8,23 +8,19 @@ they finish, so that an interrupted sweep keeps its rows and can resume (docs/de
 from __future__ import annotations
 
 import contextlib
-import csv
-import importlib.util
-import io
+import functools
 import itertools
 import math
 import os
-import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from pathlib import Path
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
 
-from . import _display
-from .batch import Batch, progress_bar
-from .io import check_file_name
+from . import _display, _table
+from ._table import Row, Schema, Table, checked_path
+from .batch import Batch, Finish, progress_bar
 from .problem import LIMITS, Problem
 from .solution import Solution
 from .solve import DEFAULT_TOL
@@ -45,13 +41,10 @@ PARAMETERS: Final = (
 )
 
 #: Output formats by file suffix.
-SUFFIXES: Final[tuple[str, ...]] = (".csv", ".npz", ".parquet")
+SUFFIXES: Final[tuple[str, ...]] = _table.SUFFIXES
 
 #: Largest grid a sweep accepts (its table is held in memory).
 MAX_POINTS: Final[int] = 10_000_000
-
-#: Fewest seconds between two snapshots of an NPZ or Parquet table (docs/design-sweep.md).
-_SNAPSHOT_INTERVAL_S: Final[float] = 2.0
 
 _PROBLEM_COLUMNS: Final = (
     "T",
@@ -89,20 +82,11 @@ COLUMNS: Final[tuple[tuple[str, str], ...]] = (
 _NAMES: Final[tuple[str, ...]] = tuple(name for name, _ in COLUMNS)
 _KIND: Final[dict[str, str]] = dict(COLUMNS)
 
-#: Each column kind's numpy type and the parser of its CSV text.
-_TYPES: Final[dict[str, tuple[type, Callable[[str], Any]]]] = {
-    "int": (np.int64, int),
-    "float": (np.float64, float),
-    "bool": (np.bool_, "True".__eq__),
-    "str": (np.str_, str),
-}
-
-#: Columns that must agree between a table and the sweep that resumes it.
-_IDENTITY: Final[tuple[str, ...]] = ("index", *_PROBLEM_COLUMNS, "free_final", "method", "tol")
-
-_VARIED_KEY: Final = "ballbeam_cpp.varied"
-
-Row = dict[str, Any]
+#: The sweep's table; ``index``, the problem and ``method``/``tol`` must agree between a table
+#: and the sweep that resumes it.
+_SWEEP: Final = Schema(
+    "sweep", COLUMNS, ("index", *_PROBLEM_COLUMNS, "free_final", "method", "tol")
+)
 
 
 # -- the grid -----------------------------------------------------------------------------
@@ -129,7 +113,7 @@ def parse_vary(text: str) -> tuple[str, tuple[float, ...]]:
     """
 
     def error(why: str) -> ValueError:
-        return ValueError(f"vary {text!r}: {why}")
+        return ValueError(f"--vary {text!r}: {why}")
 
     name, equals, spec = text.partition("=")
     name = name.strip()
@@ -184,6 +168,11 @@ def _axes(vary: Mapping[str, Sequence[float]]) -> dict[str, tuple[float, ...]]:
     return axes
 
 
+def _grid(base: Problem, axes: Mapping[str, Sequence[float]]) -> list[Problem]:
+    """The problems of the grid, in C order (the last parameter fastest)."""
+    return [_point(base, dict(zip(axes, v))) for v in itertools.product(*axes.values())]
+
+
 def _point(base: Problem, values: dict[str, float]) -> Problem:
     """``base`` with the varied values in; a value the problem refuses names the parameter."""
     fields: dict[str, Any] = {}
@@ -228,152 +217,6 @@ def _row(index: int, solution: Solution) -> Row:
             value = getattr(solution, name)
             row[name] = _ABSENT[_KIND[name]] if value is None else value
     return row
-
-
-def _csv_text(rows: Iterable[Row], header: bool = False) -> str:
-    """The CSV lines of ``rows`` (a float as its shortest exact text), after a header if asked."""
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, _NAMES, lineterminator="\n")
-    if header:
-        writer.writeheader()
-    writer.writerows(rows)
-    return buffer.getvalue()
-
-
-def _read_csv(path: Path, repair: bool) -> list[Row]:
-    """Rows of a CSV table but a last line cut short by a crash (removed if ``repair``)."""
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        data = data[: data.rfind(b"\n") + 1]
-        if repair:
-            with path.open("r+b") as file:
-                file.truncate(len(data))
-    reader = csv.reader(io.StringIO(data.decode("utf-8"), newline=""))
-    header = next(reader, None)
-    if header is not None and tuple(header) != _NAMES:
-        raise ValueError(f"{path} is not a ballbeam-cpp sweep table (unexpected columns)")
-    rows = []
-    for fields in reader:
-        if len(fields) != len(_NAMES):
-            raise ValueError(f"{path}, line {reader.line_num}: expected {len(_NAMES)} fields")
-        row = {}
-        for (name, kind), text in zip(COLUMNS, fields):
-            if kind == "bool" and text not in ("True", "False"):
-                raise ValueError(f"column {name}: {text!r} is not True or False")
-            row[name] = _TYPES[kind][1](text)
-        rows.append(row)
-    return rows
-
-
-def _columns(rows: dict[int, Row]) -> dict[str, npt.NDArray[Any]]:
-    """The table of ``rows`` (by index) by column, in grid order."""
-    ordered = [rows[index] for index in sorted(rows)]
-    return {
-        name: np.array([row[name] for row in ordered], dtype=_TYPES[kind][0])
-        for name, kind in COLUMNS
-    }
-
-
-def _rows_of(columns: Mapping[str, Any]) -> list[Row]:
-    missing = [name for name in _NAMES if name not in columns]
-    if missing:
-        raise ValueError(f"not a ballbeam-cpp sweep table (missing {', '.join(missing)})")
-    lists = (np.asarray(columns[name]).tolist() for name in _NAMES)
-    return [dict(zip(_NAMES, values)) for values in zip(*lists)]
-
-
-def _journal(path: Path) -> Path:
-    """Where rows are appended: a CSV table itself, an NPZ or Parquet table's journal."""
-    return path if path.suffix.lower() == ".csv" else path.with_name(f"{path.name}.journal.csv")
-
-
-def _recorded(path: Path, repair: bool) -> tuple[dict[int, Row], tuple[str, ...]]:
-    """The rows by index at ``path`` and its journal (which has the last word), and the axes."""
-    rows: list[Row] = []
-    varied: Iterable[str] = ()
-    suffix = path.suffix.lower()
-    if path.exists() and suffix == ".npz":
-        with np.load(path, allow_pickle=False) as data:
-            columns = dict(data)
-        rows, varied = _rows_of(columns), columns.get("varied", np.array([])).tolist()
-    elif path.exists() and suffix == ".parquet":
-        import pyarrow.parquet as pq
-
-        table = pq.read_table(path)
-        text = (table.schema.metadata or {}).get(_VARIED_KEY.encode(), b"").decode()
-        rows, varied = _rows_of(table.to_pydict()), filter(None, text.split(","))
-    if _journal(path).exists():
-        rows += _read_csv(_journal(path), repair)
-    return {int(row["index"]): row for row in rows}, tuple(varied)
-
-
-def _checked_path(output: str | os.PathLike[str], resume: bool | None = None) -> Path:
-    """``output`` as a path, checked for reading a table or (``resume`` given) writing one."""
-    path = Path(output)
-    suffix = check_file_name("output", path, SUFFIXES, folder=resume is not None)
-    if suffix == ".parquet" and importlib.util.find_spec("pyarrow") is None:
-        raise ValueError('Parquet output needs pyarrow: pip install "ballbeam-cpp[parquet]"')
-    if resume is False and (path.exists() or _journal(path).exists()):
-        raise ValueError(
-            f"output {str(path)!r} exists: resume it (resume=True, --resume) or remove it"
-        )
-    return path
-
-
-class _Table:
-    """The sweep's rows so far, appended to :func:`_journal` batch by batch as they come."""
-
-    def __init__(self, path: Path, varied: Sequence[str], rows: dict[int, Row]) -> None:
-        self.path = path
-        self.varied = tuple(varied)
-        self.rows = rows
-        journal = _journal(path)
-        self.snapshot = journal != path
-        self.journal = journal.open("a", newline="", encoding="utf-8")
-        if self.journal.tell() == 0:  # a new journal (flushed with its first rows)
-            self.journal.write(_csv_text((), header=True))
-        self.next_snapshot = time.monotonic() + _SNAPSHOT_INTERVAL_S
-
-    def add(self, rows: Sequence[Row]) -> None:
-        self.journal.write(_csv_text(rows))
-        self.journal.flush()
-        self.rows.update((row["index"], row) for row in rows)
-        if self.snapshot and time.monotonic() >= self.next_snapshot:
-            self.write_snapshot()
-
-    def write_snapshot(self) -> None:
-        """Write the whole table in grid order, atomically (a temporary file renamed over it)."""
-        started = time.monotonic()
-        temporary = self.path.with_name(f".{self.path.name}.tmp")
-        suffix = self.path.suffix.lower()
-        if suffix == ".csv":
-            rows = map(self.rows.__getitem__, sorted(self.rows))
-            temporary.write_bytes(_csv_text(rows, header=True).encode())
-        elif suffix == ".npz":
-            with temporary.open("wb") as file:
-                arrays: dict[str, Any] = _columns(self.rows)
-                np.savez(file, varied=np.array(self.varied, dtype=np.str_), **arrays)
-        else:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-
-            metadata = {_VARIED_KEY: ",".join(self.varied)}
-            pq.write_table(pa.table(_columns(self.rows), metadata=metadata), temporary)
-        os.replace(temporary, self.path)
-        finished = time.monotonic()
-        self.next_snapshot = finished + max(_SNAPSHOT_INTERVAL_S, 10.0 * (finished - started))
-
-    def __enter__(self) -> _Table:
-        return self
-
-    def __exit__(self, *error: object) -> None:
-        """Close the journal, write the table (a CSV one once complete, in grid order)."""
-        complete = error[0] is None
-        self.journal.close()
-        if complete or self.snapshot:
-            self.write_snapshot()
-        if complete and self.snapshot:
-            _journal(self.path).unlink(missing_ok=True)
 
 
 # -- results ------------------------------------------------------------------------------
@@ -488,10 +331,7 @@ class SweepResult:
         ('index', [1.0, 2.0], ['converged', 'converged'])
         >>> folder.cleanup()
         """
-        pandas = _display.require("pandas", "pandas", "SweepResult.to_pandas")
-        index = pandas.Index(self.columns["index"], name="index", copy=True)
-        columns = {name: self.columns[name] for name in _NAMES if name != "index"}
-        return pandas.DataFrame(columns, index=index, copy=True)
+        return _SWEEP.frame(self.columns, "SweepResult.to_pandas")
 
     def to_xarray(self) -> Any:
         """Return the grid of the sweep as an xarray Dataset.
@@ -599,13 +439,16 @@ def read_sweep(path: str | os.PathLike[str]) -> SweepResult:
     ValueError
         If ``path`` is not the name or the file of a sweep table.
     """
-    target = _checked_path(path)
-    rows, varied = _recorded(target, repair=False)
-    if not target.exists() and not rows:
-        raise FileNotFoundError(f"no sweep table at {target}")
-    result = SweepResult(_columns(rows), {})
-    result.axes = {name: np.array(list(dict.fromkeys(result[name].tolist()))) for name in varied}
-    return result
+    columns, varied = _SWEEP.read(path)
+    return SweepResult(columns, _axes_of(columns, varied))
+
+
+def _axes_of(columns: Mapping[str, npt.NDArray[Any]], varied: Sequence[str]) -> dict[str, Any]:
+    """Each varied column's values in order of first appearance (``Q``: the ``Q_1`` column)."""
+    return {
+        name: list(dict.fromkeys(columns["Q_1" if name == "Q" else name].tolist()))
+        for name in varied
+    }
 
 
 def run_sweep(
@@ -660,50 +503,59 @@ def run_sweep(
     if not isinstance(base, Problem):
         raise TypeError(f"base must be a Problem, got {type(base).__name__}")
     axes = _axes(vary)
-    target = _checked_path(output, bool(resume))
-    problems = [_point(base, dict(zip(axes, v))) for v in itertools.product(*axes.values())]
-    batch = Batch(problems, method, tol, workers, client, warm_start, chunk_size, solve_options)
-    table = _Table(target, list(axes), _resumed(target, batch) if resume else {})
-    _solve_into(table, batch, progress)
-    return SweepResult(_columns(table.rows), axes)
+    target = checked_path(output, bool(resume))
+    batch = Batch(
+        _grid(base, axes), method, tol, workers, client, warm_start, chunk_size, solve_options
+    )
+    recorded = {}
+    if resume:
+        recorded = _SWEEP.resumed(target, len(batch.problems), functools.partial(_planned, batch))
+    table = Table(_SWEEP, target, list(axes), recorded)
+    _solve_into(table, batch, _sweep_rows, 1, progress)
+    return SweepResult(_SWEEP.arrays(table.rows), axes)
 
 
-def _resumed(path: Path, batch: Batch) -> dict[int, Row]:
-    """The rows recorded at ``path`` (repaired), checked to come from the sweep of ``batch``."""
-    rows = _recorded(path, repair=True)[0]
-    for index, row in rows.items():
-        if not 0 <= index < len(batch.problems):
-            raise ValueError(f"{path} has point {index}, beyond this sweep's {len(batch.problems)}")
-        planned: Row = {"index": index, **_problem_values(batch.problems[index])}
-        planned.update(method=batch.method, tol=batch.tol)
-        for name in _IDENTITY:
-            recorded, wanted = row[name], planned[name]
-            # NaN (an unset limit) is the one value not equal to itself.
-            if recorded != wanted and not (recorded != recorded and wanted != wanted):
-                raise ValueError(
-                    f"{path} was written by another sweep: point {index} has {name}="
-                    f"{recorded!r}, this sweep {wanted!r} (same --vary, "
-                    "problem and solver flags are needed to resume)"
-                )
-    return rows
+def _planned(batch: Batch, index: int, recorded: Row) -> Row:
+    """The identity of the sweep's row ``index``: its point's problem and the solver's (the
+    hybrid's for a point ``recorded`` as a fallback)."""
+    row: Row = {"index": index, **_problem_values(batch.problems[index])}
+    return {**row, "method": batch.method_of(recorded["start"]), "tol": batch.tol}
 
 
-def _solve_into(table: _Table, batch: Batch, progress: bool) -> None:
-    """Solve the chunks of ``batch`` that ``table`` lacks, add their rows, close ``table``."""
-    todo = [chunk for chunk in batch.chunks if not table.rows.keys() >= set(chunk)]
-    failed = sum(not row["converged"] for row in table.rows.values())
-    with table, progress_bar(len(batch.problems), len(table.rows), progress, "sweep") as bar:
+def _sweep_rows(index: int, solution: Solution) -> list[Row]:
+    """A sweep's row of a point (made by the worker that solved it)."""
+    return [_row(index, solution)]
+
+
+def _solve_into(table: Table, batch: Batch, finish: Finish, per_point: int, progress: bool) -> None:
+    """Solve the chunks of ``batch`` that ``table`` lacks, add the rows ``finish`` makes of
+    their solutions (``per_point`` a point, those of point ``p`` indexed ``p * per_point + k``,
+    each with the optimum's ``converged``) and close ``table``."""
+
+    def missing(point: int) -> bool:
+        return any(point * per_point + k not in table.rows for k in range(per_point))
+
+    todo = [chunk for chunk in batch.chunks if any(map(missing, chunk))]
+    done = len(batch.problems) - sum(map(missing, range(len(batch.problems))))
+
+    def failures(rows: Iterable[Row]) -> int:  # points, counted by their first row
+        return sum(not row["converged"] for row in rows if row["index"] % per_point == 0)
+
+    failed = failures(table.rows.values())
+    label = table.schema.what
+    with table, progress_bar(len(batch.problems), done, progress, label) as bar:
         if failed:
             bar.set_postfix(failed=failed)
-        with contextlib.closing(_stream(batch, todo)) as stream:
-            for chunk, solutions in stream:
+        with contextlib.closing(_stream(batch, todo, finish)) as stream:
+            for chunk, made in stream:
+                solved = sum(map(missing, chunk))
                 # A chunk re-solved on resume reproduces its recorded rows: keep those.
-                rows = [_row(i, s) for i, s in zip(chunk, solutions) if i not in table.rows]
+                rows = [row for part in made for row in part if row["index"] not in table.rows]
                 table.add(rows)
-                failed += sum(not row["converged"] for row in rows)
+                failed += failures(rows)
                 if failed:
                     bar.set_postfix(failed=failed)
-                bar.update(len(rows))
+                bar.update(solved)
 
 
 #: The chunks' results as they finish (a seam the interruption tests cut into).

@@ -3,6 +3,9 @@ with which the tests compare against it (each justified where it is defined)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from typing import Any
+
 import numpy as np
 
 #: z(0) = [x(0), lambda(0)] returned by COLNEW in the paper (Section 4).
@@ -53,3 +56,19 @@ def default_sigint() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def interrupt_after(monkeypatch: Any, chunks: int) -> None:
+    """Make the next sweep or rating map raise KeyboardInterrupt (as Ctrl-C would) once
+    ``chunks`` chunks are in its table (through the seam ``sweep._stream``)."""
+    from ballbeam_cpp import sweep
+
+    original = sweep._stream
+
+    def interrupted(*args: Any) -> Iterator[Any]:
+        for count, item in enumerate(original(*args)):
+            if count == chunks:
+                raise KeyboardInterrupt
+            yield item
+
+    monkeypatch.setattr(sweep, "_stream", interrupted)

@@ -8,17 +8,15 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from paper import default_sigint
+from paper import default_sigint, interrupt_after
 
 import ballbeam_cpp
 from ballbeam_cpp import Problem, read_sweep, run_sweep, solve_many
-from ballbeam_cpp import sweep as sweep_module
 from ballbeam_cpp.cli import main
 from ballbeam_cpp.sweep import COLUMNS, parse_vary
 
@@ -139,19 +137,6 @@ def test_formats_hold_the_same_table(
 # -- interruption and resume --------------------------------------------------------------
 
 
-def _interrupt_after(monkeypatch: pytest.MonkeyPatch, chunks: int) -> None:
-    """Make the next sweep raise KeyboardInterrupt (as Ctrl-C would) after ``chunks``."""
-    original = sweep_module._stream
-
-    def interrupted(*args: Any) -> Iterator[Any]:
-        for count, item in enumerate(original(*args)):
-            if count == chunks:
-                raise KeyboardInterrupt
-            yield item
-
-    monkeypatch.setattr(sweep_module, "_stream", interrupted)
-
-
 @pytest.mark.parametrize("suffix", [".csv", ".npz", PARQUET])
 def test_interrupt_then_resume_gives_the_uninterrupted_table(
     tmp_path: Path,
@@ -160,7 +145,7 @@ def test_interrupt_then_resume_gives_the_uninterrupted_table(
     reference: ballbeam_cpp.SweepResult,
 ) -> None:
     path = tmp_path / f"sweep{suffix}"
-    _interrupt_after(monkeypatch, 3)
+    interrupt_after(monkeypatch, 3)
     with pytest.raises(KeyboardInterrupt):
         _sweep(path)
     partial = read_sweep(path)  # a valid table with the three finished chunks
@@ -401,3 +386,19 @@ def test_a_table_varying_all_weights_reads_back_with_its_axis(tmp_path: Path, su
     assert back.varied == ("Q",) and list(back.axes["Q"]) == [1.0, 2.0]
     assert np.array_equal(back.grid("cost"), written.grid("cost"))
     assert np.array_equal(back["Q"], back["Q_4"])
+
+
+def test_resume_keeps_the_points_the_fallback_solved(tmp_path: Path) -> None:
+    # Cold shooting held to 8 Newton iterations fails on this far, long, heavily weighted
+    # problem, and the hybrid solves it: the row's method is hybrid, in a shooting sweep.
+    hard = Problem(T=20.0, x0=(-3.0, 0.5, 0.3, -0.5), Q=(10.0, 1.0, 10.0, 1.0), R=0.01)
+    path, vary = tmp_path / "fallback.csv", {"R": (0.01,)}
+    first = run_sweep(hard, vary, path, max_iter=8, progress=False)
+    assert (first["start"][0], first["method"][0], first["status"][0]) == (
+        "fallback",
+        "hybrid",
+        "converged",
+    )
+    _equal_tables(run_sweep(hard, vary, path, max_iter=8, resume=True, progress=False), first)
+    with pytest.raises(ValueError, match="point 0 has method='hybrid', this sweep 'collocation'"):
+        run_sweep(hard, vary, path, "collocation", max_iter=8, resume=True, progress=False)
