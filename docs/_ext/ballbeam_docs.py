@@ -57,9 +57,16 @@ def cli_parser() -> argparse.ArgumentParser:
 
 class ExampleOrder:
     """The gallery's order (sphinx-gallery's ``within_subsection_order``): the paper's figure
-    first, then limits, sweeps and controllers; any other example after them, by name."""
+    first, then limits, sweeps, controllers and rating maps; any other example after them, by
+    name."""
 
-    ORDER = ("plot_figure2.py", "plot_limits.py", "plot_sweep.py", "plot_compare.py")
+    ORDER = (
+        "plot_figure2.py",
+        "plot_limits.py",
+        "plot_sweep.py",
+        "plot_compare.py",
+        "plot_rating_map.py",
+    )
 
     def __init__(self, src_dir: str) -> None:
         self.src_dir = src_dir

@@ -19,6 +19,7 @@ from . import _core
 from .batch import solve_many
 from .compare import ComparisonReport, compare
 from .problem import Problem
+from .rating import RatingMap, rate_controllers, read_rating_map
 from .solution import Solution, Status
 from .solve import CancelToken, solve
 from .sweep import SweepResult, read_sweep, run_sweep
@@ -27,11 +28,14 @@ __all__ = [
     "CancelToken",
     "ComparisonReport",
     "Problem",
+    "RatingMap",
     "Solution",
     "Status",
     "SweepResult",
     "__version__",
     "compare",
+    "rate_controllers",
+    "read_rating_map",
     "read_sweep",
     "run_sweep",
     "solve",

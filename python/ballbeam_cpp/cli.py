@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import importlib
 import importlib.util
 import json
@@ -29,8 +30,9 @@ import numpy as np
 from . import _core, controllers
 from .compare import ComparisonReport, compare, require_fixed_time
 from .io import OUTPUT_SUFFIXES, check_file_name, write_output
-from .plot import MAX_FPS, animate, plot_comparison, plot_solution, plot_sweep
+from .plot import MAX_FPS, animate, plot_comparison, plot_rating_map, plot_solution, plot_sweep
 from .problem import FIELD_RULES, Problem
+from .rating import rate_controllers
 from .solution import Solution
 from .solve import METHODS, OPTION_RULES, default_method, option_help, option_kind, solve
 from .sweep import PARAMETERS, SUFFIXES, parse_vary, run_sweep
@@ -386,22 +388,37 @@ def _add_controller_parsers(commands: Any) -> None:
     }
     output = {
         "--json": "print the report as JSON only",
-        "--output FILE": "also write the report to FILE (.csv summary or .json)",
-        "--plot FILE.png": "also draw each controller's trajectory over the optimum to FILE.png",
+        "--output FILE": "also write the report to FILE (.csv summary or .json); with --vary "
+        f"the table, one row per point and controller ({', '.join(SUFFIXES)})",
+        "--resume": "with --vary: continue the table in --output, solving only the points it lacks",
+        "--plot FILE.png": "also draw each controller's trajectory over the optimum to "
+        "FILE.png; with --vary, each controller's J/J* over the grid (a heat map over two "
+        "varied parameters, diverged points marked)",
     }
     _add_command(
         commands,
         "compare",
         _compare_command,
-        {"problem": _problem_flags(), "controllers": choice, "output": output},
+        {
+            "problem": _problem_flags(),
+            "controllers": choice,
+            "rating map": {
+                "--vary NAME=SPEC": _VARY_HELP + "; rates the controllers at "
+                "every point of the grid (a rating map)"
+            },
+            "execution (a rating map)": _EXECUTION,
+            "output": output,
+        },
         ("controller",),
-        help="rate controllers against the optimum",
+        help="rate controllers against the optimum, at one problem or over a grid",
         description="Simulate each controller in closed loop on the nonlinear model and "
         "compare its cost with the optimum J* (shooting, collocation when limits are set). "
-        "Every controller is saturated at --umax if given.",
+        "Every controller is saturated at --umax if given. With --vary, do so at every point "
+        "of a grid, each controller made for the point's problem: a rating map.",
         epilog="Exit status: 0 every controller ran (a diverged one is a result), 1 the "
-        "optimum failed or a user controller raised (its traceback on stderr), 2 invalid "
-        "input.",
+        "optimum failed (with --vary: at some points, each still a row) or a user controller "
+        "raised (its traceback on stderr), 2 invalid input, 130 interrupted (a rating map's "
+        "rows done so far are saved).",
     )
     flags = {
         "--controller NAME": "animate this controller's closed-loop run instead of the "
@@ -440,19 +457,26 @@ def _user_controller(spec: str) -> Callable[[float, Any], float]:
     return function  # type: ignore[no-any-return]
 
 
-def _controllers(args: argparse.Namespace, problem: Problem) -> tuple[dict[str, Any], Solution]:
-    """The ``--controller`` choices by name, checked before the (slower) optimum, and that."""
-    names = args.controller or []
-    if names:
-        require_fixed_time(problem)
+def _controller_names(args: argparse.Namespace) -> list[str]:
+    """The ``--controller`` choices, checked against each other and ``--gain``."""
+    names: list[str] = args.controller or []
     if args.gain is None and "linear" in names:
         raise ValueError("--controller linear needs --gain k1,k2,k3,k4")
     if args.gain is not None and names and "linear" not in names:  # animate: none chosen
         raise ValueError("--gain applies to --controller linear only")
+    for index, name in enumerate(names):
+        if name in names[:index]:
+            raise ValueError(f"controller {name!r} given twice")
+    return names
+
+
+def _controllers(args: argparse.Namespace, problem: Problem) -> tuple[dict[str, Any], Solution]:
+    """The ``--controller`` choices by name, checked before the (slower) optimum, and that."""
+    names = _controller_names(args)
+    if names:
+        require_fixed_time(problem)
     chosen: dict[str, Any] = {}
     for name in names:
-        if name in chosen:
-            raise ValueError(f"controller {name!r} given twice")
         made = _BUILT_IN.get(name)
         chosen[name] = _user_controller(name) if made is None else made(args, problem)
     optimum = solve(problem, method=default_method(problem))
@@ -492,6 +516,12 @@ def _table(report: ComparisonReport) -> str:
 
 
 def _compare_command(args: argparse.Namespace, problem: Problem) -> int:
+    if args.vary is not None:
+        return _rating_map_command(args, problem)
+    for dest, default in _MAP_ONLY.items():
+        if getattr(args, dest) != default:
+            flag = {"warm_start": "cold", "progress": "no_progress"}.get(dest, dest)
+            raise ValueError(f"--{flag.replace('_', '-')} applies to a rating map (--vary) only")
     if args.output is not None:
         check_file_name("output", args.output, (".csv", ".json"))
     _check_plot_path(args.plot)
@@ -511,6 +541,53 @@ def _compare_command(args: argparse.Namespace, problem: Problem) -> int:
     return _EXIT_CONVERGED
 
 
+#: The flags of a rating map only, and their defaults.
+_MAP_ONLY: Final[dict[str, Any]] = {
+    "workers": None,
+    "chunk_size": _FLAG_OPTIONS["chunk_size"]["default"],
+    "warm_start": True,
+    "dask": None,
+    "resume": False,
+    "progress": True,
+}
+
+
+def _built_in(name: str, args: argparse.Namespace, problem: Problem) -> Any:
+    """The built-in controller ``name`` for ``problem`` (None: the optimum replayed)."""
+    return _BUILT_IN[name](args, problem)
+
+
+def _fixed(law: Callable[[float, Any], float], problem: Problem) -> Callable[[float, Any], float]:
+    """A user's control law, the same at every point."""
+    return law
+
+
+def _rating_map_command(args: argparse.Namespace, problem: Problem) -> int:
+    """``compare --vary``: rate the controllers at every point of the grid."""
+    vary = _grid(args, "J/J*")
+    if args.json:
+        raise ValueError("--json prints one comparison; a rating map's table goes to --output")
+    if args.output is None:
+        raise ValueError(f"compare --vary needs --output FILE, the table ({', '.join(SUFFIXES)})")
+    designs = {  # made for each point's problem by the worker that solves it (picklable)
+        name: functools.partial(_built_in, name, args)
+        if name in _BUILT_IN
+        else functools.partial(_fixed, _user_controller(name))
+        for name in _controller_names(args)
+    }
+    options = _options(args, "workers", "warm_start", "chunk_size", "resume", "progress")
+    started = time.perf_counter()
+    with _keeps_rows(args.output), _dask_client(args.dask) as client:
+        with _exits(_INVALID, _SOLVER_ERROR, _RAISED):
+            result = rate_controllers(problem, designs, vary, args.output, client=client, **options)
+    elapsed = time.perf_counter() - started
+    if args.plot is not None:
+        plot_rating_map(result, args.plot)
+    rows = [("time", f"{elapsed:.3g} s"), ("output", args.output), ("plot", args.plot)]
+    print(f"{result}\n\n{_rows(rows, 8)}")
+    return _EXIT_CONVERGED if result.failed == 0 else _EXIT_NOT_CONVERGED
+
+
 def _animate_command(args: argparse.Namespace, problem: Problem) -> int:
     _check_plot_path(args.output, (".gif", ".mp4"), name="output")
     if args.fps < 1 or args.fps > MAX_FPS:
@@ -526,21 +603,26 @@ def _animate_command(args: argparse.Namespace, problem: Problem) -> int:
     return _EXIT_CONVERGED
 
 
+#: The help of ``--vary``, a sweep's and a rating map's.
+_VARY_HELP: Final = (
+    "a varied parameter: NAME=START:STOP:COUNT (COUNT values, ends included) or "
+    f"NAME=V1,V2,...; NAME one of {', '.join(PARAMETERS)} (x0_1 is r(0), Q all four "
+    "weights); repeat for a grid"
+)
+#: How a sweep or a rating map runs.
+_EXECUTION: Final = {
+    "--workers N": "threads (default: the number of CPUs)",
+    "--chunk-size N": "points per chunk, solved in a row with warm starts; the results "
+    "depend on it (default: 16)",
+    "--cold": "no warm starts: every point solved from scratch",
+    "--dask ADDRESS": "run the chunks on the Dask scheduler at ADDRESS (e.g. "
+    "tcp://10.0.0.5:8786); needs the [dask] extra and ballbeam-cpp on every worker",
+    "--no-progress": "no progress bar",
+}
+
+
 def _add_sweep_parser(commands: Any) -> None:
-    grid = {
-        "--vary NAME=SPEC": "a varied parameter: NAME=START:STOP:COUNT (COUNT values, ends "
-        f"included) or NAME=V1,V2,...; NAME one of {', '.join(PARAMETERS)} (x0_1 is r(0), "
-        "Q all four weights); repeat for a grid",
-    }
-    execution = {
-        "--workers N": "threads (default: the number of CPUs)",
-        "--chunk-size N": "points per chunk, solved in a row with warm starts; the results "
-        "depend on it (default: 16)",
-        "--cold": "no warm starts: every point solved from scratch",
-        "--dask ADDRESS": "run the chunks on the Dask scheduler at ADDRESS (e.g. "
-        "tcp://10.0.0.5:8786); needs the [dask] extra and ballbeam-cpp on every worker",
-        "--no-progress": "no progress bar",
-    }
+    grid = {"--vary NAME=SPEC": _VARY_HELP}
     output = {
         "--output FILE": f"the table, one row per point ({', '.join(SUFFIXES)}; .parquet "
         "needs the [parquet] extra)",
@@ -556,7 +638,7 @@ def _add_sweep_parser(commands: Any) -> None:
             "grid": grid,
             "problem": _problem_flags(),
             "solver": _solver_flags(),
-            "execution": execution,
+            "execution": _EXECUTION,
             "output": output,
         },
         ("vary", "output"),
@@ -583,8 +665,8 @@ def _dask_client(address: str | None) -> Any:
         raise ValueError(f"--dask: cannot connect to {address!r}: {error}") from None
 
 
-def _grid(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
-    """The values of each ``--vary`` parameter, checked against ``--plot``."""
+def _grid(args: argparse.Namespace, drawn: str = "J*") -> dict[str, tuple[float, ...]]:
+    """The values of each ``--vary`` parameter, checked against ``--plot`` (of ``drawn``)."""
     vary: dict[str, tuple[float, ...]] = {}
     for text in args.vary:
         name, values = parse_vary(text)
@@ -596,23 +678,30 @@ def _grid(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
         varied = [name for name, values in vary.items() if len(values) > 1]
         if not 1 <= len(varied) <= 2:
             raise ValueError(
-                "--plot draws J* over one or two varied parameters with more than one "
+                f"--plot draws {drawn} over one or two varied parameters with more than one "
                 f"value, got {len(varied)}"
             )
     return vary
 
 
-def _sweep_command(args: argparse.Namespace, problem: Problem) -> int:
+@contextlib.contextmanager
+def _keeps_rows(output: str) -> Iterator[None]:
+    """Ctrl-C in a sweep or a rating map: exit 130, saying where the rows done are."""
     try:
+        yield
+    except KeyboardInterrupt:
+        saved = f"the points done are saved in {output} (continue with --resume)"
+        raise _Exit(_EXIT_INTERRUPTED, f"interrupted; {saved}") from None
+
+
+def _sweep_command(args: argparse.Namespace, problem: Problem) -> int:
+    with _keeps_rows(args.output):
         vary = _grid(args)
         options = _options(args, "workers", "warm_start", "chunk_size", "resume", "progress")
         with _dask_client(args.dask) as client:
             started = time.perf_counter()
             result = run_sweep(problem, vary, args.output, client=client, **options)
             elapsed = time.perf_counter() - started
-    except KeyboardInterrupt:
-        saved = f"the points done are saved in {args.output} (continue with --resume)"
-        raise _Exit(_EXIT_INTERRUPTED, f"interrupted; {saved}") from None
     if args.plot is not None:
         plot_sweep(result, args.plot)
     counts = (f"{np.count_nonzero(result['start'] == s)} {s}" for s in ("warm", "cold", "fallback"))

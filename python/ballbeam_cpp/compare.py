@@ -204,9 +204,7 @@ class ComparisonReport:
             writer.writerows(rows)
 
 
-def _named(
-    controllers: Mapping[str, ControllerLike] | Sequence[ControllerLike],
-) -> list[tuple[str, Any]]:
+def _named(controllers: Mapping[str, Any] | Sequence[Any]) -> list[tuple[str, Any]]:
     """Each controller's key, name or __name__, else controller<i>; repeats get #2, #3, ..."""
     if isinstance(controllers, Mapping):
         return [(str(name), controller) for name, controller in controllers.items()]
@@ -221,6 +219,14 @@ def _named(
         seen[name] += 1
         named.append((name if seen[name] == 1 else f"{name}#{seen[name]}", controller))
     return named
+
+
+def _ratio(cost: float, optimal_cost: float, zero: float) -> float:
+    """``J_c / J*``; where ``J*`` cannot be told from 0 (``<= zero``: x0 at xf), 1 for a run
+    that costs nothing either, else infinite (docs/design-compare.md)."""
+    if optimal_cost <= zero:
+        return 1.0 if cost <= zero else math.inf
+    return cost / optimal_cost
 
 
 def _rate(name: str, problem: Problem, controller: object, optimal_cost: float) -> ControllerRun:
@@ -240,12 +246,13 @@ def _rate(name: str, problem: Problem, controller: object, optimal_cost: float) 
         if getattr(result, _PEAKS[limit]) > value * (1.0 + _LIMIT_RTOL)
     )
     numbers = ("cost", "terminal_error", *_PEAKS.values())
+    zero = simulation_options(problem).atol  # the cost quadrature's absolute tolerance
     return ControllerRun(
         name=name,
         status=result.status.name,
         message=str(result.message),
         **{number: float(getattr(result, number)) for number in numbers},
-        ratio=float(result.cost) / optimal_cost if result.completed else math.inf,
+        ratio=_ratio(float(result.cost), optimal_cost, zero) if result.completed else math.inf,
         violations=violations,
         diverged=not result.completed,
         diverged_at=None if result.completed else float(result.diverged_at),

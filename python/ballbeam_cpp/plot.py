@@ -2,7 +2,8 @@
 
 :func:`plot_solution` draws the paper's Figure 2 (Palmer & Feng 1999, Section 4), which
 :func:`plot_comparison` overlays with controllers' runs; :func:`animate` draws the beam and
-the ball; :func:`plot_sweep` draws ``J*`` over a sweep. matplotlib is imported only when
+the ball; :func:`plot_sweep` draws ``J*`` over a sweep and :func:`plot_rating_map` the
+controllers' ``J / J*`` over a rating map. matplotlib is imported only when
 they are called (docs/design-compare.md).
 """
 
@@ -22,6 +23,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+    from .rating import RatingMap
     from .solution import Solution
     from .sweep import SweepResult
 
@@ -30,11 +32,13 @@ __all__ = [
     "FIGURE_DPI",
     "FIGURE_SIZE_IN",
     "MAX_FRAMES",
+    "RATING_PANEL_IN",
     "AnimationData",
     "PlotData",
     "Run",
     "animate",
     "plot_comparison",
+    "plot_rating_map",
     "plot_solution",
     "plot_sweep",
 ]
@@ -451,12 +455,7 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
     ValueError
         If the sweep is not complete or does not vary one or two parameters.
     """
-    names = [name for name, values in result.axes.items() if values.size > 1]
-    if not 1 <= len(names) <= 2:
-        raise ValueError(
-            "plot_sweep draws J* over one or two varied parameters with more than one value, "
-            f"got {len(names)}"
-        )
+    names = _varied(result.axes, "plot_sweep draws J*")
     cost = np.ma.masked_array(result.grid("cost"), ~result.grid("converged")).squeeze()
     # On the y axis J* over one parameter, the first parameter over two.
     ylabel, xlabel = ["optimal cost $J^*$", *(_SWEEP_LABELS.get(name, name) for name in names)][-2:]
@@ -475,3 +474,105 @@ def plot_sweep(result: SweepResult, path: PathLike) -> None:
         mesh = axes.pcolormesh(x, y, cost, shading="nearest", cmap=colours)
         figure.colorbar(mesh, ax=axes, label="optimal cost $J^*$")
     _save(figure, path)
+
+
+# -- rating maps ------------------------------------------------------------------------------
+
+#: Size of one controller's panel of a rating map in inches (at :data:`FIGURE_DPI`).
+RATING_PANEL_IN: Final[tuple[float, float]] = (4.0, 3.2)
+#: Most panels in a row of a rating map's figure.
+_RATING_COLUMNS: Final[int] = 3
+
+
+def _varied(axes: dict[str, _Vector], what: str) -> list[str]:
+    """The parameters with more than one value, one or two of them, or a ValueError."""
+    names = [name for name, values in axes.items() if values.size > 1]
+    if not 1 <= len(names) <= 2:
+        raise ValueError(
+            f"{what} over one or two varied parameters with more than one value, got {len(names)}"
+        )
+    return names
+
+
+def plot_rating_map(result: RatingMap, path: PathLike) -> None:
+    """Draw each controller's ratio ``J / J*`` over a rating map's grid and save it as a PNG.
+
+    Over two varied parameters, one heat map per controller (the first parameter on the
+    vertical axis) on one logarithmic colour scale for all: the region where each controller
+    works, and how well. Where a controller diverged the cell is grey with a cross; where the
+    optimum failed it is blank. Over one varied parameter, one line per controller on a
+    logarithmic axis, its divergences crosses along the top.
+
+    Parameters
+    ----------
+    result : RatingMap
+        A complete rating map (from :func:`ballbeam_cpp.rate_controllers`).
+    path : str or path-like
+        The PNG file.
+
+    Raises
+    ------
+    ValueError
+        If the map is not complete or does not vary one or two parameters.
+    """
+    names = _varied(result.axes, "plot_rating_map draws J/J*")
+    drawn: _Drawn = {}
+    for name in result.controllers:
+        ratio = result.grid("ratio", name).squeeze()
+        shown = np.where(np.isfinite(ratio) & (ratio > 0.0), ratio, np.nan)
+        drawn[name] = (shown, result.grid("diverged", name).squeeze())
+    draw = _rating_lines if len(names) == 1 else _rating_panels
+    _save(draw(result, names, drawn), path)
+
+
+#: Each controller's ``J / J*`` (NaN where a log scale shows nothing) and divergences.
+_Drawn = dict[str, tuple[_Vector, npt.NDArray[np.bool_]]]
+
+
+def _rating_lines(result: RatingMap, names: list[str], drawn: _Drawn) -> Figure:
+    """One line of ``J / J*`` per controller over the one varied parameter, divergences
+    crossed along the top."""
+    figure = _figure(SWEEP_SIZE_IN)
+    xlabel = _SWEEP_LABELS.get(names[0], names[0])
+    axes = figure.add_subplot(xlabel=xlabel, ylabel="$J / J^*$", yscale="log")
+    axes.set_title(f"$J / J^*$ over {result.points} points (x: diverged)")
+    x = result.axes[names[0]]
+    for k, (name, (ratio, diverged)) in enumerate(drawn.items()):
+        axes.plot(x, ratio, ".-", color=f"C{k}", label=name)
+        top = axes.get_xaxis_transform()  # x in data, y in axes coordinates
+        marks = np.ones(np.count_nonzero(diverged))
+        axes.plot(x[diverged], marks, "x", color=f"C{k}", transform=top, clip_on=False)
+    axes.grid(True, alpha=0.3)
+    axes.legend()
+    return figure
+
+
+def _rating_panels(result: RatingMap, names: list[str], drawn: _Drawn) -> Figure:
+    """One heat map of ``J / J*`` per controller on one log colour scale, the diverged cells
+    grey with a cross."""
+    from matplotlib import colormaps
+    from matplotlib.colors import ListedColormap, LogNorm
+
+    shown = np.concatenate([ratio.ravel() for ratio, _ in drawn.values()])
+    shown = shown[np.isfinite(shown)]
+    low = float(shown.min()) if shown.size else 1.0
+    norm = LogNorm(low, max(float(shown.max()) if shown.size else 1.0, 1.01 * low))  # a range
+    columns = min(len(drawn), _RATING_COLUMNS)
+    rows = math.ceil(len(drawn) / columns)
+    figure = _figure((RATING_PANEL_IN[0] * columns + 1.0, RATING_PANEL_IN[1] * rows))
+    colours = colormaps["viridis"].with_extremes(bad=(1.0, 1.0, 1.0, 0.0))  # failed: blank
+    x, y = result.axes[names[1]], result.axes[names[0]]
+    ylabel, xlabel = (_SWEEP_LABELS.get(name, name) for name in names)
+    panels = []
+    for k, (name, (ratio, diverged)) in enumerate(drawn.items()):
+        axes = figure.add_subplot(rows, columns, k + 1, xlabel=xlabel, ylabel=ylabel)
+        axes.set_title(f"{name}: diverged at {100.0 * result.diverged_share(name):.3g} %")
+        shown_ratio = np.ma.masked_invalid(ratio)
+        mesh = axes.pcolormesh(x, y, shown_ratio, shading="nearest", cmap=colours, norm=norm)
+        out = np.ma.masked_array(np.zeros(diverged.shape), ~diverged)
+        axes.pcolormesh(x, y, out, shading="nearest", cmap=ListedColormap(["0.6"]))
+        y_out, x_out = np.nonzero(diverged)
+        axes.plot(x[x_out], y[y_out], "x", color="k", markersize=4)
+        panels.append(axes)
+    figure.colorbar(mesh, ax=panels, label="$J / J^*$ (log scale)")
+    return figure

@@ -251,3 +251,13 @@ def test_cli_user_controller_raises_exit_1(
     assert "Traceback (most recent call last)" in err
     assert "ZeroDivisionError: user law broke" in err
     assert "user_controller.py" in err
+
+
+def test_at_the_target_the_ratio_is_one(capsys: pytest.CaptureFixture[str]) -> None:
+    # x0 = xf: J* = 0 and a controller that does nothing costs 0 too (it used to divide by 0).
+    report = compare(
+        ballbeam_cpp.Problem(x0=(0.0, 0.0, 0.0, 0.0)), [controllers.lqr(ballbeam_cpp.Problem())]
+    )
+    assert (report.optimal_cost, report.runs[0].cost, report.runs[0].ratio) == (0.0, 0.0, 1.0)
+    assert main(["compare", "--x0", "0,0,0,0", "--controller", "lqr", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["controllers"][0]["ratio"] == 1.0
