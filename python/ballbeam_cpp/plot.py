@@ -556,7 +556,8 @@ def _rating_panels(result: RatingMap, names: list[str], drawn: _Drawn) -> Figure
     shown = np.concatenate([ratio.ravel() for ratio, _ in drawn.values()])
     shown = shown[np.isfinite(shown)]
     low = float(shown.min()) if shown.size else 1.0
-    norm = LogNorm(low, max(float(shown.max()) if shown.size else 1.0, 1.01 * low))  # a range
+    high = max(float(shown.max()) if shown.size else 1.0, 1.01 * low)  # a range, not a point
+    norm = LogNorm(low, high)
     columns = min(len(drawn), _RATING_COLUMNS)
     rows = math.ceil(len(drawn) / columns)
     figure = _figure((RATING_PANEL_IN[0] * columns + 1.0, RATING_PANEL_IN[1] * rows))
@@ -574,5 +575,10 @@ def _rating_panels(result: RatingMap, names: list[str], drawn: _Drawn) -> Figure
         y_out, x_out = np.nonzero(diverged)
         axes.plot(x[x_out], y[y_out], "x", color="k", markersize=4)
         panels.append(axes)
-    figure.colorbar(mesh, ax=panels, label="$J / J^*$ (log scale)")
+    colorbar = figure.colorbar(mesh, ax=panels, label="$J / J^*$ (log scale)")
+    # Six labelled ticks, evenly spaced on the log scale: its own minor labels crowd a range
+    # of less than a decade.
+    ticks = np.geomspace(low, high, 6).tolist()
+    colorbar.set_ticks(ticks, labels=[f"{tick:.3g}" for tick in ticks])
+    colorbar.minorticks_off()
     return figure

@@ -24,7 +24,7 @@ import numpy.typing as npt
 from . import _core, _display
 from ._table import Row, Schema, Table, checked_path
 from .batch import Batch
-from .compare import ControllerRun, _named, _rate
+from .compare import ControllerRun, _named, _rate, require_fixed_time
 from .controllers import Controller, optimal_open_loop
 from .problem import Problem
 from .solution import Solution
@@ -39,7 +39,10 @@ __all__ = ["MAP_COLUMNS", "ControllerDesign", "RatingMap", "rate_controllers", "
 ControllerDesign = Union[Controller, _core.Controller, Callable[[Problem], Any]]
 
 #: The columns of the optimum, shared by a point's rows, as a sweep's table has them.
-_OPTIMUM: Final = (*_PROBLEM_COLUMNS, "method", "tol", "status", "converged", "start")
+_OPTIMUM: Final = (
+    *(*_PROBLEM_COLUMNS, "free_final"),
+    *("method", "tol", "status", "converged", "start"),
+)
 
 #: Each column of a controller's run and the :class:`ControllerRun` field it holds.
 _RUN: Final[tuple[tuple[str, str], ...]] = (
@@ -64,6 +67,7 @@ MAP_COLUMNS: Final[tuple[tuple[str, str], ...]] = (
     ("index", "int"),
     ("point", "int"),
     *((name, "float") for name in _PROBLEM_COLUMNS),
+    ("free_final", "str"),
     ("method", "str"),
     ("tol", "float"),
     ("status", "str"),
@@ -91,7 +95,7 @@ MAP_COLUMNS: Final[tuple[tuple[str, str], ...]] = (
 _MAP: Final = Schema(
     "rating map",
     MAP_COLUMNS,
-    ("index", "point", *_PROBLEM_COLUMNS, "method", "tol", "controller"),
+    ("index", "point", *_PROBLEM_COLUMNS, "free_final", "method", "tol", "controller"),
     unit="row",
     flags="--vary, problem and --controller flags",
 )
@@ -261,6 +265,7 @@ def rate_controllers(
         raise ValueError("resume needs the output table to continue")
     target = None if output is None else checked_path(output, bool(resume))
     problems = _grid(base, axes)
+    require_fixed_time(problems[0])  # free_T is the same at every point
     names, designs = _designs(controllers, problems[0], client is not None)
     limited = any(default_method(point) == "collocation" for point in problems)
     method = method or ("collocation" if limited else "shooting")

@@ -180,6 +180,32 @@ def test_a_failed_optimum_is_a_row() -> None:
     assert replayed["run_status"][1] == "completed"
 
 
+def test_every_built_in_controller_makes_a_map(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from ballbeam_cpp.cli import _BUILT_IN
+
+    output = tmp_path / "every.csv"
+    chosen = [flag for name in _BUILT_IN for flag in ("--controller", name)]
+    grid = ["--vary", "x0_1=1,2", "--gain", "-1,-2,11,5", "--no-progress"]
+    assert main(["compare", *chosen, *grid, "--output", str(output)]) == 0, capsys.readouterr()
+    table = read_rating_map(output)
+    assert table.controllers == tuple(_BUILT_IN)
+    assert set(table["run_status"]) == {"completed"}
+    for name in ("lqr", "hauser", "cascade-pd"):  # made from the point's problem alone
+        rows = table.of(name)
+        for k, r0 in enumerate((1.0, 2.0)):
+            problem = Problem(x0=(r0, 0.0, 0.0, 0.0))
+            made = _BUILT_IN[name](None, problem)  # type: ignore[arg-type]
+            assert rows["J"][k] == ballbeam_cpp.compare(problem, {name: made})[name].cost
+
+
+def test_a_free_final_time_is_refused() -> None:
+    free = Problem(free_T=True, time_weight=1.0)
+    with pytest.raises(ValueError, match="controllers are rated on a fixed final time"):
+        rate_controllers(free, [controllers.lqr], {"x0_1": (1.0,)}, progress=False)
+
+
 def test_controllers_are_checked_before_any_solve() -> None:
     with pytest.raises(TypeError, match="controller 'law': a callable in a rating map is a "):
         rate_controllers(None, {"law": lambda t, x: 0.0}, {"x0_1": (1.0,)}, progress=False)
