@@ -73,7 +73,8 @@ void bind_collocation_result(py::module_& m) {
       .def_property_readonly(
           "lambda_", [](const CollocationResult& r) { return stack(r.lambda); },
           "Costate estimates at the mesh points, shape (N+1, 4) (alias of 'lambda').")
-      .def_readonly("cost", &CollocationResult::cost, "J by Simpson's rule.")
+      .def_readonly("cost", &CollocationResult::cost,
+                    "J = phi(x(T), T) + the integral of L by Simpson's rule.")
       .def_readonly("max_defect", &CollocationResult::max_defect,
                     "Largest |.| of the collocation defects and boundary conditions.")
       .def_readonly("mesh_iterations", &CollocationResult::mesh_iterations)
@@ -101,6 +102,9 @@ void bind_collocation_result(py::module_& m) {
       .def_property_readonly(
           "z0", [](const CollocationResult& r) { return Eigen::VectorXd(r.z0); },
           "[x(0), lambda(0)], shape (8,).")
+      .def_readonly("T_opt", &CollocationResult::T_opt,
+                    "The final time t[-1]: the optimal T when the problem's T is free, else "
+                    "the problem's T; NaN for a free T without an answer.")
       .def("evaluate", &dense_output, py::arg("problem"), py::arg("t"), R"doc(
 Dense output z(t) = [x(t), lambda(t)], shape (len(t), 8), for times in [t[0], t[-1]].
 

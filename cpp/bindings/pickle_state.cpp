@@ -30,10 +30,11 @@
  * ("ShootingResult state 'stats': 'steps' must be an int, got str"). Adding a field: append
  * it to its table and raise kVersion, so that older builds refuse the new states by version.
  *
- * History: version 2 had no Problem final_conditions (every end fixed, T fixed); version 1 had no
- * Problem limits (they were collocation options). Version 0, written up to commit 92e7f10: every
- * state, nested ones too, the tuple of the fields of its table as it was at version 1, in table
- * order (kVersion0Fields of them). It is read by naming the entries, then as a dict.
+ * History: version 2 had no Problem final_conditions (every end fixed, T fixed) and no
+ * CollocationResult T_opt (read as the end of the mesh); version 1 had no Problem limits (they
+ * were collocation options). Version 0, written up to commit 92e7f10: every state, nested ones
+ * too, the tuple of the fields of its table as it was at version 1, in table order
+ * (kVersion0Fields of them). It is read by naming the entries, then as a dict.
  */
 #include "pickle_state.hpp"
 
@@ -100,7 +101,7 @@ TABLE(CollocationResult, FIELD(status), FIELD(message), FIELD(ipopt_status),
       FIELD(ipopt_status_name), FIELD(ipopt_iterations), FIELD(solve_time_s), FIELD(intervals),
       FIELD(t), FIELD(x), FIELD(u), FIELD(t_mid), FIELD(x_mid), FIELD(u_mid), FIELD(lambda),
       FIELD(cost), FIELD(max_defect), FIELD(mesh_iterations), FIELD(error_estimate),
-      FIELD(interval_error), FIELD(mesh_history), FIELD(z0))
+      FIELD(interval_error), FIELD(mesh_history), FIELD(z0), FIELD(T_opt))
 TABLE(HybridResult, FIELD(solution), FIELD(collocation))
 TABLE(Result, FIELD(method), FIELD(status), FIELD(message), FIELD(problem), FIELD(z0), FIELD(cost),
       FIELD(hamiltonian_spread), FIELD(solve_time_s), FIELD(t), FIELD(z), FIELD(u),
@@ -121,6 +122,8 @@ template <typename T>
 constexpr std::size_t kVersion0Fields = std::tuple_size_v<Table<T>>;
 template <>
 constexpr std::size_t kVersion0Fields<Problem> = 7;  // limits came with version 2
+template <>
+constexpr std::size_t kVersion0Fields<CollocationResult> = 21;  // T_opt came with version 3
 
 // -- errors and cross-field checks --------------------------------------------------------
 
@@ -148,6 +151,17 @@ void require_length(const std::string& what, const char* field, std::size_t size
     Where{what, kVersion, field}.fail("must have " + std::to_string(expected) + " entries (" + why +
                                       "), got " + std::to_string(size));
   }
+}
+
+/// A field that a state written before it existed lacks, from the fields the state has (the
+/// default-constructed value's otherwise).
+template <typename T>
+void complete(T& /*value*/, const py::dict& /*named*/) {}
+
+/// T_opt came with free final times: the T of an older state was fixed, the end of its mesh
+/// (unknown, NaN, for one without a mesh).
+void complete(CollocationResult& c, const py::dict& named) {
+  if (!named.contains("T_opt") && !c.t.empty()) c.T_opt = c.t.back();
 }
 
 template <typename T>
@@ -380,6 +394,7 @@ struct Codec {
           }
         },
         table(kTag<T>));
+    complete(out, named);
     check(out, what);
     return out;
   }

@@ -97,16 +97,30 @@ const char* return_status_name(Ipopt::ApplicationReturnStatus s) {
   return "Unknown_Ipopt_Status";
 }
 
+/// Where a solve starts: the unknowns (empty: the linear-quadratic guess) and, for a free T,
+/// the bounds of T (a bracket, see solve_free_time).
+struct NlpStart {
+  std::vector<double> unknowns;
+  double T_low = kMinFreeTime;
+  double T_high = kMaxHorizon;
+};
+
 /// The Hermite-Simpson NLP of collocation.hpp. Point q = 0..2N is mesh point k = q/2 for even
 /// q and midpoint k + 1/2 = (q-1)/2 + 1/2 for odd q; its unknowns are x[5q .. 5q+3], u[5q+4].
-/// Rows 8k..8k+3 are zeta_k, 8k+4..8k+7 xi_k, then x_0 - x0 (4 rows) and x_N - xf (4 rows).
+/// With a free final time, T is one more unknown, the last (time_index()), and the mesh is the
+/// fractions tau_k of T, so h_k = T dtau_k; with T fixed the mesh is in time and the factor T
+/// of every h_k and Simpson weight is 1 (exactly, so that nothing changes for a fixed T).
+/// Rows 8k..8k+3 are zeta_k, 8k+4..8k+7 xi_k, then x_0 - x0 (4 rows) and x_N,i - xf_i for
+/// each fixed component i, in increasing i.
 class HermiteSimpsonNlp : public Ipopt::TNLP {
  public:
-  /// @param mesh   t_0 = 0 < t_1 < ... < t_N = T (any spacing)
-  /// @param start  starting point (n() numbers), or empty for the linear-quadratic guess
+  /// @param mesh   0 = t_0 < t_1 < ... < t_N = T (any spacing), or 0 = tau_0 < ... < tau_N = 1
+  ///               when T is free
+  /// @param start  starting point (n() numbers, or none for the linear-quadratic guess) and
+  ///               the bounds of a free T
   /// @param stop   polled at every iteration (null: never)
   HermiteSimpsonNlp(const Problem& problem, std::vector<double> mesh,
-                    const CollocationOptions& options, std::vector<double> start = {},
+                    const CollocationOptions& options, NlpStart start = {},
                     StopCondition* stop = nullptr)
       : p_(problem),
         opt_(options),
@@ -114,22 +128,42 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
         mesh_(std::move(mesh)),
         start_(std::move(start)),
         stop_(stop) {
-    h_.resize(static_cast<std::size_t>(N_));
-    for (int k = 0; k < N_; ++k) h_[k] = mesh_[k + 1] - mesh_[k];
-    // Simpson weights of the points in J_h: 4 h_k / 6 at a midpoint, (h_{k-1} + h_k) / 6 at
-    // an interior mesh point.
-    w_.assign(static_cast<std::size_t>(points()), 0.0);
+    dtau_.resize(static_cast<std::size_t>(N_));
+    for (int k = 0; k < N_; ++k) dtau_[k] = mesh_[k + 1] - mesh_[k];
+    // Simpson weights of the points in J_h (per unit of T): 4 dtau_k / 6 at a midpoint,
+    // (dtau_{k-1} + dtau_k) / 6 at an interior mesh point.
+    wtau_.assign(static_cast<std::size_t>(points()), 0.0);
     for (int k = 0; k < N_; ++k) {
-      w_[2 * k] += h_[k] / 6.0;
-      w_[2 * k + 1] = 4.0 * h_[k] / 6.0;
-      w_[2 * k + 2] += h_[k] / 6.0;
+      wtau_[2 * k] += dtau_[k] / 6.0;
+      wtau_[2 * k + 1] = 4.0 * dtau_[k] / 6.0;
+      wtau_[2 * k + 2] += dtau_[k] / 6.0;
     }
-    w2_.resize(w_.size());
+    for (int i = 0; i < 4; ++i) {
+      if (!p_.free_final(i)) fixed_.push_back(i);
+    }
+    multipliers_.resize(wtau_.size());
   }
 
   int points() const { return 2 * N_ + 1; }
-  int n() const { return kVarsPerPoint * points(); }
-  int m() const { return kDefectRows * N_ + 8; }
+  int n() const { return kVarsPerPoint * points() + (p_.free_T() ? 1 : 0); }
+  int m() const { return kDefectRows * N_ + 4 + static_cast<int>(fixed_.size()); }
+  /// The index of the unknown T (when it is free).
+  int time_index() const { return kVarsPerPoint * points(); }
+  /// The factor T of the mesh at the unknowns v: the unknown itself, or 1 for a fixed T.
+  double time_scale(const Number* v) const { return p_.free_T() ? v[time_index()] : 1.0; }
+  /// Length h_k = T dtau_k of interval k.
+  double h(int k, double T) const { return T * dtau_[static_cast<std::size_t>(k)]; }
+  /// Time of point q (mesh point or midpoint) for the factor T.
+  double point_time(int q, double T) const {
+    const int k = q / 2;
+    return T * (q % 2 == 0 ? mesh_[k] : mesh_[k] + 0.5 * dtau_[k]);
+  }
+  /// The row of x_N,i - xf_i for a fixed component i.
+  int end_row(int i) const {
+    const auto at = std::find(fixed_.begin(), fixed_.end(), i);
+    if (at == fixed_.end()) throw Error("internal: no end row for a free component");
+    return kDefectRows * N_ + 4 + static_cast<int>(at - fixed_.begin());
+  }
 
   /// An exception thrown inside a callback, rethrown by the caller after OptimizeTNLP.
   std::exception_ptr error;
@@ -146,8 +180,11 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
                     IndexStyleEnum& index_style) override {
     n = this->n();
     m = this->m();
-    nnz_jac_g = N_ * 2 * 3 * static_cast<Index>(kJacPattern.size()) + 8;
-    nnz_h_lag = points() * static_cast<Index>(kHessPattern.size());
+    const Index time_column = p_.free_T() ? kDefectRows * N_ : 0;  // d(defect)/dT
+    nnz_jac_g = N_ * 2 * 3 * static_cast<Index>(kJacPattern.size()) + 4 +
+                static_cast<Index>(fixed_.size()) + time_column;
+    const Index time_row = p_.free_T() ? kVarsPerPoint * points() : 0;  // d2/dT d(x_q, u_q)
+    nnz_h_lag = points() * static_cast<Index>(kHessPattern.size()) + time_row;
     index_style = C_STYLE;
     return true;
   }
@@ -169,6 +206,10 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
           }
         }
       }
+      if (p_.free_T()) {
+        x_l[time_index()] = start_.T_low;
+        x_u[time_index()] = start_.T_high;
+      }
       std::fill(g_l, g_l + m, 0.0);
       std::fill(g_u, g_u + m, 0.0);
     });
@@ -180,10 +221,13 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
     return guard([&] { starting_point(x); });
   }
 
+  /// J_h = sum_q T wtau_q L_q + phi(x_N, T).
   bool eval_f(Index, const Number* v, bool, Number& obj_value) override {
     return guard([&] {
+      const double T = time_scale(v);
       double J = 0.0;
-      for (int q = 0; q < points(); ++q) J += weight(q) * running(v, q);
+      for (int q = 0; q < points(); ++q) J += weight(q, T) * running(v, q);
+      if (p_.final_conditions().any()) J += terminal_cost(p_, state(v, 2 * N_), T);
       obj_value = J;
     });
   }
@@ -192,23 +236,32 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
     return guard([&] {
       const Vec4& Q = p_.Q();
       const Vec4& xf = p_.xf();
+      const double T = time_scale(v);
+      double dJdT = 0.0;  // sum_q wtau_q L_q + w
       for (int q = 0; q < points(); ++q) {
         const int o = kVarsPerPoint * q;
-        const double w = weight(q);
+        const double w = weight(q, T);
         for (int i = 0; i < 4; ++i) grad[o + i] = w * 2.0 * Q[i] * (v[o + i] - xf[i]);
         grad[o + 4] = w * 2.0 * p_.R() * v[o + 4];
+        if (p_.free_T()) dJdT += wtau_[static_cast<std::size_t>(q)] * running(v, q);
       }
+      const int o = kVarsPerPoint * 2 * N_;
+      for (int i = 0; i < 4; ++i) {
+        if (p_.free_final(i)) grad[o + i] += 2.0 * p_.S()[i] * (v[o + i] - xf[i]);
+      }
+      if (p_.free_T()) grad[time_index()] = dJdT + p_.time_weight();
     });
   }
 
   bool eval_g(Index, const Number* v, bool, Index, Number* g) override {
     return guard([&] {
+      const double T = time_scale(v);
       Vec4 fb = f(v, 0);
       for (int k = 0; k < N_; ++k) {
         const int a = 2 * k, mid = a + 1, b = a + 2;
         const Vec4 fa = fb, fm = f(v, mid);
         fb = f(v, b);
-        const double h = h_[k];
+        const double h = this->h(k, T);
         const Vec4 zeta = state(v, b) - state(v, a) - h / 6.0 * (fa + 4.0 * fm + fb);
         const Vec4 xi = state(v, mid) - 0.5 * (state(v, a) + state(v, b)) - h / 8.0 * (fa - fb);
         for (int i = 0; i < 4; ++i) {
@@ -217,10 +270,10 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
         }
       }
       const Vec4 e0 = state(v, 0) - p_.x0();
-      const Vec4 eN = state(v, 2 * N_) - p_.xf();
-      for (int i = 0; i < 4; ++i) {
-        g[kDefectRows * N_ + i] = e0[i];
-        g[kDefectRows * N_ + 4 + i] = eN[i];
+      for (int i = 0; i < 4; ++i) g[kDefectRows * N_ + i] = e0[i];
+      const int o = kVarsPerPoint * 2 * N_;
+      for (std::size_t j = 0; j < fixed_.size(); ++j) {
+        g[kDefectRows * N_ + 4 + static_cast<int>(j)] = v[o + fixed_[j]] - p_.xf()[fixed_[j]];
       }
     });
   }
@@ -228,40 +281,8 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
   bool eval_jac_g(Index, const Number* v, bool, Index, Index nele, Index* iRow, Index* jCol,
                   Number* values) override {
     return guard([&] {
-      Index e = 0;
-      if (values == nullptr) {
-        for (int k = 0; k < N_; ++k) {
-          for (int type = 0; type < 2; ++type) {
-            for (int role = 0; role < 3; ++role) {
-              const int q = 2 * k + role;
-              for (const auto& [i, c] : kJacPattern) {
-                iRow[e] = kDefectRows * k + 4 * type + i;
-                jCol[e] = kVarsPerPoint * q + c;
-                ++e;
-              }
-            }
-          }
-        }
-        for (int i = 0; i < 8; ++i) {
-          iRow[e] = kDefectRows * N_ + i;
-          jCol[e] = i < 4 ? i : kVarsPerPoint * 2 * N_ + (i - 4);
-          ++e;
-        }
-      } else {
-        for (int k = 0; k < N_; ++k) {
-          std::array<Eigen::Matrix<double, 4, 5>, 3> D;
-          for (int role = 0; role < 3; ++role) D[role] = fjac(v, 2 * k + role);
-          for (int type = 0; type < 2; ++type) {
-            for (int role = 0; role < 3; ++role) {
-              const auto [cid, cf] = coefficients(type, role, k);
-              for (const auto& [i, c] : kJacPattern) {
-                values[e++] = cf * D[role](i, c) + (i == c ? cid : 0.0);
-              }
-            }
-          }
-        }
-        for (int i = 0; i < 8; ++i) values[e++] = 1.0;
-      }
+      const Index e =
+          values == nullptr ? jacobian_structure(iRow, jCol) : jacobian_values(v, values);
       if (e != nele) throw Error("internal: Jacobian entry count mismatch");
     });
   }
@@ -269,42 +290,8 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
   bool eval_h(Index, const Number* v, bool, Number sigma, Index, const Number* lam, bool,
               Index nele, Index* iRow, Index* jCol, Number* values) override {
     return guard([&] {
-      Index e = 0;
-      if (values == nullptr) {
-        for (int q = 0; q < points(); ++q) {
-          for (const auto& [r, c] : kHessPattern) {
-            iRow[e] = kVarsPerPoint * q + r;
-            jCol[e] = kVarsPerPoint * q + c;
-            ++e;
-          }
-        }
-      } else {
-        // Weight of f2 at each point in the Lagrangian: sum over the defect rows 2 (the x2'
-        // rows) that evaluate f at that point of multiplier times the coefficient of f.
-        std::vector<double>& w2 = w2_;
-        std::fill(w2.begin(), w2.end(), 0.0);
-        for (int k = 0; k < N_; ++k) {
-          for (int type = 0; type < 2; ++type) {
-            const double l = lam[kDefectRows * k + 4 * type + 1];
-            for (int role = 0; role < 3; ++role) {
-              w2[static_cast<std::size_t>(2 * k + role)] += coefficients(type, role, k).second * l;
-            }
-          }
-        }
-        const double a = p_.alpha(), ab = p_.alpha() * p_.beta();
-        const Vec4& Q = p_.Q();
-        for (int q = 0; q < points(); ++q) {
-          const int o = kVarsPerPoint * q;
-          const double so = sigma * weight(q) * 2.0;
-          const double w = w2[static_cast<std::size_t>(q)];
-          values[e++] = so * Q[0];
-          values[e++] = so * Q[1];
-          values[e++] = so * Q[2] + w * ab * std::sin(v[o + 2]);
-          values[e++] = w * 2.0 * a * v[o + 3];
-          values[e++] = so * Q[3] + w * 2.0 * a * v[o];
-          values[e++] = so * p_.R();
-        }
-      }
+      const Index e =
+          values == nullptr ? hessian_structure(iRow, jCol) : hessian_values(v, sigma, lam, values);
       if (e != nele) throw Error("internal: Hessian entry count mismatch");
     });
   }
@@ -337,14 +324,6 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
     });
   }
 
-  double weight(int q) const { return w_[static_cast<std::size_t>(q)]; }
-  const std::vector<double>& mesh() const { return mesh_; }
-  /// Time of point q (mesh point or midpoint).
-  double point_time(int q) const {
-    const int k = q / 2;
-    return q % 2 == 0 ? mesh_[k] : mesh_[k] + 0.5 * h_[k];
-  }
-
   static Vec4 state(const Number* v, int q) {
     return Eigen::Map<const Vec4>(v + kVarsPerPoint * q);
   }
@@ -361,17 +340,173 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
     }
   }
 
+  /// Simpson weight T wtau_q of point q in J_h.
+  double weight(int q, double T) const { return T * wtau_[static_cast<std::size_t>(q)]; }
+
   /// (coefficient of the identity, coefficient of f) of point `role` (0: t_k, 1: midpoint,
-  /// 2: t_{k+1}) in the Simpson (type 0) or Hermite (type 1) defect.
-  std::pair<double, double> coefficients(int type, int role, int k) const {
+  /// 2: t_{k+1}) in the Simpson (type 0) or Hermite (type 1) defect of interval k, for the
+  /// factor T; with T = 1 the coefficient of f is its derivative with respect to T.
+  std::pair<double, double> coefficients(int type, int role, int k, double T) const {
     if (type == 0) {
       static constexpr std::array<double, 3> id{-1.0, 0.0, 1.0};
       static constexpr std::array<double, 3> cf{-1.0 / 6.0, -4.0 / 6.0, -1.0 / 6.0};
-      return {id[role], cf[role] * h_[k]};
+      return {id[role], cf[role] * h(k, T)};
     }
     static constexpr std::array<double, 3> id{-0.5, 1.0, -0.5};
     static constexpr std::array<double, 3> cf{-1.0 / 8.0, 0.0, 1.0 / 8.0};
-    return {id[role], cf[role] * h_[k]};
+    return {id[role], cf[role] * h(k, T)};
+  }
+
+  /// The Jacobian's pattern: the defects' blocks, the ends' identities, then (free T) the
+  /// column of T. Returns the entry count.
+  Index jacobian_structure(Index* iRow, Index* jCol) const {
+    Index e = 0;
+    for (int k = 0; k < N_; ++k) {
+      for (int type = 0; type < 2; ++type) {
+        for (int role = 0; role < 3; ++role) {
+          const int q = 2 * k + role;
+          for (const auto& [i, c] : kJacPattern) {
+            iRow[e] = kDefectRows * k + 4 * type + i;
+            jCol[e] = kVarsPerPoint * q + c;
+            ++e;
+          }
+        }
+      }
+    }
+    for (int i = 0; i < 4; ++i, ++e) {
+      iRow[e] = kDefectRows * N_ + i;
+      jCol[e] = i;
+    }
+    for (std::size_t j = 0; j < fixed_.size(); ++j, ++e) {
+      iRow[e] = kDefectRows * N_ + 4 + static_cast<Index>(j);
+      jCol[e] = kVarsPerPoint * 2 * N_ + fixed_[j];
+    }
+    if (p_.free_T()) {
+      for (int r = 0; r < kDefectRows * N_; ++r, ++e) {
+        iRow[e] = r;
+        jCol[e] = time_index();
+      }
+    }
+    return e;
+  }
+
+  /// The Jacobian's values in the order of jacobian_structure. d(zeta_k)/dT =
+  /// -dtau_k/6 (f_k + 4 f_{k+1/2} + f_{k+1}) and d(xi_k)/dT = -dtau_k/8 (f_k - f_{k+1}): the
+  /// coefficients of f at T = 1.
+  Index jacobian_values(const Number* v, Number* values) const {
+    const double T = time_scale(v);
+    Index e = 0;
+    for (int k = 0; k < N_; ++k) {
+      std::array<Eigen::Matrix<double, 4, 5>, 3> D;
+      for (int role = 0; role < 3; ++role) D[role] = fjac(v, 2 * k + role);
+      for (int type = 0; type < 2; ++type) {
+        for (int role = 0; role < 3; ++role) {
+          const auto [cid, cf] = coefficients(type, role, k, T);
+          for (const auto& [i, c] : kJacPattern) {
+            values[e++] = cf * D[role](i, c) + (i == c ? cid : 0.0);
+          }
+        }
+      }
+    }
+    for (std::size_t j = 0; j < 4 + fixed_.size(); ++j) values[e++] = 1.0;
+    if (p_.free_T()) {
+      for (int k = 0; k < N_; ++k) {
+        const std::array<Vec4, 3> fk{f(v, 2 * k), f(v, 2 * k + 1), f(v, 2 * k + 2)};
+        for (int type = 0; type < 2; ++type) {
+          Vec4 d = Vec4::Zero();
+          for (int role = 0; role < 3; ++role)
+            d += coefficients(type, role, k, 1.0).second * fk[role];
+          for (int i = 0; i < 4; ++i) values[e++] = d[i];
+        }
+      }
+    }
+    return e;
+  }
+
+  /// The Hessian's pattern (lower triangle): each point's block, then (free T) the row of T
+  /// against each point's five unknowns. There is no (T, T) entry: the objective and the
+  /// defects are linear in T.
+  Index hessian_structure(Index* iRow, Index* jCol) const {
+    Index e = 0;
+    for (int q = 0; q < points(); ++q) {
+      for (const auto& [r, c] : kHessPattern) {
+        iRow[e] = kVarsPerPoint * q + r;
+        jCol[e] = kVarsPerPoint * q + c;
+        ++e;
+      }
+    }
+    if (p_.free_T()) {
+      for (int q = 0; q < points(); ++q) {
+        for (int j = 0; j < kVarsPerPoint; ++j, ++e) {
+          iRow[e] = time_index();
+          jCol[e] = kVarsPerPoint * q + j;
+        }
+      }
+    }
+    return e;
+  }
+
+  /// multipliers_[q] = sum over the defect rows that evaluate f at point q of their multiplier
+  /// times the coefficient of f at T = 1 (so T times it is the coefficient's own).
+  void sum_multipliers(const Number* lam) {
+    std::fill(multipliers_.begin(), multipliers_.end(), Vec4::Zero());
+    for (int k = 0; k < N_; ++k) {
+      for (int type = 0; type < 2; ++type) {
+        const Eigen::Map<const Vec4> l(lam + kDefectRows * k + 4 * type);
+        for (int role = 0; role < 3; ++role) {
+          multipliers_[static_cast<std::size_t>(2 * k + role)] +=
+              coefficients(type, role, k, 1.0).second * l;
+        }
+      }
+    }
+  }
+
+  /// The Hessian's values in the order of hessian_structure: sigma times the objective's
+  /// (Simpson's diagonal, 2 S_i at the free components of x_N) plus the multipliers times
+  /// the defects' (the second derivatives of f2 = alpha (x1 x4^2 - beta sin x3)); in T's row,
+  /// sigma wtau_q dL/d(x_q, u_q) + [df/dx | df/du]_q^T multipliers_[q].
+  Index hessian_values(const Number* v, double sigma, const Number* lam, Number* values) {
+    sum_multipliers(lam);
+    const double T = time_scale(v);
+    const double a = p_.alpha(), ab = p_.alpha() * p_.beta();
+    const Vec4& Q = p_.Q();
+    Index e = 0;
+    for (int q = 0; q < points(); ++q) {
+      const int o = kVarsPerPoint * q;
+      const double so = sigma * weight(q, T) * 2.0;
+      const double w = T * multipliers_[static_cast<std::size_t>(q)][1];  // weight of f2
+      const Index diagonal = e;
+      values[e++] = so * Q[0];
+      values[e++] = so * Q[1];
+      values[e++] = so * Q[2] + w * ab * std::sin(v[o + 2]);
+      values[e++] = w * 2.0 * a * v[o + 3];
+      values[e++] = so * Q[3] + w * 2.0 * a * v[o];
+      values[e++] = so * p_.R();
+      if (q == 2 * N_) {
+        static constexpr std::array<int, 4> kDiagonalEntry{0, 1, 2, 4};  // (i, i) in kHessPattern
+        for (int i = 0; i < 4; ++i) {
+          if (p_.free_final(i)) values[diagonal + kDiagonalEntry[i]] += sigma * 2.0 * p_.S()[i];
+        }
+      }
+    }
+    if (p_.free_T()) {
+      for (int q = 0; q < points(); ++q) {
+        const Eigen::Matrix<double, 5, 1> c = time_row(v, q, sigma);
+        for (int j = 0; j < kVarsPerPoint; ++j) values[e++] = c[j];
+      }
+    }
+    return e;
+  }
+
+  /// d2 Lagrangian / dT d(x_q, u_q) (multipliers_ summed).
+  Eigen::Matrix<double, 5, 1> time_row(const Number* v, int q, double sigma) const {
+    const auto i = static_cast<std::size_t>(q);
+    Eigen::Matrix<double, 5, 1> c = fjac(v, q).transpose() * multipliers_[i];
+    const int o = kVarsPerPoint * q;
+    const double s = sigma * wtau_[i] * 2.0;
+    for (int j = 0; j < 4; ++j) c[j] += s * p_.Q()[j] * (v[o + j] - p_.xf()[j]);
+    c[4] += s * p_.R() * v[o + 4];
+    return c;
   }
 
   Vec4 f(const Number* v, int q) const {
@@ -390,16 +525,19 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
     return running_cost(p_, state(v, q), v[kVarsPerPoint * q + 4]);
   }
 
-  /// The linear-quadratic solution about (xf, 0) (exact for the linearised problem, cheap);
-  /// linear interpolation from x0 to xf with u = 0 if it cannot be formed.
+  /// The linear-quadratic solution about (xf, 0) over the problem's T (for a free T, its
+  /// guess, which is also T's starting value); linear interpolation from x0 to xf with u = 0
+  /// if it cannot be formed.
   void starting_point(Number* v) const {
-    if (!start_.empty()) {
-      if (static_cast<int>(start_.size()) != n()) throw Error("internal: bad starting point");
-      std::copy(start_.begin(), start_.end(), v);
+    if (!start_.unknowns.empty()) {
+      const std::vector<double>& start = start_.unknowns;
+      if (static_cast<int>(start.size()) != n()) throw Error("internal: bad starting point");
+      std::copy(start.begin(), start.end(), v);
       return;
     }
+    const double T = p_.free_T() ? p_.T() : 1.0;
     std::vector<double> t(static_cast<std::size_t>(points()));
-    for (int q = 0; q < points(); ++q) t[static_cast<std::size_t>(q)] = point_time(q);
+    for (int q = 0; q < points(); ++q) t[static_cast<std::size_t>(q)] = point_time(q, T);
     t.back() = p_.T();
     std::vector<Vec8> lq;
     try {
@@ -425,17 +563,19 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
       for (int i = 0; i < 4; ++i) v[o + i] = x[i];
       v[o + 4] = u;
     }
+    if (p_.free_T()) v[time_index()] = p_.T();
   }
 
   Problem p_;
   CollocationOptions opt_;
   int N_;
-  std::vector<double> mesh_;   // t_0 .. t_N
-  std::vector<double> start_;  // warm start, or empty
-  StopCondition* stop_;        // or null
-  std::vector<double> h_;      // h_k = t_{k+1} - t_k
-  std::vector<double> w_;      // Simpson weight of each point in J_h
-  std::vector<double> w2_;     // eval_h workspace
+  std::vector<double> mesh_;  // t_0 .. t_N, or tau_0 .. tau_N for a free T
+  NlpStart start_;
+  StopCondition* stop_;            // or null
+  std::vector<double> dtau_;       // mesh_[k + 1] - mesh_[k]
+  std::vector<double> wtau_;       // Simpson weight of each point in J_h per unit of T
+  std::vector<int> fixed_;         // the fixed components of x(T), in increasing order
+  std::vector<Vec4> multipliers_;  // eval_h workspace, see sum_multipliers
 };
 
 std::pair<Status, std::string> map_status(Ipopt::ApplicationReturnStatus s) {
@@ -568,10 +708,86 @@ void initialize(Ipopt::IpoptApplication& app) {
   }
 }
 
+/// The final time of a result without an answer: the problem's when it is fixed, else NaN.
+double fixed_time(const Problem& problem) {
+  return problem.free_T() ? std::numeric_limits<double>::quiet_NaN() : problem.T();
+}
+
+/// A stopped solve reports no answer (CollocationResult::discard_answer), T_opt only if fixed.
+void discard(CollocationResult& res, const Problem& problem) {
+  res.discard_answer();
+  res.T_opt = fixed_time(problem);
+}
+
+/// The uniform starting mesh of N intervals: in time over [0, T], or in tau over [0, 1] when
+/// T is free.
+std::vector<double> starting_mesh(const Problem& problem, int N) {
+  return uniform_grid(problem.free_T() ? 1.0 : problem.T(), N + 1);
+}
+
+/// The costate estimates of collocation.hpp at the mesh points x of a solved NLP with time
+/// factor T: lambda_k from interval k's part of the stationarity in x_k (k < N); at t_N the
+/// multiplier pi_N,i of x_N,i - xf_i where x_N,i is fixed, and where it is free minus interval
+/// N-1's part, which the stationarity in x_N makes dphi/dx_N,i = 2 S_i (x_N,i - xf_i).
+std::vector<Vec4> costate_estimates(const Problem& problem, const HermiteSimpsonNlp& nlp,
+                                    const std::vector<Vec4>& x, double T) {
+  const std::vector<double>& lam = nlp.lambda_sol;
+  const auto block = [&](int row) { return Eigen::Map<const Vec4>(lam.data() + row); };
+  const int N = static_cast<int>(x.size()) - 1;
+  std::vector<Vec4> out;
+  for (int k = 0; k < N; ++k) {
+    const double h = nlp.h(k, T);
+    const Vec4 nu = block(kDefectRows * k);
+    const Vec4 mu = block(kDefectRows * k + 4);
+    const Mat4 A = dynamics_jacobian(problem, x[static_cast<std::size_t>(k)]);
+    const Vec4 Lx = 2.0 * problem.Q().cwiseProduct(x[static_cast<std::size_t>(k)] - problem.xf());
+    out.push_back(-nu - 0.5 * mu + h / 6.0 * (Lx - A.transpose() * nu) -
+                  h / 8.0 * (A.transpose() * mu));
+  }
+  const double h = nlp.h(N - 1, T);
+  const Vec4 nu = block(kDefectRows * (N - 1));
+  const Vec4 mu = block(kDefectRows * (N - 1) + 4);
+  const Mat4 A = dynamics_jacobian(problem, x.back());
+  const Vec4 Lx = 2.0 * problem.Q().cwiseProduct(x.back() - problem.xf());
+  const Vec4 last_part =
+      nu - 0.5 * mu + h / 6.0 * (Lx - A.transpose() * nu) + h / 8.0 * (A.transpose() * mu);
+  Vec4 end;
+  for (int i = 0; i < 4; ++i) {
+    end[i] = problem.free_final(i) ? -last_part[i] : lam[static_cast<std::size_t>(nlp.end_row(i))];
+  }
+  out.push_back(end);
+  return out;
+}
+
+/// The answer of a solved NLP: the mesh in time (t = T tau for a free T), the unknowns, the
+/// costate estimates, T_opt, the cost J_h + phi and the largest constraint violation.
+void read_answer(const Problem& problem, const HermiteSimpsonNlp& nlp, CollocationResult& res) {
+  const std::vector<double>& v = nlp.x_sol;
+  const double T = nlp.time_scale(v.data());
+  const int N = res.intervals;
+  for (int k = 0; k <= N; ++k) {
+    res.t.push_back(nlp.point_time(2 * k, T));
+    res.x.push_back(HermiteSimpsonNlp::state(v.data(), 2 * k));
+    res.u.push_back(v[static_cast<std::size_t>(kVarsPerPoint * 2 * k + 4)]);
+  }
+  for (int k = 0; k < N; ++k) {
+    res.t_mid.push_back(nlp.point_time(2 * k + 1, T));
+    res.x_mid.push_back(HermiteSimpsonNlp::state(v.data(), 2 * k + 1));
+    res.u_mid.push_back(v[static_cast<std::size_t>(kVarsPerPoint * (2 * k + 1) + 4)]);
+  }
+  res.lambda = costate_estimates(problem, nlp, res.x, T);
+  res.T_opt = problem.free_T() ? T : problem.T();
+  res.cost = nlp.obj;
+  res.max_defect = 0.0;
+  for (double g : nlp.g_sol) res.max_defect = std::max(res.max_defect, std::abs(g));
+  res.z0.head<4>() = res.x.front();
+  res.z0.tail<4>() = res.lambda.front();
+}
+
 /// One Ipopt solve on a given mesh; fills everything of the result but the mesh-refinement
 /// fields and solve_time_s (the arrays stay empty if Ipopt returned no point).
 CollocationResult solve_on_mesh(const Problem& problem, const std::vector<double>& mesh,
-                                const CollocationOptions& options, std::vector<double> start,
+                                const CollocationOptions& options, NlpStart start,
                                 StopCondition& stop) {
   Ipopt::SmartPtr<HermiteSimpsonNlp> nlp =
       new HermiteSimpsonNlp(problem, mesh, options, std::move(start), &stop);
@@ -594,6 +810,7 @@ CollocationResult solve_on_mesh(const Problem& problem, const std::vector<double
 
   const int N = static_cast<int>(mesh.size()) - 1;
   CollocationResult res;
+  res.T_opt = fixed_time(problem);
   res.intervals = N;
   res.ipopt_status = static_cast<int>(s);
   res.ipopt_status_name = return_status_name(s);
@@ -604,44 +821,74 @@ CollocationResult solve_on_mesh(const Problem& problem, const std::vector<double
     res.status = stop.status();
     res.message = stop.describe() + " at Ipopt iteration " + std::to_string(nlp->stopped_at) +
                   " on " + std::to_string(N) + " intervals (" + res.ipopt_status_name + ")";
-    res.discard_answer();
+    discard(res, problem);
     return res;
   }
 
-  const std::vector<double>& v = nlp->x_sol;
-  const std::vector<double>& lam = nlp->lambda_sol;
-  if (static_cast<int>(v.size()) == nlp->n() && static_cast<int>(lam.size()) == nlp->m()) {
-    res.t = mesh;
-    for (int k = 0; k <= N; ++k) {
-      res.x.push_back(HermiteSimpsonNlp::state(v.data(), 2 * k));
-      res.u.push_back(v[static_cast<std::size_t>(kVarsPerPoint * 2 * k + 4)]);
-    }
-    for (int k = 0; k < N; ++k) {
-      res.t_mid.push_back(nlp->point_time(2 * k + 1));
-      res.x_mid.push_back(HermiteSimpsonNlp::state(v.data(), 2 * k + 1));
-      res.u_mid.push_back(v[static_cast<std::size_t>(kVarsPerPoint * (2 * k + 1) + 4)]);
-    }
-    // Costate estimates, see collocation.hpp; h is the length of interval k, whose part of
-    // the stationarity in x_k defines lambda_k.
-    const auto block = [&](int row) { return Eigen::Map<const Vec4>(lam.data() + row); };
-    for (int k = 0; k < N; ++k) {
-      const double h = mesh[static_cast<std::size_t>(k) + 1] - mesh[static_cast<std::size_t>(k)];
-      const Vec4 nu = block(kDefectRows * k);
-      const Vec4 mu = block(kDefectRows * k + 4);
-      const Mat4 A = dynamics_jacobian(problem, res.x[static_cast<std::size_t>(k)]);
-      const Vec4 Lx =
-          2.0 * problem.Q().cwiseProduct(res.x[static_cast<std::size_t>(k)] - problem.xf());
-      res.lambda.push_back(-nu - 0.5 * mu + h / 6.0 * (Lx - A.transpose() * nu) -
-                           h / 8.0 * (A.transpose() * mu));
-    }
-    res.lambda.push_back(block(kDefectRows * N + 4));
-    res.cost = nlp->obj;
-    res.max_defect = 0.0;
-    for (double g : nlp->g_sol) res.max_defect = std::max(res.max_defect, std::abs(g));
-    res.z0.head<4>() = res.x.front();
-    res.z0.tail<4>() = res.lambda.front();
+  if (static_cast<int>(nlp->x_sol.size()) == nlp->n() &&
+      static_cast<int>(nlp->lambda_sol.size()) == nlp->m()) {
+    read_answer(problem, *nlp, res);
   }
   return res;
+}
+
+/// Append one point's unknowns (x, u) to a starting point.
+void append_point(std::vector<double>& v, const Vec4& x, double u) {
+  v.insert(v.end(), x.data(), x.data() + 4);
+  v.push_back(u);
+}
+
+/// The NLP's unknowns at a result's answer, in the order of HermiteSimpsonNlp (T_opt last for
+/// a free T).
+std::vector<double> unknowns_of(const Problem& problem, const CollocationResult& r) {
+  std::vector<double> v;
+  const auto push = [&](const Vec4& x, double u) { append_point(v, x, u); };
+  for (std::size_t k = 0; k < r.x_mid.size(); ++k) {
+    push(r.x[k], r.u[k]);
+    push(r.x_mid[k], r.u_mid[k]);
+  }
+  push(r.x.back(), r.u.back());
+  if (problem.free_T()) v.push_back(r.T_opt);
+  return v;
+}
+
+/// Bounds of T within which a free-T solve may move it: a factor kTimeBracket either side of
+/// the centre, within [kMinFreeTime, kMaxHorizon].
+constexpr double kTimeBracket = 2.0;
+
+/// Whether T sits on a bound of the bracket [lo, hi] that is not a bound of T itself (Ipopt
+/// ends within its tolerance of an active bound, far inside 1e-6 relative).
+bool on_bracket(double T, double lo, double hi) {
+  return (T <= lo * (1.0 + 1e-6) && lo > kMinFreeTime) ||
+         (T >= hi * (1.0 - 1e-6) && hi < kMaxHorizon);
+}
+
+/**
+ * A free-T solve on the mesh tau: T is bounded to the bracket [T_c / 2, 2 T_c] around the
+ * guess T_c (the problem's T, or the T that ends `start`), and while the answer sits on a bound
+ * of the bracket the bracket is re-centred on it and the NLP solved again from the answer: a
+ * trust region for T ("Starting point and bracket" in collocation.hpp).
+ */
+CollocationResult solve_free_time(const Problem& problem, const std::vector<double>& mesh,
+                                  const CollocationOptions& options, std::vector<double> start,
+                                  StopCondition& stop) {
+  double centre = start.empty() ? problem.T() : start.back();
+  int iterations = 0;
+  for (int moves = 0;; ++moves) {
+    const double lo = std::max(kMinFreeTime, centre / kTimeBracket);
+    const double hi = std::min(kMaxHorizon, centre * kTimeBracket);
+    CollocationResult r = solve_on_mesh(problem, mesh, options, {std::move(start), lo, hi}, stop);
+    iterations += r.ipopt_iterations;
+    r.ipopt_iterations = iterations;
+    if (!r.converged() || !on_bracket(r.T_opt, lo, hi)) {
+      if (moves > 0) {
+        r.message += "; T's bracket moved " + std::to_string(moves) + " time(s)";
+      }
+      return r;
+    }
+    centre = r.T_opt;
+    start = unknowns_of(problem, r);
+  }
 }
 
 /// The collocation interpolants on interval k of a solved mesh (Betts 2nd ed. Sec. 4.6.2):
@@ -718,15 +965,15 @@ std::vector<int> split_counts(const std::vector<double>& eta, double tol) {
 
 /// The refined mesh and the previous solution interpolated onto it (states by the Hermite
 /// cubic, controls by the quadratic of each old interval; unsplit intervals keep their values).
+/// `mesh` is the solved NLP's own (r.t, or tau with r.t = T_opt tau for a free T); the refined
+/// one is in the same variable, and for a free T the starting point ends with T_opt.
 std::pair<std::vector<double>, std::vector<double>> refine(const Problem& p,
                                                            const CollocationResult& r,
+                                                           const std::vector<double>& mesh,
                                                            const std::vector<int>& M) {
-  std::vector<double> mesh{r.t.front()};
+  std::vector<double> refined{mesh.front()};
   std::vector<double> start;
-  const auto push = [&](const Vec4& x, double u) {
-    start.insert(start.end(), x.data(), x.data() + 4);
-    start.push_back(u);
-  };
+  const auto push = [&](const Vec4& x, double u) { append_point(start, x, u); };
   push(r.x.front(), r.u.front());
   const int N = static_cast<int>(r.t.size()) - 1;
   for (int k = 0; k < N; ++k) {
@@ -739,16 +986,17 @@ std::pair<std::vector<double>, std::vector<double>> refine(const Problem& p,
         const double s0 = static_cast<double>(j) / M[i];
         const double sm = (j + 0.5) / M[i];
         if (j > 0) {
-          mesh.push_back(r.t[i] + s0 * I.h);
+          refined.push_back(mesh[i] + s0 * (mesh[i + 1] - mesh[i]));
           push(I.x(s0), I.u(s0));
         }
         push(I.x(sm), I.u(sm));
       }
     }
-    mesh.push_back(r.t[i + 1]);
+    refined.push_back(mesh[i + 1]);
     push(r.x[i + 1], r.u[i + 1]);
   }
-  return {std::move(mesh), std::move(start)};
+  if (p.free_T()) start.push_back(r.T_opt);
+  return {std::move(refined), std::move(start)};
 }
 
 }  // namespace
@@ -773,7 +1021,7 @@ void CollocationResult::discard_answer() {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   for (auto* v : {&t, &u, &t_mid, &u_mid, &interval_error}) v->clear();
   for (auto* v : {&x, &x_mid, &lambda}) v->clear();
-  cost = max_defect = error_estimate = nan;
+  cost = max_defect = error_estimate = T_opt = nan;
   z0.setConstant(nan);
 }
 
@@ -812,11 +1060,12 @@ CollocationResult solve_collocation(const Problem& problem, const CollocationOpt
   options.validate();
   const auto start = Clock::now();
   const int N = options.intervals > 0 ? options.intervals : automatic_intervals(problem);
-  std::vector<double> mesh = uniform_grid(problem.T(), N + 1);
+  std::vector<double> mesh = starting_mesh(problem, N);
 
   CollocationResult res;
-  std::vector<double> warm;
+  res.T_opt = fixed_time(problem);
   int iterations = 0;
+  std::vector<double> warm;
   std::vector<MeshIteration> history;
   for (int pass = 0;; ++pass) {
     if (stop.poll()) {
@@ -824,10 +1073,11 @@ CollocationResult solve_collocation(const Problem& problem, const CollocationOpt
       res.status = stop.status();
       res.message = stop.describe() + " before solve " + std::to_string(pass + 1) + " on " +
                     std::to_string(mesh.size() - 1) + " intervals";
-      res.discard_answer();
+      discard(res, problem);
       break;
     }
-    res = solve_on_mesh(problem, mesh, options, std::move(warm), stop);
+    res = problem.free_T() ? solve_free_time(problem, mesh, options, std::move(warm), stop)
+                           : solve_on_mesh(problem, mesh, options, {std::move(warm)}, stop);
     iterations += res.ipopt_iterations;
     if (res.t.empty()) break;  // no solution point to estimate the error of
     res.interval_error = interval_errors(problem, res);
@@ -853,7 +1103,7 @@ CollocationResult solve_collocation(const Problem& problem, const CollocationOpt
                           : "max_mesh_iterations reached)");
       break;
     }
-    std::tie(mesh, warm) = refine(problem, res, M);
+    std::tie(mesh, warm) = refine(problem, res, mesh, M);
   }
   res.ipopt_iterations = iterations;
   res.mesh_history = std::move(history);
@@ -885,7 +1135,7 @@ int check_derivatives(const Problem& problem, int intervals, double tol,
   app->Options()->SetNumericValue("point_perturbation_radius", 1.0);
   initialize(*app);
   Ipopt::SmartPtr<HermiteSimpsonNlp> nlp =
-      new HermiteSimpsonNlp(problem, uniform_grid(problem.T(), intervals + 1), o);
+      new HermiteSimpsonNlp(problem, starting_mesh(problem, intervals), o);
   const Ipopt::ApplicationReturnStatus s = app->OptimizeTNLP(GetRawPtr(nlp));
   if (nlp->error) std::rethrow_exception(nlp->error);
   findings->rethrow_if_failed();

@@ -11,24 +11,45 @@
  *     zeta_k = x_{k+1} - x_k - h/6 (f_k + 4 f_{k+1/2} + f_{k+1})            = 0   (Simpson)
  *     xi_k   = x_{k+1/2} - (x_k + x_{k+1})/2 - h/8 (f_k - f_{k+1})          = 0   (Hermite)
  *
- * plus x_0 - x0 = 0 and x_N - xf = 0 as equality constraints (not bounds, so that a state
- * bound that x0 or xf violates is an infeasible problem rather than inconsistent bounds, and
- * so that their multipliers are available for the costate at the ends). The objective
- * J = int_0^T L dt, L = sum_i Q_i (x_i - xf_i)^2 + R u^2, is integrated by Simpson's rule:
+ * plus x_0 - x0 = 0 and x_N,i - xf_i = 0 for each fixed component i of x(T) as equality
+ * constraints (not bounds, so that a state bound that x0 or xf violates is an infeasible
+ * problem rather than inconsistent bounds, and so that their multipliers are available for the
+ * costate at the ends). The objective J = phi(x(T), T) + int_0^T L dt (paper eq. 3),
+ * L = sum_i Q_i (x_i - xf_i)^2 + R u^2, integrates L by Simpson's rule:
  *
- *     J_h = sum_k h/6 (L_k + 4 L_{k+1/2} + L_{k+1}).
+ *     J_h = sum_k h/6 (L_k + 4 L_{k+1/2} + L_{k+1}) + phi(x_N, T),
+ *     phi = sum_{i free} S_i (x_N,i - xf_i)^2 (+ w T when T is free; terminal_cost).
+ *
+ * A free component i of x(T) (Problem::free_final) thus has no end constraint and its penalty
+ * in the objective, whose gradient 2 S_i (x_N,i - xf_i) and Hessian 2 S_i are exact; with
+ * every component fixed and T fixed the NLP is the one of the fixed-end problem, unknown for
+ * unknown and operation for operation, so its answers do not change by a bit.
  *
  * The problem's limits (Problem::limits) are bounds: |u| <= umax on every control unknown,
  * |x3| <= theta_max and |x1| <= r_max on every state unknown (mesh points and midpoints).
  *
- * Costate estimate. Ipopt's Lagrangian is J + sum_k (nu_k^T zeta_k + mu_k^T xi_k)
- * + pi_0^T (x_0 - x0) + pi_N^T (x_N - xf). Its stationarity in x_{k+1/2} gives
+ * Costate estimate. Ipopt's Lagrangian is J_h + sum_k (nu_k^T zeta_k + mu_k^T xi_k)
+ * + pi_0^T (x_0 - x0) + sum_{i fixed} pi_N,i (x_N,i - xf_i). Its stationarity in x_{k+1/2} gives
  * mu_k = (2h/3) (A_{k+1/2}^T nu_k - Lx_{k+1/2}) = O(h), and in an interior x_k it splits
  * into one part from interval k-1 and one from interval k that must be equal; the part from
  * interval k is, with A = df/dx and Lx = 2 diag(Q) (x - xf) at x_k,
  *
  *     lambda_k = -nu_k - mu_k / 2 + h/6 (Lx_k - A_k^T nu_k) - h/8 A_k^T mu_k,  k = 0..N-1,
- *     lambda_N = pi_N,    and at k = 0 the same stationarity gives lambda_0 = -pi_0 exactly.
+ *
+ * and at k = 0 the same stationarity gives lambda_0 = -pi_0 exactly. At t_N, lambda_N is
+ * minus the part of interval N-1, as at an interior point (where that part is -lambda_k):
+ * with nu, mu, h those of interval N-1,
+ *
+ *     lambda_N = -(nu - mu / 2 + h/6 (Lx_N - A_N^T nu) + h/8 A_N^T mu),
+ *
+ * and the stationarity in x_N, -lambda_N + pi_N + dphi/dx_N = 0 (pi_N,i = 0 where x_N,i is
+ * free), makes it lambda_N,i = pi_N,i for a fixed component (which is what is reported) and
+ * lambda_N,i = 2 S_i (x_N,i - xf_i) for a free one: the transversality condition
+ * lambda_i(T) = dphi/dx_i(T) comes out of the estimate. It holds to Ipopt's tolerance for the
+ * discrete costate (measured 3e-18 for S = (0, 0, 1, 1) on the paper's problem), and for the
+ * continuous one to the discretisation error: integrating the state/costate system from the
+ * collocation's z0 to T misses it by 0.55, 3.5e-2, 2.2e-3, 1.4e-4 for N = 120, 240, 480, 960
+ * (h^4, the end amplifying z0's error by the system's growth exp(2T)).
  *
  * So the costate of H = L + lambda^T f is, to leading order, MINUS the multiplier of the
  * Simpson defect (no 1/h, since the defects are not divided by h; the sign comes from Ipopt's
@@ -47,6 +68,43 @@
  * Non-uniform meshes. Everything above holds with h replaced by h_k = t_{k+1} - t_k in the
  * defects and costate of interval k; a mesh point's Simpson weight is (h_{k-1} + h_k) / 6.
  * The default mesh is uniform; mesh refinement makes it non-uniform.
+ *
+ * Free final time (Problem::free_T, price w = time_weight). T is one more unknown and the
+ * mesh is fractions 0 = tau_0 < ... < tau_N = 1 of it: t_k = T tau_k, h_k = T dtau_k,
+ * dtau_k = tau_{k+1} - tau_k, in the defects, the Simpson weights and phi's w T. The defects
+ * and J_h are linear in T, so the derivatives are
+ *
+ *     d zeta_k / dT = -dtau_k/6 (f_k + 4 f_{k+1/2} + f_{k+1}),
+ *     d xi_k / dT   = -dtau_k/8 (f_k - f_{k+1}),
+ *     d J_h / dT    = sum_q wtau_q L_q + w    (wtau_q: point q's Simpson weight per unit T),
+ *
+ * and the Hessian of the Lagrangian gains the row of T against each point's (x_q, u_q): sigma
+ * wtau_q dL_q + [df/dx | df/du]_q^T (the multipliers of the rows evaluating f at q times their
+ * coefficient of f per unit T), and no (T, T) entry: exact, so Ipopt converges quadratically at
+ * the end (constraint violation 3.0e-5, 8.1e-7, 2.2e-10, 9.0e-15 in the last iterations on the
+ * paper's problem with w = 0.1, N = 480). Stationarity in T is the discrete form of int_0^1 H dtau
+ * + w = 0 with lambda ~ -nu, and H is constant along an optimal trajectory of this autonomous
+ * problem, so H = -w (paper eq. 5; the free-time transversality condition H(T) = -dphi/dT):
+ * measured max |H + w| over the mesh 5.4e-8 for w = 1, 8e-8 for w = 0.1 (N = 480). The costate
+ * estimate is the one above with h = h_k = T dtau_k: the defects are in time, so their multipliers
+ * need no rescaling by T. The result's mesh t = T_opt tau spans [0, T_opt]; mesh refinement splits
+ * intervals in tau (the same pieces as in t) from the error estimate in time, and starts the next
+ * solve at the interpolated answer and T_opt.
+ *
+ * Starting point and bracket: the linear-quadratic guess on the mesh T_g tau at the problem's T =
+ * T_g (the guess), and T = T_g, with T bounded to the bracket [T_c / 2, 2 T_c] around T_c = T_g;
+ * while the answer sits on a bound of its bracket (within 1e-6 relative), the bracket is
+ * re-centred on the answer and the NLP solved again from it. The bracket is a trust region for T:
+ * without it Ipopt's first step in T is the Newton step -V'/V'' of V(T) = J*(T) + w T, nearly
+ * linear over a long horizon (V'' ~ 0), which took the paper's problem (w = 1) from T = 6 to below
+ * 0.41 (the objective, which includes w T, fell to 0.41), then wandered for 27 iterations at
+ * N = 480 and had not converged after five minutes at N = 960; bracketed, it takes 9 iterations
+ * at every N from 60 to 960.
+ * An answer inside its bracket is an optimum of the unbounded NLP (the bound's multiplier is
+ * zero); T is always within [kMinFreeTime, kMaxHorizon]. A guess much shorter than the optimum
+ * inherits the difficulty of the fixed-T problem at the guess (the paper's problem at T = 1 is
+ * already too hard: collocation ends infeasible after 574 iterations), so guess long: a guess of
+ * 20 or 100 for the optimum 3.8 costs 2 or 4 re-centrings, 21 or 37 iterations.
  *
  * Mesh refinement (Betts 2nd ed. Sec. 4.7). On interval k, let x_H be the cubic Hermite
  * interpolant through x_k, x_{k+1} with slopes f_k, f_{k+1} and u_Q the quadratic through
@@ -74,6 +132,7 @@
 #define BALLBEAM_COLLOCATION_HPP
 
 #include <functional>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -114,6 +173,12 @@ struct CollocationOptions {
   void validate() const;
 };
 
+/// Lower bound of the unknown T of a free-final-time problem (upper: kMaxHorizon). T must stay
+/// positive for the mesh h_k = T dtau_k to mean anything. An optimum this short would need an
+/// enormous time weight (J grows like T^-7 as T -> 0 without limits, x1 being four integrals
+/// of u), so the bound only keeps Ipopt's iterates off T <= 0.
+inline constexpr double kMinFreeTime = 1e-3;
+
 /// The mesh chosen when CollocationOptions::intervals is 0: max(50, 80 T), capped at
 /// kMaxCollocationIntervals. For the paper's problem (T = 6) it is 480 intervals; the h^4
 /// error of J there is about 2e-9 relative (2e-7 at 25 T = 150 intervals, measured).
@@ -144,13 +209,16 @@ struct CollocationResult {
   std::vector<double> u_mid;  ///< u at the midpoints (N)
   std::vector<Vec4> lambda;   ///< costate estimates at the mesh points (N + 1), see above
 
-  double cost = 0.0;                   ///< J by Simpson's rule
-  double max_defect = 0.0;             ///< max |.| of zeta_k, xi_k, x_0 - x0, x_N - xf
-  int mesh_iterations = 0;             ///< re-solves done by mesh refinement
-  double error_estimate = 0.0;         ///< largest per-interval error estimate on the final mesh
-  std::vector<double> interval_error;  ///< eta_k per interval of the final mesh (N)
+  double cost = 0.0;            ///< J = phi(x(T), T) + the integral of L by Simpson's rule
+  double max_defect = 0.0;      ///< max |.| of zeta_k, xi_k, x_0 - x0, x_N,i - xf_i (i fixed)
+  int mesh_iterations = 0;      ///< re-solves done by mesh refinement
+  double error_estimate = 0.0;  ///< largest per-interval error estimate on the final mesh
+  std::vector<double> interval_error;       ///< eta_k per interval of the final mesh (N)
   std::vector<MeshIteration> mesh_history;  ///< every solve, starting mesh first
   Vec8 z0 = Vec8::Zero();                   ///< [x_0, lambda(t_0)]
+  /// The final time t_N of the answer: the optimal T when T is free, else the problem's T;
+  /// NaN for a free T without an answer (a stopped or failed solve).
+  double T_opt = std::numeric_limits<double>::quiet_NaN();
 
   bool converged() const { return status == Status::Converged; }
 
