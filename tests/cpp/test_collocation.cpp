@@ -14,7 +14,10 @@
 
 #include "ballbeam/collocation.hpp"
 #include "ballbeam/error.hpp"
+#include "ballbeam/flow.hpp"
+#include "ballbeam/hamiltonian.hpp"
 #include "ballbeam/shooting.hpp"
+#include "collocation_reference.hpp"
 
 namespace bb = ballbeam;
 
@@ -41,6 +44,30 @@ const bb::Solution& paper_shooting() {
 bb::Problem limited(const bb::Problem& p, const bb::Limits& limits) {
   return bb::Problem(p.alpha(), p.beta(), p.T(), p.x0(), p.xf(), p.Q(), p.R(), limits);
 }
+
+// The problem with other final conditions (and limits).
+bb::Problem ending(const bb::Problem& p, const bb::FinalConditions& ends,
+                   const bb::Limits& limits = {}) {
+  return bb::Problem(p.alpha(), p.beta(), p.T(), p.x0(), p.xf(), p.Q(), p.R(), limits, ends);
+}
+
+// Components of x(T) free (0-based mask) with terminal weights S.
+bb::FinalConditions free_final(int mask, const bb::Vec4& S) {
+  bb::FinalConditions ends;
+  ends.free_mask = mask;
+  ends.S = S;
+  return ends;
+}
+
+// T free at the price w (and, optionally, components of x(T) free).
+bb::FinalConditions free_time(double w, bb::FinalConditions ends = {}) {
+  ends.free_T = true;
+  ends.time_weight = w;
+  return ends;
+}
+
+// x3(T) and x4(T) free with S = (0, 0, 1, 1) (0-based components 2 and 3).
+constexpr int kFree34 = 0b1100;
 
 bb::CollocationResult solve_with(int intervals, const bb::Problem& problem = {}) {
   bb::CollocationOptions o;
@@ -72,6 +99,28 @@ TEST(Collocation, DerivativeCheckerFindsNoErrors) {
     bounds.umax = 5.0;  // bounds must not disturb the check
     const int errors = bb::check_derivatives(limited(c.problem, bounds), 10, 1e-6);
     EXPECT_EQ(errors, 0) << c.tag;
+  }
+}
+
+// The same check on the terminal penalty (free components of x(T)) and the unknown T (free
+// final time), with the bounds. Largest deviations measured: below 3e-7 with free components,
+// between 3e-7 and 5e-7 with a free T (its gradient sums L over every point, and the forward
+// difference's rounding grows with that sum), so 1e-6 leaves a margin of 2 there; a wrong T
+// term (the control part of T's Hessian row halved, tried) is flagged in 42 entries, a wrong
+// terminal Hessian (S_i for 2 S_i, tried) in 2 to 4.
+TEST(Collocation, DerivativeCheckerFindsNoErrorsWithFreeEnds) {
+  struct Case {
+    const char* tag;
+    bb::FinalConditions ends;
+  };
+  bb::Limits bounds;
+  bounds.umax = 5.0;
+  const bb::FinalConditions f34 = free_final(kFree34, bb::Vec4(0, 0, 1, 1));
+  for (const Case& c :
+       {Case{"x3, x4 free", f34}, Case{"all free", free_final(0b1111, bb::Vec4(1, 0.5, 2, 1))},
+        Case{"T free", free_time(1.0)}, Case{"x3, x4, T free", free_time(0.5, f34)}}) {
+    EXPECT_EQ(bb::check_derivatives(ending(bb::Problem{}, c.ends, bounds), 10, 1e-6), 0) << c.tag;
+    EXPECT_EQ(bb::check_derivatives(ending(general_problem(), c.ends), 10, 1e-6), 0) << c.tag;
   }
 }
 
@@ -401,6 +450,42 @@ TEST(Collocation, RepeatedSolvesAgreeBitForBit) {
   }
 }
 
+// The fixed-end problems (every component of x(T) fixed, T fixed) solve exactly as before
+// collocation learnt free final conditions: the same NLP (unknowns, rows, Jacobian and Hessian
+// patterns and values, evaluated in the same order) gives the same Ipopt path, so the cost,
+// z0 and lambda(T) equal bit for bit those the build of commit d4d86b6 wrote into
+// collocation_reference.hpp (write_collocation_reference.py), with the same iteration counts.
+// The reference is this machine's (Debian 12's Ipopt, MUMPS with AMD, OpenBLAS): another BLAS
+// or compiler may round differently, and then this test, not the method, needs a new
+// reference from the old build.
+TEST(Collocation, FixedEndAnswersAreUnchangedBitForBit) {
+  const auto problem = [](const std::string& name) {
+    if (name == "paper_umax") {
+      bb::Limits l;
+      l.umax = 1.5;
+      return limited(bb::Problem{}, l);
+    }
+    return name == "general" ? general_problem() : bb::Problem{};
+  };
+  for (const reference::FixedEnd& ref : reference::kFixedEnd) {
+    bb::CollocationOptions o;
+    o.intervals = ref.intervals;
+    o.mesh_tol = ref.mesh_tol;
+    const bb::Problem p = problem(ref.name);
+    const bb::CollocationResult r = bb::solve_collocation(p, o);
+    ASSERT_TRUE(r.converged()) << ref.name << ": " << r.message;
+    EXPECT_EQ(r.intervals, ref.final_intervals) << ref.name;
+    EXPECT_EQ(r.ipopt_iterations, ref.ipopt_iterations) << ref.name;
+    EXPECT_EQ(r.cost, ref.cost) << ref.name;
+    for (int i = 0; i < 8; ++i) EXPECT_EQ(r.z0[i], ref.z0[i]) << ref.name << " z0 " << i;
+    for (int i = 0; i < 4; ++i) {
+      EXPECT_EQ(r.lambda.back()[i], ref.lambda_T[i]) << ref.name << " lambda(T) " << i;
+    }
+    EXPECT_EQ(r.T_opt, p.T()) << ref.name;  // the fixed T, exactly
+    EXPECT_EQ(r.t.back(), p.T()) << ref.name;
+  }
+}
+
 // Ipopt reads an options file "ipopt.opt" from the working directory unless told not to; a
 // stray one must not change our solves. Here it would stop Ipopt after one iteration.
 TEST(Collocation, IgnoresAnIpoptOptionsFileInTheWorkingDirectory) {
@@ -531,4 +616,264 @@ TEST(Collocation, MeshOptionsAreValidated) {
   o = {};
   o.max_mesh_iterations = -1;
   EXPECT_THROW(o.validate(), bb::InvalidArgument);
+}
+
+// -- free final states and free final time --------------------------------------------------
+
+namespace {
+
+// The Simpson sum of L over a result's mesh (the objective without phi), recomputed.
+double simpson_running_cost(const bb::Problem& p, const bb::CollocationResult& r) {
+  double J = 0.0;
+  for (std::size_t k = 0; k + 1 < r.t.size(); ++k) {
+    J += (r.t[k + 1] - r.t[k]) / 6.0 *
+         (bb::running_cost(p, r.x[k], r.u[k]) + 4.0 * bb::running_cost(p, r.x_mid[k], r.u_mid[k]) +
+          bb::running_cost(p, r.x[k + 1], r.u[k + 1]));
+  }
+  return J;
+}
+
+// max |H_k + w| over the mesh, H = L + lambda^T f at the collocation's own control.
+double hamiltonian_deviation(const bb::Problem& p, const bb::CollocationResult& r, double w) {
+  double worst = 0.0;
+  for (std::size_t k = 0; k < r.t.size(); ++k) {
+    bb::Vec8 z;
+    z << r.x[k], r.lambda[k];
+    worst = std::max(worst, std::abs(bb::hamiltonian(p, z, r.u[k]) + w));
+  }
+  return worst;
+}
+
+// z(T) of the state/costate system integrated from a collocation's z0 (tight tolerances).
+bb::Vec8 flow_from(const bb::Problem& p, const bb::Vec8& z0) {
+  bb::Flow flow(p, bb::FlowSettings{});
+  bb::SegmentRequest request;
+  request.t1 = p.T();
+  request.z0 = z0;
+  const bb::SegmentResult s = flow.integrate(request);
+  EXPECT_TRUE(s.ok) << s.message;
+  return s.z1;
+}
+
+}  // namespace
+
+// x3(T), x4(T) free with S = (0, 0, 1, 1): the fixed x1, x2 end at xf, the free ones do not,
+// the cost is J_h + phi, and the costate estimate at t_N meets the transversality condition
+// lambda_i(T) = 2 S_i (x_i(T) - xf_i) (collocation.hpp, "Costate estimate").
+TEST(Collocation, FreeFinalStatesMeetTheTransversalityCondition) {
+  const bb::Problem p = ending(bb::Problem{}, free_final(kFree34, bb::Vec4(0, 0, 1, 1)));
+  const bb::CollocationResult r = solve_with(480, p);
+  ASSERT_TRUE(r.converged()) << r.message;
+  const bb::Vec4 xT = r.x.back(), lT = r.lambda.back();
+  // Ipopt's tol = 1e-10 bounds the constraint violation: the fixed ends are met (measured 0).
+  EXPECT_LT(std::abs(xT[0] - p.xf()[0]) + std::abs(xT[1] - p.xf()[1]), 1e-9);
+  // The free ones are not pinned: x3(T) = -9.9e-3, x4(T) = -7.2e-3 (measured).
+  EXPECT_GT(std::abs(xT[2]), 1e-3);
+  EXPECT_GT(std::abs(xT[3]), 1e-3);
+  // The discrete transversality condition is the stationarity in x_N, met to Ipopt's tol
+  // (measured 3.5e-18); lambda_3, 4 are of order 1e-2, so 1e-9 is a relative 1e-7.
+  for (int i = 2; i < 4; ++i) {
+    EXPECT_NEAR(lT[i], 2.0 * p.S()[i] * (xT[i] - p.xf()[i]), 1e-9) << i;
+  }
+  // The cost includes phi = x3(T)^2 + x4(T)^2: the Simpson sum recomputed plus phi, equal up
+  // to the rounding of the summation order (1e-13 relative on J ~ 8).
+  const double phi = bb::terminal_cost(p, xT, p.T());
+  EXPECT_GT(phi, 1e-5);  // 1.5e-4: not negligible against the tolerance
+  EXPECT_NEAR(r.cost, simpson_running_cost(p, r) + phi, 1e-12 * r.cost);
+  EXPECT_LT(r.max_defect, 1e-9);
+  // And its relaxed end makes it cheaper than the fixed end (8.36224 against 8.36495).
+  EXPECT_LT(r.cost, solve_with(480, bb::Problem{}).cost - 1e-3);
+}
+
+// The continuous transversality condition, to the discretisation error: the state/costate
+// system integrated from the collocation's z0 misses the end conditions (terminal_residual)
+// by 3.5e-2, 2.2e-3 and 1.4e-4 for N = 240, 480, 960 (measured): the h^4 error of z0,
+// amplified by the system's growth over [0, T]. Each halving of h must gain at least 10 of
+// the 16 that h^4 predicts.
+TEST(Collocation, TransversalityHoldsToTheDiscretisationError) {
+  const bb::Problem p = ending(bb::Problem{}, free_final(kFree34, bb::Vec4(0, 0, 1, 1)));
+  std::vector<double> miss;
+  for (int N : {240, 480, 960}) {
+    const bb::CollocationResult r = solve_with(N, p);
+    ASSERT_TRUE(r.converged()) << r.message;
+    miss.push_back(bb::terminal_residual(p, flow_from(p, r.z0)).cwiseAbs().maxCoeff());
+  }
+  EXPECT_GT(miss[0] / miss[1], 10.0);
+  EXPECT_GT(miss[1] / miss[2], 10.0);
+  EXPECT_LT(miss[2], 1e-3);
+}
+
+// A penalty S (x(T) - xf)^2 on every component tends to the fixed end as S grows, at the rate
+// theory gives: with the transversality condition x(T) - xf = lambda(T) / (2 S) and lambda(T)
+// tending to the fixed-end costate, S (x(T) - xf) -> lambda_fixed(T) / 2 and |x(T) - xf| falls
+// like 1/S. The rate is asymptotic: it holds once 2 S dominates the curvature of the
+// fixed-end cost in x(T); measured ratios of successive |x(T) - xf| are 2.8, 3.3, 7.3, 9.6 for
+// S = 1 -> 10 -> 100 -> 1000 -> 10000, and the relative distance of S (x(T) - xf) from
+// lambda_fixed(T) / 2 is 4.3e-2 at S = 1000 and 4.5e-3 at S = 10000 (itself O(1/S)).
+TEST(Collocation, TerminalPenaltyApproachesTheFixedEndLikeOneOverS) {
+  const bb::CollocationResult fixed = solve_with(480, bb::Problem{});
+  ASSERT_TRUE(fixed.converged()) << fixed.message;
+  const bb::Vec4 half_lambda = 0.5 * fixed.lambda.back();
+  std::vector<double> error, distance, cost;
+  for (double S : {1.0, 10.0, 100.0, 1000.0, 10000.0}) {
+    const bb::Problem p = ending(bb::Problem{}, free_final(0b1111, bb::Vec4::Constant(S)));
+    const bb::CollocationResult r = solve_with(480, p);
+    ASSERT_TRUE(r.converged()) << r.message;
+    const bb::Vec4 e = r.x.back() - p.xf();
+    error.push_back(e.norm());
+    distance.push_back((S * e - half_lambda).norm() / half_lambda.norm());
+    cost.push_back(r.cost);
+  }
+  for (std::size_t i = 0; i + 1 < error.size(); ++i) {
+    EXPECT_GT(error[i] / error[i + 1], 2.0) << i;  // always falling, by at least 2.8
+    EXPECT_LT(cost[i], cost[i + 1]) << i;          // a relaxation: cheaper, ever less so
+    EXPECT_LT(cost[i + 1], fixed.cost) << i;
+  }
+  // The last ratio within 20% of the 10 of 1/S (measured 9.6).
+  EXPECT_NEAR(error[3] / error[4], 10.0, 2.0);
+  // S (x(T) - xf) -> lambda_fixed(T) / 2, the distance falling like 1/S too (measured 9.6).
+  EXPECT_LT(distance[4], 1e-2);
+  EXPECT_NEAR(distance[3] / distance[4], 10.0, 3.0);
+}
+
+// Free final time at the price w: T_opt minimises J*(T) + w T. Fixed-T solves at T_opt and
+// T_opt +- 0.05 on the same mesh: at T_opt the NLP's answer is the free-T one (the same
+// uniform mesh in tau, the same equations), and the neighbours cost more by about
+// V''(T_opt) dT^2 / 2 (measured 4.2e-3 and 3.8e-3 for w = 1, 5.0e-4 and 4.4e-4 for w = 0.1),
+// asserted above 1e-5, a thousand times the mesh's h^4 error of J (~1e-8). Their central difference
+// is dJ*/dT = -w to O(dT^2) (measured -1.0039 and -0.10057). H = L + lambda^T f is -w along the
+// trajectory to the costate estimate's h^4 error (measured max |H + w| 5.4e-8 and 8.0e-8).
+TEST(Collocation, FreeFinalTimeBeatsItsNeighboursAndHasHEqualToMinusW) {
+  for (double w : {1.0, 0.1}) {
+    const bb::Problem p = ending(bb::Problem{}, free_time(w));
+    const bb::CollocationResult r = solve_with(480, p);
+    ASSERT_TRUE(r.converged()) << r.message;
+    EXPECT_GT(r.T_opt, 3.0) << w;  // 3.8166 (w = 1), 4.4809 (w = 0.1)
+    EXPECT_LT(r.T_opt, 5.0) << w;
+    EXPECT_EQ(r.t.front(), 0.0);
+    EXPECT_EQ(r.t.back(), r.T_opt);  // the mesh spans [0, T_opt] exactly
+    // Bracketed, Ipopt converges in 9 and 8 iterations (27 and more without, collocation.hpp).
+    EXPECT_LE(r.ipopt_iterations, 20) << w;
+    EXPECT_LT(hamiltonian_deviation(p, r, w), 1e-6) << w;
+    EXPECT_NEAR(r.cost, simpson_running_cost(p, r) + w * r.T_opt, 1e-12 * r.cost) << w;
+
+    const auto fixed_at = [&](double T) {
+      const bb::CollocationResult s = solve_with(480, bb::Problem{}.with_T(T));
+      EXPECT_TRUE(s.converged()) << s.message;
+      return s.cost + w * T;
+    };
+    const double dT = 0.05;
+    const double at = fixed_at(r.T_opt), below = fixed_at(r.T_opt - dT),
+                 above = fixed_at(r.T_opt + dT);
+    EXPECT_NEAR(at, r.cost, 1e-9 * r.cost) << w;  // measured 4e-15 apart
+    EXPECT_GT(below - r.cost, 1e-5) << w;
+    EXPECT_GT(above - r.cost, 1e-5) << w;
+    const double slope = (above - w * (r.T_opt + dT) - (below - w * (r.T_opt - dT))) / (2 * dT);
+    EXPECT_NEAR(slope, -w, 0.02 * w) << w;
+  }
+}
+
+// The bracket moves: from guesses far above the optimum (20, 100 for 3.8166) the answer is the
+// same as from T = 6, after 2 and 4 re-centrings (measured), to the mesh's precision; from a
+// fine mesh (N = 960, where the unbracketed NLP wandered) in 9 iterations.
+TEST(Collocation, FreeFinalTimeDoesNotDependOnTheGuess) {
+  const bb::Problem paper = ending(bb::Problem{}, free_time(1.0));
+  const bb::CollocationResult reference = solve_with(480, paper);
+  ASSERT_TRUE(reference.converged()) << reference.message;
+  for (double guess : {20.0, 100.0}) {
+    const bb::CollocationResult r = solve_with(480, paper.with_T(guess));
+    ASSERT_TRUE(r.converged()) << r.message;
+    EXPECT_NE(r.message.find("bracket moved"), std::string::npos) << r.message;
+    // The same NLP solution from another start, to Ipopt's tol = 1e-10 (measured 1.4e-12
+    // apart in T_opt, 2e-14 in J).
+    EXPECT_NEAR(r.T_opt, reference.T_opt, 1e-8) << guess;
+    EXPECT_NEAR(r.cost, reference.cost, 1e-9) << guess;
+  }
+  const bb::CollocationResult fine = solve_with(960, paper);
+  ASSERT_TRUE(fine.converged()) << fine.message;
+  EXPECT_LE(fine.ipopt_iterations, 20);
+  // T_opt's mesh error: 2.0e-10 between N = 480 and 960 (measured, h^4).
+  EXPECT_NEAR(fine.T_opt, reference.T_opt, 1e-7);
+}
+
+// With |u| <= 1 a growing price of time shortens the manoeuvre towards the minimum time: T_opt
+// falls (measured 3.8716, 3.3422, 3.2962, 3.2957 for w = 1, 10, 100, 1000), the control
+// saturates, and a fixed T 1% shorter than T_opt(w = 1000) is infeasible. H = -w to the
+// costate estimate's error, larger where u switches between the bound and the interior
+// (measured max |H + w| / w: 8.7e-5, 8.7e-6, 1.0e-4 for w = 1, 10, 100).
+TEST(Collocation, FreeFinalTimeWithAControlLimitTendsToTheMinimumTime) {
+  bb::Limits limits;
+  limits.umax = 1.0;
+  constexpr double kBoundSlack = 1e-7;  // Ipopt's bound_relax_factor 1e-8, times ten
+  double previous = 6.0;
+  for (double w : {1.0, 10.0, 100.0, 1000.0}) {
+    const bb::Problem p = ending(bb::Problem{}, free_time(w), limits);
+    const bb::CollocationResult r = solve_with(480, p);
+    ASSERT_TRUE(r.converged()) << r.message;
+    EXPECT_LT(r.T_opt, previous) << w;
+    previous = r.T_opt;
+    const double peak = std::max(max_abs(r.u), max_abs(r.u_mid));
+    EXPECT_LE(peak, 1.0 + kBoundSlack) << w;
+    EXPECT_GE(peak, 1.0 - kBoundSlack) << w;
+    if (w <= 100.0) {
+      EXPECT_LT(hamiltonian_deviation(p, r, w), 1e-3 * w) << w;
+    }
+  }
+  const bb::CollocationResult shorter =
+      solve_with(480, limited(bb::Problem{}.with_T(0.99 * previous), limits));
+  EXPECT_EQ(shorter.status, bb::Status::Infeasible) << shorter.message;
+  EXPECT_TRUE(solve_with(480, limited(bb::Problem{}.with_T(previous), limits)).converged());
+}
+
+// Mesh refinement with a free T refines in tau and keeps T: from 20 intervals to mesh_tol
+// 1e-8 (3 refinements, 218 intervals, measured) it ends on the uniform fine answer to the
+// mesh's error (measured 2.6e-10 relative in T_opt, 2.9e-9 in J from N = 960). H = -w to
+// 1.0e-5 (measured; the non-uniform mesh's coarser intervals, as for a fixed T, where H
+// spreads by 1.3e-5 on the refined mesh of the paper's problem).
+TEST(Collocation, MeshRefinementWithAFreeFinalTime) {
+  const bb::Problem p = ending(bb::Problem{}, free_time(1.0));
+  bb::CollocationOptions o;
+  o.intervals = 20;
+  o.mesh_tol = 1e-8;
+  const bb::CollocationResult r = bb::solve_collocation(p, o);
+  ASSERT_TRUE(r.converged()) << r.message;
+  EXPECT_GT(r.mesh_iterations, 0);
+  EXPECT_LE(r.error_estimate, o.mesh_tol);
+  EXPECT_EQ(r.t.back(), r.T_opt);
+  const bb::CollocationResult fine = solve_with(960, p);
+  ASSERT_TRUE(fine.converged()) << fine.message;
+  EXPECT_NEAR(r.T_opt, fine.T_opt, 1e-8 * fine.T_opt);
+  EXPECT_NEAR(r.cost, fine.cost, 1e-8 * fine.cost);
+  EXPECT_LT(hamiltonian_deviation(p, r, 1.0), 1e-4);
+}
+
+// Free components and a free T together: both transversality conditions hold.
+TEST(Collocation, FreeFinalStatesAndTimeTogether) {
+  const bb::Problem p =
+      ending(bb::Problem{}, free_time(1.0, free_final(kFree34, bb::Vec4(0, 0, 1, 1))));
+  const bb::CollocationResult r = solve_with(480, p);
+  ASSERT_TRUE(r.converged()) << r.message;
+  EXPECT_LT(r.T_opt, 3.8166);  // 3.0381: the relaxed end is reached sooner than the fixed one
+  for (int i = 2; i < 4; ++i) {
+    EXPECT_NEAR(r.lambda.back()[i], 2.0 * (r.x.back()[i] - p.xf()[i]), 1e-9) << i;
+  }
+  EXPECT_LT(hamiltonian_deviation(p, r, 1.0), 1e-6);  // measured 2.2e-8
+  EXPECT_NEAR(r.cost, simpson_running_cost(p, r) + bb::terminal_cost(p, r.x.back(), r.T_opt),
+              1e-12 * r.cost);
+}
+
+// T_opt is the problem's T when T is fixed, and NaN for a free T without an answer.
+TEST(Collocation, TOptOfAStoppedSolve) {
+  bb::CollocationOptions o;
+  o.intervals = 40;
+  o.cancel = std::make_shared<bb::CancelToken>();
+  o.cancel->set();
+  const bb::CollocationResult fixed = bb::solve_collocation(bb::Problem{}, o);
+  EXPECT_EQ(fixed.status, bb::Status::Interrupted) << fixed.message;
+  EXPECT_EQ(fixed.T_opt, 6.0);
+  const bb::CollocationResult free =
+      bb::solve_collocation(ending(bb::Problem{}, free_time(1.0)), o);
+  EXPECT_EQ(free.status, bb::Status::Interrupted) << free.message;
+  EXPECT_TRUE(std::isnan(free.T_opt));
+  EXPECT_TRUE(free.t.empty());
 }
