@@ -15,6 +15,7 @@ import math
 import pickle
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -532,3 +533,81 @@ def test_hybrid_converges_on_every_range_case_and_agrees_with_shooting(
     # tol times the solution's size (measured <= 2e-10 relative on these cases).
     scale = max(1.0, float(np.abs(shooting.z0).max()))
     assert np.abs(hybrid.z0 - shooting.z0).max() <= 1e-8 * scale
+
+
+# -- Free final states and free final time (issue 13) --------------------------------------
+
+
+def simpson_running_cost(result: _core.CollocationResult, problem: Problem) -> float:
+    """The Simpson sum of L over a collocation result's mesh and midpoints, recomputed."""
+    h = np.diff(result.t)
+    ends = _core.running_cost(problem, np.hstack([result.x, result.lambda_]), result.u)
+    mids = _core.running_cost(
+        problem, np.hstack([result.x_mid, np.zeros_like(result.x_mid)]), result.u_mid
+    )
+    return float(np.sum(h / 6.0 * (ends[:-1] + 4.0 * mids + ends[1:])))
+
+
+def test_free_final_states_cost_includes_the_terminal_penalty() -> None:
+    problem = Problem(free_final=(3, 4), S=(0, 0, 1, 1))
+    solution = solve(problem, method="collocation")
+    assert solution.converged is True
+    core = solution.result.collocation
+    x_T, lambda_T = solution.x[:, -1], solution.costate[:, -1]  # rows are components
+    # x1, x2 stay fixed (Ipopt's tol bounds the violation); x3, x4 end away from 0 (-9.9e-3,
+    # -7.2e-3 measured), so the penalty phi = x3(T)^2 + x4(T)^2 = 1.5e-4 is not negligible.
+    np.testing.assert_allclose(x_T[:2], 0.0, rtol=0, atol=TERMINAL_ATOL)
+    assert min(abs(x_T[2]), abs(x_T[3])) > 1e-3
+    phi = x_T[2] ** 2 + x_T[3] ** 2
+    # J = the Simpson sum + phi, to the rounding of the summation order (1e-13 relative).
+    assert solution.cost == pytest.approx(simpson_running_cost(core, problem) + phi, rel=1e-12)
+    # The transversality condition lambda_i(T) = 2 S_i x_i(T) is the stationarity in x_N,
+    # met to Ipopt's tol (measured 3.5e-18; lambda ~ 1e-2, so 1e-9 is 1e-7 relative).
+    np.testing.assert_allclose(lambda_T[2:], 2.0 * x_T[2:], rtol=0, atol=1e-9)
+    # Relaxing the end makes the manoeuvre cheaper: 8.36224 against the fixed end's 8.36495.
+    assert solution.cost < solve(Problem(), method="collocation").cost - 1e-3
+
+
+def test_free_final_time_reports_t_opt_and_h_equal_to_minus_w() -> None:
+    w = 1.0
+    problem = Problem(free_T=True, time_weight=w)
+    solution = solve(problem, method="collocation")
+    assert solution.converged is True
+    core = solution.result.collocation
+    # T_opt = 3.81656 (measured); the trajectory covers [0, T_opt] exactly.
+    assert 3.7 < core.T_opt < 3.9
+    assert solution.t[0] == 0.0 and solution.t[-1] == core.T_opt
+    # J + w T, the Simpson sum recomputed plus w T_opt (rounding, 1e-13 relative).
+    assert solution.cost == pytest.approx(simpson_running_cost(core, problem) + w * core.T_opt)
+    # H = -w along the trajectory, to the costate estimate's h^4 error (measured 5.4e-8).
+    np.testing.assert_allclose(solution.hamiltonian, -w, rtol=0, atol=1e-6)
+    # Below its neighbours T_opt +- 0.05 (by 4e-3, measured; the mesh error of J is 1e-8).
+    for T in (core.T_opt - 0.05, core.T_opt + 0.05):
+        neighbour = solve(Problem(T=T), method="collocation")
+        assert neighbour.cost + w * T > solution.cost + 1e-5
+
+
+def test_t_opt_is_read_only_pickled_and_the_fixed_t_otherwise() -> None:
+    options = _core.CollocationOptions()
+    options.intervals = 40
+    fixed = _core.solve_collocation(Problem(T=5.0).to_core(), options)
+    assert fixed.T_opt == 5.0 == fixed.t[-1]
+    free = _core.solve_collocation(Problem(free_T=True, time_weight=0.1).to_core(), options)
+    assert free.converged and free.T_opt == free.t[-1] != 6.0
+    with pytest.raises(AttributeError):
+        free.T_opt = 1.0  # type: ignore[misc]
+    assert pickle.loads(pickle.dumps(free)).T_opt == free.T_opt  # bit for bit
+    # A stopped free-T solve has no answer, and no T_opt.
+    options.cancel = _core.CancelToken()
+    options.cancel.set()
+    stopped = _core.solve_collocation(Problem(free_T=True, time_weight=0.1).to_core(), options)
+    assert stopped.status == _core.Status.interrupted and math.isnan(stopped.T_opt)
+
+
+def test_t_opt_of_an_old_pickle_is_the_end_of_its_mesh() -> None:
+    # Pickles written before T_opt existed (format 0, data/write_pickles_v0.py) were all of a
+    # fixed T, the end of their mesh.
+    v0 = pickle.loads((Path(__file__).parent / "data" / "pickles_v0.pkl").read_bytes())
+    for name in ("CollocationResult", "CollocationResult refined"):
+        result = pickle.loads(v0["pickles"][name])
+        assert result.T_opt == result.t[-1] == 6.0, name
