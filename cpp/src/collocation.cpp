@@ -725,35 +725,37 @@ std::vector<double> starting_mesh(const Problem& problem, int N) {
   return uniform_grid(problem.free_T() ? 1.0 : problem.T(), N + 1);
 }
 
+/// Interval k's part of the Lagrangian's stationarity in one of its mesh points (collocation.hpp,
+/// "Costate estimate"): at x_k (start) it is lambda_k, at x_{k+1} minus lambda_{k+1}.
+Vec4 interval_part(const Problem& problem, const HermiteSimpsonNlp& nlp, const std::vector<Vec4>& x,
+                   int k, double T, bool start) {
+  const auto block = [&](int row) { return Eigen::Map<const Vec4>(nlp.lambda_sol.data() + row); };
+  const double h = nlp.h(k, T);
+  const Vec4 nu = block(kDefectRows * k);
+  const Vec4 mu = block(kDefectRows * k + 4);
+  const Vec4& at = x[static_cast<std::size_t>(start ? k : k + 1)];
+  const Mat4 A = dynamics_jacobian(problem, at);
+  const Vec4 Lx = 2.0 * problem.Q().cwiseProduct(at - problem.xf());
+  if (start) {
+    return -nu - 0.5 * mu + h / 6.0 * (Lx - A.transpose() * nu) - h / 8.0 * (A.transpose() * mu);
+  }
+  return nu - 0.5 * mu + h / 6.0 * (Lx - A.transpose() * nu) + h / 8.0 * (A.transpose() * mu);
+}
+
 /// The costate estimates of collocation.hpp at the mesh points x of a solved NLP with time
 /// factor T: lambda_k from interval k's part of the stationarity in x_k (k < N); at t_N the
 /// multiplier pi_N,i of x_N,i - xf_i where x_N,i is fixed, and where it is free minus interval
 /// N-1's part, which the stationarity in x_N makes dphi/dx_N,i = 2 S_i (x_N,i - xf_i).
 std::vector<Vec4> costate_estimates(const Problem& problem, const HermiteSimpsonNlp& nlp,
                                     const std::vector<Vec4>& x, double T) {
-  const std::vector<double>& lam = nlp.lambda_sol;
-  const auto block = [&](int row) { return Eigen::Map<const Vec4>(lam.data() + row); };
   const int N = static_cast<int>(x.size()) - 1;
   std::vector<Vec4> out;
-  for (int k = 0; k < N; ++k) {
-    const double h = nlp.h(k, T);
-    const Vec4 nu = block(kDefectRows * k);
-    const Vec4 mu = block(kDefectRows * k + 4);
-    const Mat4 A = dynamics_jacobian(problem, x[static_cast<std::size_t>(k)]);
-    const Vec4 Lx = 2.0 * problem.Q().cwiseProduct(x[static_cast<std::size_t>(k)] - problem.xf());
-    out.push_back(-nu - 0.5 * mu + h / 6.0 * (Lx - A.transpose() * nu) -
-                  h / 8.0 * (A.transpose() * mu));
-  }
-  const double h = nlp.h(N - 1, T);
-  const Vec4 nu = block(kDefectRows * (N - 1));
-  const Vec4 mu = block(kDefectRows * (N - 1) + 4);
-  const Mat4 A = dynamics_jacobian(problem, x.back());
-  const Vec4 Lx = 2.0 * problem.Q().cwiseProduct(x.back() - problem.xf());
-  const Vec4 last_part =
-      nu - 0.5 * mu + h / 6.0 * (Lx - A.transpose() * nu) + h / 8.0 * (A.transpose() * mu);
+  for (int k = 0; k < N; ++k) out.push_back(interval_part(problem, nlp, x, k, T, true));
+  const Vec4 last_part = interval_part(problem, nlp, x, N - 1, T, false);
   Vec4 end;
   for (int i = 0; i < 4; ++i) {
-    end[i] = problem.free_final(i) ? -last_part[i] : lam[static_cast<std::size_t>(nlp.end_row(i))];
+    end[i] = problem.free_final(i) ? -last_part[i]
+                                   : nlp.lambda_sol[static_cast<std::size_t>(nlp.end_row(i))];
   }
   out.push_back(end);
   return out;
