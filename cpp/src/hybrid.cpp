@@ -116,9 +116,11 @@ HybridResult solve_hybrid(const Problem& problem, const ShootingOptions& shootin
     how = "stopped in the coarse collocation";
     out.solution.discard_answer();
   } else if (out.collocation.converged()) {
+    // A free T starts the polish at the collocation's T_opt, where its nodes are.
+    const Problem polished = problem.free_T() ? problem.with_T(out.collocation.T_opt) : problem;
     for (int m : meshes) {
       out.solution = solve_shooting(
-          problem, polish_options(shooting, out.collocation, m, coarse.intervals / m), stop);
+          polished, polish_options(shooting, out.collocation, m, coarse.intervals / m), stop);
       how = "shooting on " + std::to_string(m) + " segments from a " +
             std::to_string(coarse.intervals) + "-interval collocation";
       if (out.solution.converged() || stop.stopped()) break;

@@ -69,7 +69,10 @@ Result make_result(Solution shooting) {
 }
 
 Result make_result(CollocationResult collocation, const Problem& problem) {
-  Result r = common(Method::Collocation, collocation, problem);
+  // A free-T answer's problem is the one at its optimal T, as shooting's is.
+  const bool at_T_opt = problem.free_T() && collocation.converged();
+  Result r = common(Method::Collocation, collocation,
+                    at_T_opt ? problem.with_T(collocation.T_opt) : problem);
   r.t = collocation.t;
   r.u = collocation.u;
   const std::size_t n = std::min({r.t.size(), collocation.x.size(), collocation.lambda.size()});

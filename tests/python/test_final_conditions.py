@@ -292,3 +292,28 @@ def test_the_cli_refuses_final_conditions_that_do_not_apply(
 ) -> None:
     code, _, err = cli(capsys, *argv)
     assert code == 2 and message in err
+
+
+@pytest.mark.parametrize(
+    "problem",
+    [
+        Problem(free_T=True, time_weight=1.0),
+        Problem(free_T=True, time_weight=0.1, free_final=(1, 2, 3, 4), S=10.0),
+    ],
+    ids=["free-T", "free-T-and-ends"],
+)
+def test_shooting_collocation_and_hybrid_agree_on_a_free_final_time(problem: Problem) -> None:
+    # Shooting at tol 1e-10; collocation's h^4 error on its automatic mesh is ~2e-9 relative
+    # in J (collocation.hpp) and measured 5e-11 in T_opt, 1e-7 in lambda(0); the hybrid
+    # polishes by shooting, so it matches shooting to its tolerance.
+    shooting = solve(problem, method="shooting")
+    colloc = solve(problem, method="collocation")
+    hybrid = solve(problem, method="hybrid")
+    for solution in (shooting, colloc, hybrid):
+        assert solution.converged, solution.message
+    assert colloc.T_opt == pytest.approx(shooting.T_opt, rel=1e-8)
+    assert colloc.cost == pytest.approx(shooting.cost, rel=2e-8)
+    np.testing.assert_allclose(colloc.z0, shooting.z0, rtol=0, atol=1e-5)
+    assert hybrid.T_opt == pytest.approx(shooting.T_opt, rel=1e-9)
+    np.testing.assert_allclose(hybrid.z0, shooting.z0, rtol=0, atol=1e-8)
+    assert colloc.result.problem.T == colloc.T_opt == colloc.t[-1]
