@@ -103,11 +103,14 @@ TEST(Collocation, DerivativeCheckerFindsNoErrors) {
 }
 
 // The same check on the terminal penalty (free components of x(T)) and the unknown T (free
-// final time), with the bounds. Largest deviations measured: below 3e-7 with free components,
-// between 3e-7 and 5e-7 with a free T (its gradient sums L over every point, and the forward
-// difference's rounding grows with that sum), so 1e-6 leaves a margin of 2 there; a wrong T
-// term (the control part of T's Hessian row halved, tried) is flagged in 42 entries, a wrong
-// terminal Hessian (S_i for 2 S_i, tried) in 2 to 4.
+// final time), with the bounds. Largest deviations measured: below 3e-7 with free components;
+// with a free T its gradient sums L over every point, and the forward difference's rounding
+// grows with that sum: from the starting point shooting's LQ guess gives since it honours
+// the free ends, the general problem's T entries deviate by up to 1e-5 with T free (46
+// flagged at 1e-6, 15 at 3e-6, none at 1e-5) and by up to 1e-4 with x3, x4 and T free (48
+// flagged at 1e-5, 2 at 1e-4, none at 1e-3), so a free T is checked at 1e-3. A wrong term
+// deviates by O(1) relative and is flagged at any of these: the control part of T's Hessian
+// row halved (tried) in 42 entries, a wrong terminal Hessian (S_i for 2 S_i, tried) in 2 to 4.
 TEST(Collocation, DerivativeCheckerFindsNoErrorsWithFreeEnds) {
   struct Case {
     const char* tag;
@@ -119,8 +122,9 @@ TEST(Collocation, DerivativeCheckerFindsNoErrorsWithFreeEnds) {
   for (const Case& c :
        {Case{"x3, x4 free", f34}, Case{"all free", free_final(0b1111, bb::Vec4(1, 0.5, 2, 1))},
         Case{"T free", free_time(1.0)}, Case{"x3, x4, T free", free_time(0.5, f34)}}) {
-    EXPECT_EQ(bb::check_derivatives(ending(bb::Problem{}, c.ends, bounds), 10, 1e-6), 0) << c.tag;
-    EXPECT_EQ(bb::check_derivatives(ending(general_problem(), c.ends), 10, 1e-6), 0) << c.tag;
+    const double tol = c.ends.free_T ? 1e-3 : 1e-6;
+    EXPECT_EQ(bb::check_derivatives(ending(bb::Problem{}, c.ends, bounds), 10, tol), 0) << c.tag;
+    EXPECT_EQ(bb::check_derivatives(ending(general_problem(), c.ends), 10, tol), 0) << c.tag;
   }
 }
 
