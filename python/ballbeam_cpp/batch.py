@@ -37,14 +37,19 @@ _SLOW_WARM_ITERATIONS: Final[int] = 12
 _MAX_WARM_SEGMENTS: Final[int] = 64
 #: The longest extrapolation of a warm start, in units of the last step.
 _MAX_EXTRAPOLATION: Final[float] = 2.0
-#: Chunks in flight per Dask worker thread.
-_DASK_CHUNKS_PER_THREAD: Final[int] = 2
+#: Chunks in flight per thread (local or Dask): enough to keep each busy, and the memory of
+#: a batch's points in flight is that of these chunks, not of the batch.
+_CHUNKS_PER_THREAD: Final[int] = 2
 #: Longest wait of the main thread for a chunk before it looks at its signals again.
 _WAIT_S: Final[float] = 0.05
 
 
 class _Cancelled(Exception):
     """A chunk's solves were stopped by the batch's cancel token (never leaves the batch)."""
+
+
+#: Entries of :func:`_key`.
+_KEY_SIZE: Final[int] = 16
 
 
 def _key(problem: Problem) -> tuple[float, ...]:
@@ -81,16 +86,17 @@ def _nearest_neighbour_path(points: npt.NDArray[np.float64]) -> list[int]:
     return path
 
 
-def _solve_order(problems: Sequence[Problem]) -> list[int]:
-    """Input indices in the canonical solve order (independent of the input order)."""
-    keys = [_key(problem) for problem in problems]
-    ordered = sorted(range(len(problems)), key=lambda i: keys[i])  # stable: ties keep input
-    order: list[int] = []
-    for _, same_horizon in itertools.groupby(ordered, key=lambda i: keys[i][0]):
-        group = list(same_horizon)
-        points = np.array([keys[i][1:] for i in group], dtype=np.float64)
-        order.extend(group[k] for k in _nearest_neighbour_path(points))
-    return order
+def _solve_order(keys: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+    """Input indices in the canonical solve order (independent of the input order), from the
+    points' :func:`_key` rows."""
+    ordered = np.lexsort(keys.T[::-1])  # by T, then x0_1, ...; stable: ties keep input order
+    horizons = keys[ordered, 0]
+    starts = [0, *(np.flatnonzero(horizons[1:] != horizons[:-1]) + 1).tolist(), ordered.size]
+    parts = [np.zeros(0, dtype=np.int64)]
+    for start, stop in zip(starts[:-1], starts[1:]):
+        group = ordered[start:stop]
+        parts.append(group[_nearest_neighbour_path(keys[group, 1:])])
+    return np.concatenate(parts).astype(np.int64)
 
 
 #: The options of a batch a warm start keeps: it is shooting on its own mesh, from its nodes.
@@ -250,28 +256,33 @@ class Batch:
             raise TypeError(
                 f"problems must be an iterable of Problem, got {type(problems).__name__}"
             )
-        self.problems = list(problems)
+        if "cancel" in options:
+            raise ValueError(
+                "cancel is not an option of a batch: it stops its own solves on Ctrl-C or an error"
+            )
+        # A sequence (such as a sweep's grid, which makes its points when asked) is kept as
+        # it is: the batch holds one key row and one index per point, not their problems.
+        self.problems = problems if isinstance(problems, Sequence) else list(problems)
+        keys = np.empty((len(self.problems), _KEY_SIZE), dtype=np.float64)
         for index, problem in enumerate(self.problems):
             if not isinstance(problem, Problem):
                 raise TypeError(
                     f"problems[{index}] must be a Problem, got {type(problem).__name__}"
                 )
-        if "cancel" in options:
-            raise ValueError(
-                "cancel is not an option of a batch: it stops its own solves on Ctrl-C or an error"
-            )
-        # The options are checked with each point (the paper's problem in an empty batch), so
-        # that a limit the method cannot model is an error now, not in a worker hours later.
-        for point in self.problems or (None,):
-            check_options(point, method, tol=tol, **options)
+            keys[index] = _key(problem)
+            # The options are checked with each point, so that a limit the method cannot
+            # model is an error now, not in a worker hours later.
+            check_options(problem, method, tol=tol, **options)
+        if not self.problems:  # the paper's problem stands in for the points
+            check_options(None, method, tol=tol, **options)
         size = _count("chunk_size", chunk_size)
         if not isinstance(warm_start, (bool, np.bool_)):
             raise ValueError(f"warm_start must be True or False, got {warm_start!r}")
         self.method = method
         self.tol = float(tol)
         self.settings: _Settings = (method, self.tol, bool(warm_start), options)
-        order = _solve_order(self.problems)
-        self.chunks = [order[i : i + size] for i in range(0, len(order), size)]
+        order = _solve_order(keys)
+        self.chunks = [order[i : i + size] for i in range(0, order.size, size)]
 
     def method_of(self, start: str) -> str:
         """The method of a point's solution, from its ``Solution.start``: the hybrid for a
@@ -296,18 +307,26 @@ class Batch:
             yield from self._stream_dask(chunks, self.client, finish)
             return
         cancel = _core.CancelToken()
-        pool = ThreadPoolExecutor(max_workers=max(1, min(self.workers, len(chunks))))
+        threads = max(1, min(self.workers, len(chunks)))
+        pool = ThreadPoolExecutor(max_workers=threads)
+        todo = iter(chunks)
+        live: dict[Any, Any] = {}  # the submitted chunks not yet returned, in chunk order
+
+        def submit(count: int) -> None:  # the points of a chunk are made when it is submitted
+            for chunk in itertools.islice(todo, count):
+                points = self._points(chunk)
+                live[pool.submit(_solve_chunk, chunk, points, self.settings, finish, cancel)] = (
+                    chunk
+                )
+
         try:
-            live = {  # in chunk order
-                pool.submit(
-                    _solve_chunk, chunk, self._points(chunk), self.settings, finish, cancel
-                ): chunk
-                for chunk in chunks
-            }
+            submit(_CHUNKS_PER_THREAD * threads)
             while live:
                 done = wait(live, timeout=_WAIT_S, return_when=FIRST_COMPLETED).done
                 for future in [future for future in live if future in done]:
-                    yield live.pop(future), future.result()[1]
+                    chunk = live.pop(future)
+                    submit(1)
+                    yield chunk, future.result()[1]
         finally:
             cancel.set()  # stops the running solves; the queued chunks never start
             pool.shutdown(wait=True, cancel_futures=True)
@@ -329,7 +348,7 @@ class Batch:
                 running.add(future)
 
         todo = iter(chunks)
-        submit(itertools.islice(todo, _DASK_CHUNKS_PER_THREAD * threads))
+        submit(itertools.islice(todo, _CHUNKS_PER_THREAD * threads))
         try:
             for future in running:
                 chunk = live.pop(future)

@@ -32,10 +32,10 @@ from .compare import ComparisonReport, compare, require_fixed_time
 from .io import OUTPUT_SUFFIXES, check_file_name, write_output
 from .plot import MAX_FPS, animate, plot_comparison, plot_rating_map, plot_solution, plot_sweep
 from .problem import FIELD_RULES, Problem
-from .rating import rate_controllers
+from .rating import RatingMap, rate_controllers, read_rating_map
 from .solution import Solution
 from .solve import METHODS, OPTION_RULES, default_method, option_help, option_kind, solve
-from .sweep import PARAMETERS, SUFFIXES, parse_vary, run_sweep
+from .sweep import PARAMETERS, SUFFIXES, SweepResult, parse_vary, read_sweep, run_sweep
 
 __all__ = ["main"]
 
@@ -579,10 +579,13 @@ def _rating_map_command(args: argparse.Namespace, problem: Problem) -> int:
     started = time.perf_counter()
     with _keeps_rows(args.output), _dask_client(args.dask) as client:
         with _exits(_INVALID, _SOLVER_ERROR, _RAISED):
-            result = rate_controllers(problem, designs, vary, args.output, client=client, **options)
+            result = rate_controllers(
+                problem, designs, vary, args.output, client=client, in_memory=False, **options
+            )
     elapsed = time.perf_counter() - started
-    if args.plot is not None:
-        plot_rating_map(result, args.plot)
+    if args.plot is not None:  # the whole table, read back
+        whole = read_rating_map(args.output).columns
+        plot_rating_map(RatingMap(whole, result.axes, result.controllers), args.plot)
     rows = [("time", f"{elapsed:.3g} s"), ("output", args.output), ("plot", args.plot)]
     print(f"{result}\n\n{_rows(rows, 8)}")
     return _EXIT_CONVERGED if result.failed == 0 else _EXIT_NOT_CONVERGED
@@ -700,10 +703,12 @@ def _sweep_command(args: argparse.Namespace, problem: Problem) -> int:
         options = _options(args, "workers", "warm_start", "chunk_size", "resume", "progress")
         with _dask_client(args.dask) as client:
             started = time.perf_counter()
-            result = run_sweep(problem, vary, args.output, client=client, **options)
+            result = run_sweep(
+                problem, vary, args.output, client=client, in_memory=False, **options
+            )
             elapsed = time.perf_counter() - started
-    if args.plot is not None:
-        plot_sweep(result, args.plot)
+    if args.plot is not None:  # the whole table, read back
+        plot_sweep(SweepResult(read_sweep(args.output).columns, result.axes), args.plot)
     counts = (f"{np.count_nonzero(result['start'] == s)} {s}" for s in ("warm", "cold", "fallback"))
     rows = [
         ("points", f"{len(result)} ({' x '.join(map(str, result.shape))})"),

@@ -15,7 +15,6 @@ import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Final, Union
 
 import numpy as np
@@ -31,7 +30,14 @@ from .solution import Solution
 from .solve import DEFAULT_TOL, default_method
 from .sweep import _PROBLEM_COLUMNS, _axes, _axes_of, _grid, _problem_values, _row, _solve_into
 
-__all__ = ["MAP_COLUMNS", "ControllerDesign", "RatingMap", "rate_controllers", "read_rating_map"]
+__all__ = [
+    "MAP_COLUMNS",
+    "MAP_SUMMARY_COLUMNS",
+    "ControllerDesign",
+    "RatingMap",
+    "rate_controllers",
+    "read_rating_map",
+]
 
 #: What :func:`rate_controllers` takes for a controller: one used as is at every point, or a
 #: factory ``controller = factory(problem)`` called with each point's problem (returning
@@ -91,6 +97,10 @@ MAP_COLUMNS: Final[tuple[tuple[str, str], ...]] = (
     ("message", "str"),
     ("run_message", "str"),
 )
+
+#: The columns a map run with ``in_memory=False`` returns (with ``index``): those of its
+#: summary.
+MAP_SUMMARY_COLUMNS: Final = ("controller", "ratio", "diverged", "limits_broken", "converged")
 
 _MAP: Final = Schema(
     "rating map",
@@ -206,6 +216,7 @@ def rate_controllers(
     client: Any = None,
     resume: bool = False,
     progress: bool = True,
+    in_memory: bool = True,
     **solve_options: Any,
 ) -> RatingMap:
     """Rate controllers against the optimum at every point of a grid: a rating map.
@@ -226,6 +237,10 @@ def rate_controllers(
         take their ``name`` or ``__name__``.
     vary, resume, progress
         As in :func:`ballbeam_cpp.run_sweep`.
+    in_memory : bool, default True
+        Return the whole table. If False (with ``output``), the map holds only what its
+        summary needs (:data:`MAP_SUMMARY_COLUMNS`, about 20 bytes a row) and returns that;
+        the whole table is at ``output`` (:func:`read_rating_map`).
     output : path, optional
         The table (``.csv``, ``.npz``, ``.parquet``), as in ``run_sweep``; None: memory only.
     method : str, optional
@@ -236,8 +251,9 @@ def rate_controllers(
     Returns
     -------
     RatingMap
-        One row per point and controller, in grid order (:data:`MAP_COLUMNS`); a diverged
-        run or a failed optimum is a row, not an error.
+        One row per point and controller, in grid order (:data:`MAP_COLUMNS`, only
+        :data:`MAP_SUMMARY_COLUMNS` and ``index`` unless ``in_memory``); a diverged run or a
+        failed optimum is a row, not an error.
 
     Raises
     ------
@@ -270,19 +286,16 @@ def rate_controllers(
     limited = any(default_method(point) == "collocation" for point in problems)
     method = method or ("collocation" if limited else "shooting")
     batch = Batch(problems, method, tol, workers, client, warm_start, chunk_size, solve_options)
-    table = Table(_MAP, target, list(axes), _recorded(target, resume, batch, names))
+    if not isinstance(in_memory, (bool, np.bool_)):
+        raise ValueError(f"in_memory must be True or False, got {in_memory!r}")
+    if not in_memory and output is None:
+        raise ValueError("in_memory=False needs the output table to hold the rows")
+    keep = None if in_memory else MAP_SUMMARY_COLUMNS
+    table = Table(_MAP, target, list(axes), len(batch.problems) * len(names), keep)
+    if resume:
+        table.resume(functools.partial(_planned, batch, names))
     _solve_into(table, batch, _Rater(names, designs), len(names), bool(progress))
-    return RatingMap(_MAP.arrays(table.rows), axes, names)
-
-
-def _recorded(
-    target: Path | None, resume: bool, batch: Batch, names: Sequence[str]
-) -> dict[int, Row]:
-    """The rows a resumed map has at ``target``, checked to be this map's (none if new)."""
-    if not resume or target is None:
-        return {}
-    planned = functools.partial(_planned, batch, names)
-    return _MAP.resumed(target, len(batch.problems) * len(names), planned)
+    return RatingMap(table.arrays(), axes, names)
 
 
 def _designs(

@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import itertools
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, Final
+from collections.abc import Mapping, Sequence
+from typing import Any, Final, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -25,7 +24,7 @@ from .problem import LIMITS, Problem
 from .solution import Solution
 from .solve import DEFAULT_TOL
 
-__all__ = ["PARAMETERS", "SweepResult", "parse_vary", "read_sweep", "run_sweep"]
+__all__ = ["PARAMETERS", "SUMMARY_COLUMNS", "SweepResult", "parse_vary", "read_sweep", "run_sweep"]
 
 #: Entries of the vectors x0, xf and Q, as named here (``x0_1`` is r(0)), and of S.
 _ENTRIES: Final = tuple(f"{stem}_{i}" for stem in ("x0", "xf", "Q") for i in range(1, 5))
@@ -43,7 +42,7 @@ PARAMETERS: Final = (
 #: Output formats by file suffix.
 SUFFIXES: Final[tuple[str, ...]] = _table.SUFFIXES
 
-#: Largest grid a sweep accepts (its table is held in memory).
+#: Largest grid a sweep accepts.
 MAX_POINTS: Final[int] = 10_000_000
 
 _PROBLEM_COLUMNS: Final = (
@@ -81,6 +80,10 @@ COLUMNS: Final[tuple[tuple[str, str], ...]] = (
 )
 _NAMES: Final[tuple[str, ...]] = tuple(name for name, _ in COLUMNS)
 _KIND: Final[dict[str, str]] = dict(COLUMNS)
+
+#: The columns a sweep run with ``in_memory=False`` returns (with ``index``): those of its
+#: summary.
+SUMMARY_COLUMNS: Final = ("method", "status", "converged", "start", "cost")
 
 #: The sweep's table; ``index``, the problem and ``method``/``tol`` must agree between a table
 #: and the sweep that resumes it.
@@ -168,9 +171,38 @@ def _axes(vary: Mapping[str, Sequence[float]]) -> dict[str, tuple[float, ...]]:
     return axes
 
 
-def _grid(base: Problem, axes: Mapping[str, Sequence[float]]) -> list[Problem]:
+class _Grid(Sequence[Problem]):
+    """The problems of the grid, in C order (the last parameter fastest), each made when asked
+    for: a grid of any size takes the memory of its axes."""
+
+    def __init__(self, base: Problem, axes: Mapping[str, Sequence[float]]) -> None:
+        self.base = base
+        self.axes = {name: tuple(values) for name, values in axes.items()}
+        self.shape = tuple(map(len, self.axes.values()))
+        self.size = math.prod(self.shape)
+
+    def __len__(self) -> int:
+        return self.size
+
+    @overload
+    def __getitem__(self, index: int) -> Problem: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> Sequence[Problem]: ...
+
+    def __getitem__(self, index: int | slice) -> Problem | Sequence[Problem]:
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(self.size))]
+        if not -self.size <= index < self.size:
+            raise IndexError(f"grid point {index} out of range")
+        position = np.unravel_index(int(index) % self.size, self.shape)
+        values = {name: axis[k] for (name, axis), k in zip(self.axes.items(), position)}
+        return _point(self.base, values)
+
+
+def _grid(base: Problem, axes: Mapping[str, Sequence[float]]) -> _Grid:
     """The problems of the grid, in C order (the last parameter fastest)."""
-    return [_point(base, dict(zip(axes, v))) for v in itertools.product(*axes.values())]
+    return _Grid(base, axes)
 
 
 def _point(base: Problem, values: dict[str, float]) -> Problem:
@@ -464,6 +496,7 @@ def run_sweep(
     client: Any = None,
     resume: bool = False,
     progress: bool = True,
+    in_memory: bool = True,
     **solve_options: Any,
 ) -> SweepResult:
     """Solve ``base`` over the grid of the ``vary`` values and write the table to ``output``.
@@ -484,11 +517,16 @@ def run_sweep(
         Continue the table at ``output`` of the same sweep, solving only its missing points.
     progress : bool, default True
         Show a progress bar on stderr.
+    in_memory : bool, default True
+        Return the whole table (about 0.5 kB a point in memory). If False, the sweep holds
+        only what a point's summary needs (:data:`SUMMARY_COLUMNS`, about 40 bytes a point)
+        and returns that; the whole table is at ``output`` (:func:`read_sweep`).
 
     Returns
     -------
     SweepResult
-        The table in grid order (a point that failed is a row with its status and message).
+        The table in grid order (a point that failed is a row with its status and message),
+        only the columns :data:`SUMMARY_COLUMNS` and ``index`` unless ``in_memory``.
 
     Raises
     ------
@@ -507,12 +545,14 @@ def run_sweep(
     batch = Batch(
         _grid(base, axes), method, tol, workers, client, warm_start, chunk_size, solve_options
     )
-    recorded = {}
+    if not isinstance(in_memory, (bool, np.bool_)):
+        raise ValueError(f"in_memory must be True or False, got {in_memory!r}")
+    keep = None if in_memory else SUMMARY_COLUMNS
+    table = Table(_SWEEP, target, list(axes), len(batch.problems), keep)
     if resume:
-        recorded = _SWEEP.resumed(target, len(batch.problems), functools.partial(_planned, batch))
-    table = Table(_SWEEP, target, list(axes), recorded)
+        table.resume(functools.partial(_planned, batch))
     _solve_into(table, batch, _sweep_rows, 1, progress)
-    return SweepResult(_SWEEP.arrays(table.rows), axes)
+    return SweepResult(table.arrays(), axes)
 
 
 def _planned(batch: Batch, index: int, recorded: Row) -> Row:
@@ -531,28 +571,22 @@ def _solve_into(table: Table, batch: Batch, finish: Finish, per_point: int, prog
     """Solve the chunks of ``batch`` that ``table`` lacks, add the rows ``finish`` makes of
     their solutions (``per_point`` a point, those of point ``p`` indexed ``p * per_point + k``,
     each with the optimum's ``converged``) and close ``table``."""
-
-    def missing(point: int) -> bool:
-        return any(point * per_point + k not in table.rows for k in range(per_point))
-
-    todo = [chunk for chunk in batch.chunks if any(map(missing, chunk))]
-    done = len(batch.problems) - sum(map(missing, range(len(batch.problems))))
-
-    def failures(rows: Iterable[Row]) -> int:  # points, counted by their first row
-        return sum(not row["converged"] for row in rows if row["index"] % per_point == 0)
-
-    failed = failures(table.rows.values())
+    points_done = table.done.reshape(-1, per_point).all(axis=1)
+    todo = [chunk for chunk in batch.chunks if not points_done[chunk].all()]
+    done = int(np.count_nonzero(points_done))
+    del points_done
+    failed = table.failures(per_point)
     label = table.schema.what
     with table, progress_bar(len(batch.problems), done, progress, label) as bar:
         if failed:
             bar.set_postfix(failed=failed)
         with contextlib.closing(_stream(batch, todo, finish)) as stream:
             for chunk, made in stream:
-                solved = sum(map(missing, chunk))
                 # A chunk re-solved on resume reproduces its recorded rows: keep those.
-                rows = [row for part in made for row in part if row["index"] not in table.rows]
+                rows = [row for part in made for row in part if not table.done[row["index"]]]
+                solved = sum(not table.done[point * per_point] for point in chunk)
                 table.add(rows)
-                failed += failures(rows)
+                failed += sum(not row["converged"] for row in rows if row["index"] % per_point == 0)
                 if failed:
                     bar.set_postfix(failed=failed)
                 bar.update(solved)

@@ -18,7 +18,7 @@ from paper import default_sigint, interrupt_after
 import ballbeam_cpp
 from ballbeam_cpp import Problem, read_sweep, run_sweep, solve_many
 from ballbeam_cpp.cli import main
-from ballbeam_cpp.sweep import COLUMNS, parse_vary
+from ballbeam_cpp.sweep import COLUMNS, SUMMARY_COLUMNS, parse_vary
 
 #: A 7 x 5 grid over (x0_1, x0_3) around the paper's x0: 35 points, 9 chunks of 4.
 VARY = {"x0_1": tuple(np.linspace(1.0, 3.0, 7)), "x0_3": tuple(np.linspace(-0.2, 0.2, 5))}
@@ -164,6 +164,52 @@ def test_interrupt_then_resume_gives_the_uninterrupted_table(
     # The first three chunks were not solved again: their times are those recorded first.
     kept = np.isin(resumed["index"], partial["index"])
     assert np.array_equal(np.sort(resumed["solve_time_s"][kept]), np.sort(partial["solve_time_s"]))
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz", PARQUET])
+def test_a_sweep_not_in_memory_writes_the_same_table(
+    tmp_path: Path, suffix: str, reference: ballbeam_cpp.SweepResult
+) -> None:
+    path = tmp_path / f"sweep{suffix}"
+    summary = _sweep(path, in_memory=False)
+    assert set(summary.columns) == {"index", *SUMMARY_COLUMNS}
+    for name in summary.columns:
+        assert np.array_equal(summary[name], reference[name]), name
+    assert summary.shape == (7, 5) and summary.failed == 0
+    assert "J* of the converged" in str(summary)
+    _equal_tables(read_sweep(path), reference)
+    with pytest.raises(ValueError, match="in_memory must be True or False"):
+        _sweep(tmp_path / "other.csv", in_memory="no")
+
+
+def test_a_resumed_complete_table_is_rewritten_the_same(tmp_path: Path) -> None:
+    # A complete NPZ table has no journal: resuming copies its rows into one, solves nothing
+    # and writes the same table again.
+    path = tmp_path / "sweep.npz"
+    first = _sweep(path)
+    before = path.read_bytes()
+    again = _sweep(path, resume=True, in_memory=False)
+    assert len(again) == len(first)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+
+
+def test_a_line_break_in_a_text_stays_on_one_line(tmp_path: Path) -> None:
+    from ballbeam_cpp._table import Table
+    from ballbeam_cpp.sweep import _SWEEP
+
+    path = tmp_path / "sweep.csv"
+    row = dict(read_sweep(_write_reference(tmp_path)).to_pandas().reset_index().iloc[0])
+    row["message"] = "first line\nsecond line\r"
+    with Table(_SWEEP, path, (), 1) as table:
+        table.add([row])
+    assert read_sweep(path)["message"].tolist() == ["first line second line "]
+
+
+def _write_reference(tmp_path: Path) -> Path:
+    path = tmp_path / "one.csv"
+    run_sweep(Problem(), {"x0_1": [2.0]}, path, progress=False)
+    return path
 
 
 def test_resume_of_a_complete_table_solves_nothing(tmp_path: Path) -> None:
