@@ -28,6 +28,7 @@ from typing import Any, Final, TypeVar
 import numpy as np
 
 from . import _core, controllers
+from ._table import journal
 from .compare import ComparisonReport, compare, require_fixed_time
 from .io import OUTPUT_SUFFIXES, check_file_name, write_output
 from .plot import MAX_FPS, animate, plot_comparison, plot_rating_map, plot_solution, plot_sweep
@@ -693,7 +694,8 @@ def _keeps_rows(output: str) -> Iterator[None]:
     try:
         yield
     except KeyboardInterrupt:
-        saved = f"the points done are saved in {output} (continue with --resume)"
+        where = journal(Path(output))
+        saved = f"the points done are saved in {where} (continue with --resume on {output})"
         raise _Exit(_EXIT_INTERRUPTED, f"interrupted; {saved}") from None
 
 
