@@ -11,11 +11,14 @@ Each sweep runs in a child process of its own, ``run_sweep(..., in_memory=False)
 ``ballbeam-cpp sweep`` runs it, over ``x0_1`` in [-3, 3] by ``x0_3`` in [-0.3, 0.3] at the
 paper's other settings, with shooting at the default tol. The child reports the wall-clock
 time of the sweep, and the time spent writing the table: appending rows to the journal
-(``Table.add``) and writing the table out at the end (``Table.write``). The parent takes the
-child's peak resident set from ``os.wait4``.
+(``Table.add``) and writing the table out at the end (``Table.write``). The child reports its own
+peak resident set (``getrusage(RUSAGE_SELF)``: without a Dask cluster's worker processes).
 
 - ``--sizes`` are the grids of issue 14's table (861, 3 321 and 16 261 points), in every
   format, so that the growth per point shows.
+- With Dask installed (``--no-dask`` skips it), the ``--sizes`` grids again as CSV on a
+  ``LocalCluster`` of ``--workers`` single-threaded worker processes: the peak of the client,
+  the process that runs the sweep and writes the table.
 - ``--grid`` is the large one (at least 100 000 points), in every format: throughput, peak
   resident set, table size and the writing's share of the run.
 
@@ -26,6 +29,7 @@ documentation site's page.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import subprocess
@@ -47,12 +51,21 @@ COMMAND = "tools/bench_scale.py --docs docs/bench/scale.md"
 #: The child: one sweep, timed, with the time in the table's two writing methods summed.
 _CHILD = textwrap.dedent(
     """
-    import json, sys, time
+    import json, resource, sys, time
     import numpy as np
     import ballbeam_cpp as bb
     from ballbeam_cpp import _table
 
     n1, n2, output, workers = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])
+    client = None
+    if sys.argv[5] == "dask":  # 2 single-threaded worker processes; the client is this one
+        from dask.distributed import Client, LocalCluster
+
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=None,
+        )
+        client = Client(cluster)
     spent = {"add": 0.0, "write": 0.0}
 
     def timed(name, method):
@@ -69,10 +82,15 @@ _CHILD = textwrap.dedent(
     vary = {"x0_1": np.linspace(-3, 3, n1), "x0_3": np.linspace(-0.3, 0.3, n2)}
     started = time.perf_counter()
     result = bb.run_sweep(
-        bb.Problem(), vary, output, workers=workers, progress=False, in_memory=False
+        bb.Problem(), vary, output, workers=workers, client=client, progress=False,
+        in_memory=False,
     )
     elapsed = time.perf_counter() - started
-    print(json.dumps({"elapsed_s": elapsed, "failed": result.failed, **spent}))
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # this process's only
+    print(json.dumps({"elapsed_s": elapsed, "failed": result.failed, "peak": peak, **spent}))
+    if client is not None:
+        client.close()
+        cluster.close()
     """
 )
 
@@ -82,26 +100,26 @@ def _grid(text: str) -> tuple[int, int]:
     return int(first), int(second)
 
 
-def run_one(grid: tuple[int, int], suffix: str, workers: int, folder: Path) -> dict[str, Any]:
+def run_one(
+    grid: tuple[int, int], suffix: str, workers: int, folder: Path, dask: bool = False
+) -> dict[str, Any]:
     """One sweep in a child process: its times, peak resident set and table size."""
     output = folder / f"sweep_{grid[0]}x{grid[1]}.{suffix}"
-    command = [sys.executable, "-c", _CHILD, str(grid[0]), str(grid[1]), str(output), str(workers)]
+    mode = "dask" if dask else "threads"
+    command = [sys.executable, "-c", _CHILD, *map(str, (*grid, output, workers)), mode]
     environment = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, env=environment)
-    assert process.stdout is not None
-    stdout = process.stdout.read()
-    _, status, usage = os.wait4(process.pid, 0)
-    process.stdout.close()
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError(f"the sweep {grid} ({suffix}) failed")
-    record = json.loads(stdout)
+    done = subprocess.run(command, stdout=subprocess.PIPE, env=environment, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"the sweep {grid} ({suffix}, {mode}) failed")
+    record = json.loads(done.stdout.decode().strip().splitlines()[-1])
     points = grid[0] * grid[1]
     record.update(
         grid=list(grid),
         points=points,
         format=suffix,
         workers=workers,
-        peak_rss_bytes=int(usage.ru_maxrss) * 1024,
+        mode=mode,
+        peak_rss_bytes=record.pop("peak"),
         table_bytes=output.stat().st_size,
     )
     output.unlink()
@@ -117,6 +135,10 @@ def run_one(grid: tuple[int, int], suffix: str, workers: int, folder: Path) -> d
     return record
 
 
+def _label(suffix: str, mode: str) -> str:
+    return suffix if mode == "threads" else f"{suffix}, Dask client"
+
+
 def render(document: dict[str, Any]) -> str:
     """The page's body: the growth table and the large grid's table."""
 
@@ -124,29 +146,37 @@ def render(document: dict[str, Any]) -> str:
         return f"{value / 2**20:.0f} MB"
 
     formats = document["formats"]
+    columns = [(suffix, "threads") for suffix in formats]
+    if any(run.get("mode") == "dask" for run in document["runs"]):
+        columns.append(("csv", "dask"))
+
+    def run_of(grid: list[int], suffix: str, mode: str) -> dict[str, Any] | None:
+        for run in document["runs"]:
+            if (
+                run["grid"] == grid
+                and run["format"] == suffix
+                and run.get("mode", "threads") == mode
+            ):
+                return run
+        return None
+
     growth_rows = []
     for grid in document["sizes"]:
         cells = [f"{grid[0]} x {grid[1]}", f"{grid[0] * grid[1]:,}"]
-        for suffix in formats:
-            run = next(r for r in document["runs"] if r["grid"] == grid and r["format"] == suffix)
-            cells.append(mb(run["peak_rss_bytes"]))
+        for suffix, mode in columns:
+            run = run_of(grid, suffix, mode)
+            cells.append("-" if run is None else mb(run["peak_rss_bytes"]))
         growth_rows.append(cells)
     per_point = []
-    for suffix in formats:
-        runs = sorted(
-            (
-                r
-                for r in document["runs"]
-                if r["grid"] in document["sizes"] and r["format"] == suffix
-            ),
-            key=lambda r: r["points"],
-        )
-        if len(runs) >= 2:
-            slope = (runs[-1]["peak_rss_bytes"] - runs[0]["peak_rss_bytes"]) / (
-                runs[-1]["points"] - runs[0]["points"]
+    for suffix, mode in columns:
+        runs = [run_of(grid, suffix, mode) for grid in document["sizes"]]
+        ends = sorted((r for r in runs if r is not None), key=lambda r: r["points"])
+        if len(ends) >= 2:
+            slope = (ends[-1]["peak_rss_bytes"] - ends[0]["peak_rss_bytes"]) / (
+                ends[-1]["points"] - ends[0]["points"]
             )
-            per_point.append(f"{suffix} {slope:.0f} bytes")
-    large = [r for r in document["runs"] if r["grid"] == document["grid"]]
+            per_point.append(f"{_label(suffix, mode)} {slope:.0f} bytes")
+    large = [run_of(document["grid"], suffix, "threads") for suffix in formats]
     large_rows = [
         (
             run["format"],
@@ -159,18 +189,21 @@ def render(document: dict[str, Any]) -> str:
             str(run["failed"]),
         )
         for run in large
+        if run is not None
     ]
     header = ("format", "points", "points/s", "peak RSS", "table", "writing", "share", "failed")
     return "\n".join(
         [
             f"Shooting at the default tol, {document['workers']} worker threads, "
             "`run_sweep(..., in_memory=False)` as `ballbeam-cpp sweep` runs it, over `x0_1` in "
-            "[-3, 3] by `x0_3` in [-0.3, 0.3]; each sweep in a process of its own, its peak "
-            "resident set from `os.wait4`.",
+            "[-3, 3] by `x0_3` in [-0.3, 0.3]; each sweep in a process of its own, which "
+            "reports its peak resident set (`getrusage(RUSAGE_SELF)`). The Dask column is "
+            "the client's (the process that runs the sweep, the scheduler and the table) on a "
+            f"`LocalCluster` of {document['workers']} single-threaded worker processes.",
             "",
             "## Peak memory against grid size",
             "",
-            bench_page.table(("grid", "points", *formats), growth_rows),
+            bench_page.table(("grid", "points", *(_label(*c) for c in columns)), growth_rows),
             "",
             "Growth of the peak per point, smallest to largest grid: " + ", ".join(per_point) + ".",
             "",
@@ -190,6 +223,7 @@ def main() -> None:
     parser.add_argument("--sizes", default="41x21,81x41,161x101", help="the growth grids")
     parser.add_argument("--formats", default="csv,npz,parquet", help="table formats")
     parser.add_argument("--workers", type=int, default=2, help="worker threads")
+    parser.add_argument("--no-dask", action="store_true", help="skip the Dask client's runs")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also save the results")
     bench_page.add_arguments(parser)
     args = parser.parse_args()
@@ -210,10 +244,16 @@ def main() -> None:
     with tempfile.TemporaryDirectory(
         dir=ROOT / "build" if (ROOT / "build").is_dir() else None
     ) as folder:
-        for each in [*sizes, grid]:
-            for suffix in formats:
-                run = run_one(tuple(each), suffix, args.workers, Path(folder))  # type: ignore[arg-type]
-                document["runs"].append(run)
+        runs = [(each, suffix, False) for each in [*sizes, grid] for suffix in formats]
+        if not args.no_dask and importlib.util.find_spec("distributed") is not None:
+            runs[len(sizes) * len(formats) : len(sizes) * len(formats)] = [
+                (each, "csv", True) for each in sizes
+            ]
+        elif not args.no_dask:
+            print("Dask is not installed: its runs are skipped", file=sys.stderr)
+        for each, suffix, dask in runs:
+            grid_of = (each[0], each[1])
+            document["runs"].append(run_one(grid_of, suffix, args.workers, Path(folder), dask))
     document["total_s"] = time.monotonic() - started
     print(render(document))
     if args.json is not None:

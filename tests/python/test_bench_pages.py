@@ -1,5 +1,6 @@
 """The benchmark pages of the documentation site (tools/bench_page.py and the ``--docs`` /
-``--from-json`` options of tools/bench.py, bench_sweep.py and bench_interrupt.py).
+``--from-json`` options of tools/bench.py, bench_sweep.py, bench_interrupt.py and
+bench_scale.py).
 
 Nothing here times anything: each page is written from a small synthetic result, shaped as
 the benchmark's ``--json`` document, and the test reads back the numbers it put in. The
@@ -72,7 +73,7 @@ def test_provenance_names_commit_date_and_machine() -> None:
     assert record["date"].endswith(" UTC")
 
 
-@pytest.mark.parametrize("script", ["bench", "bench_sweep", "bench_interrupt"])
+@pytest.mark.parametrize("script", ["bench", "bench_sweep", "bench_interrupt", "bench_scale"])
 def test_from_json_needs_docs(tmp_path: Path, script: str) -> None:
     done = _run(f"{script}.py", "--from-json", str(tmp_path / "results.json"))
     assert done.returncode == 2
@@ -220,3 +221,55 @@ def test_solve_page(tmp_path: Path) -> None:
         "16.0 ms, err 2.0e-12/2.0e-11 | 6.00x | 0.75x |" in text
     )
     assert "CasADi is not installed" in text
+
+
+def _scale_run(
+    grid: list[int], suffix: str, peak_mb: float, mode: str = "threads"
+) -> dict[str, Any]:
+    points = grid[0] * grid[1]
+    return {
+        "grid": grid,
+        "points": points,
+        "format": suffix,
+        "mode": mode,
+        "workers": 2,
+        "elapsed_s": points / 500.0,
+        "per_s": 500.0,
+        "failed": 0,
+        "add": 0.01,
+        "write": 0.09,
+        "write_share": 0.1 / (points / 500.0),
+        "peak_rss_bytes": int(peak_mb * 2**20),
+        "table_bytes": 3 * 2**20,
+    }
+
+
+def test_scale_page(tmp_path: Path) -> None:
+    small, large, big = [10, 10], [20, 50], [100, 100]
+    document = {
+        "grid": big,
+        "sizes": [small, large],
+        "formats": ["csv", "parquet"],
+        "workers": 2,
+        "runs": [
+            _scale_run(small, "csv", 40.0),
+            _scale_run(small, "parquet", 130.0),
+            _scale_run(large, "csv", 40.9),  # 0.9 MB over 900 more points: 1049 bytes a point
+            _scale_run(large, "parquet", 131.0),
+            _scale_run(small, "csv", 70.0, "dask"),
+            _scale_run(large, "csv", 70.0, "dask"),
+            _scale_run(big, "csv", 45.0),
+            _scale_run(big, "parquet", 135.0),
+        ],
+        "provenance": PROVENANCE,
+    }
+    text = _page_from_json(tmp_path, "bench_scale", document)
+    _assert_heading(
+        text,
+        "Sweeps: memory and table writing at scale",
+        "tools/bench_scale.py --docs docs/bench/scale.md",
+    )
+    assert "| 10 x 10 | 100 | 40 MB | 130 MB | 70 MB |" in text
+    assert "csv 1049 bytes, parquet 1165 bytes, csv, Dask client 0 bytes" in text
+    assert "## A grid of 10,000 points" in text
+    assert "| csv | 10,000 | 500 | 45 MB | 3.0 MB | 0.10 s | 0.50 % | 0 |" in text
