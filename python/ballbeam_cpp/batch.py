@@ -423,6 +423,11 @@ def solve_many(
     Each result depends only on the set of problems and ``chunk_size`` (docs/design-batch.md);
     with ``warm_start=False`` it is that of ``solve(problem, method, tol, ...)``. On Ctrl-C the
     running solves stop within milliseconds and ``KeyboardInterrupt`` is raised.
+
+    The solutions are kept whole, trajectory and all: measured, about 28 kB of memory each
+    for shooting on the paper's case (301 output points) and about 0.4 MB for collocation
+    (480 intervals). For many points, :func:`ballbeam_cpp.run_sweep` keeps one row of a few
+    hundred bytes per point instead, or a few bytes with ``in_memory=False``.
     """
     if not isinstance(progress, (bool, np.bool_)):
         raise ValueError(f"progress must be True or False, got {progress!r}")
