@@ -119,7 +119,7 @@ class Schema:
 
     def _block_arrays(self, block: Sequence[Sequence[str]]) -> dict[str, npt.NDArray[Any]]:
         """The typed columns of a block of rows' CSV fields."""
-        columns = {}
+        columns: dict[str, npt.NDArray[Any]] = {}
         for k, (name, kind) in enumerate(self.columns):
             texts = [fields[k] for fields in block]
             if kind == "bool" and any(text not in ("True", "False") for text in texts):
@@ -446,8 +446,8 @@ def _write_npz(
                     np.lib.format.write_array(out, np.array(varied, dtype=np.str_))
                 for name, kind in schema.columns:
                     dtype = np.dtype(f"<U{widths[name]}" if kind == "str" else _TYPES[kind][0])
-                    header = {"descr": np.lib.format.dtype_to_descr(dtype)}
-                    header.update(fortran_order=False, shape=(count,))
+                    descr = np.lib.format.dtype_to_descr(dtype)
+                    header = {"descr": descr, "fortran_order": False, "shape": (count,)}
                     spool = spools[name]
                     spool.seek(0)
                     with archive.open(f"{name}.npy", "w", force_zip64=True) as out:

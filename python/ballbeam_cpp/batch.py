@@ -186,17 +186,19 @@ class _Solver:
                 before, last = last, solution
 
 
+#: A chunk: the input indices of its points, in solve order.
+Chunk = npt.NDArray[np.int64]
 #: How a batch solves each chunk: method, tol, warm_start and the solve options.
 _Settings = tuple[str, float, bool, dict[str, Any]]
 #: What the worker makes of each solution of a chunk, from its input index: a sweep's rows, a
 #: rating map's (rows are small, so that is what comes back); ``None`` keeps the solutions.
 Finish = Optional[Callable[[int, Solution], Any]]
 #: Chunks (their input indices) with what they gave, solutions or ``finish``'s, as they finish.
-_Stream = Generator[tuple[list[int], list[Any]], None, None]
+_Stream = Generator[tuple[Chunk, list[Any]], None, None]
 
 
 def _solve_chunk(
-    chunk: Sequence[int],
+    chunk: Iterable[int],
     problems: Sequence[Problem],
     settings: _Settings,
     finish: Finish = None,
@@ -298,7 +300,7 @@ class Batch:
                 bar.update(len(chunk))
         return [results[index] for index in range(len(self.problems))]
 
-    def stream(self, chunks: Sequence[list[int]], finish: Finish = None) -> _Stream:
+    def stream(self, chunks: Sequence[Chunk], finish: Finish = None) -> _Stream:
         """Yield each of ``chunks`` with its solutions (or what ``finish``, run by the worker
         that solved them, makes of each) as it finishes, in any order, solved in threads or on
         the Dask client; closing it early (an exception, Ctrl-C) stops and drops the running
@@ -331,16 +333,16 @@ class Batch:
             cancel.set()  # stops the running solves; the queued chunks never start
             pool.shutdown(wait=True, cancel_futures=True)
 
-    def _stream_dask(self, chunks: Sequence[list[int]], client: Any, finish: Finish) -> _Stream:
+    def _stream_dask(self, chunks: Sequence[Chunk], client: Any, finish: Finish) -> _Stream:
         from dask.distributed import as_completed
 
         threads = sum(client.nthreads().values())
         if threads < 1:
             raise RuntimeError("the Dask cluster has no workers")
-        live: dict[Any, list[int]] = {}  # the submitted chunks not yet returned
+        live: dict[Any, Chunk] = {}  # the submitted chunks not yet returned
         running: Any = as_completed()  # type: ignore[no-untyped-call]
 
-        def submit(more: Iterable[list[int]]) -> None:
+        def submit(more: Iterable[Chunk]) -> None:
             for chunk in more:
                 arguments = (chunk, self._points(chunk), self.settings, finish)
                 future = client.submit(_solve_chunk, *arguments, pure=False)
@@ -365,7 +367,7 @@ class Batch:
             if live:
                 client.cancel(list(live))
 
-    def _points(self, chunk: list[int]) -> list[Problem]:
+    def _points(self, chunk: Chunk) -> list[Problem]:
         return [self.problems[i] for i in chunk]
 
 

@@ -370,7 +370,7 @@ class RatingMap:
     def __init__(
         self,
         columns: dict[str, npt.NDArray[Any]],
-        axes: Mapping[str, Sequence[float]],
+        axes: Mapping[str, Sequence[float] | npt.NDArray[np.float64]],
         controllers: Sequence[str],
     ) -> None:
         self.columns = columns

@@ -273,7 +273,9 @@ class SweepResult:
     """
 
     def __init__(
-        self, columns: dict[str, npt.NDArray[Any]], axes: Mapping[str, Sequence[float]]
+        self,
+        columns: dict[str, npt.NDArray[Any]],
+        axes: Mapping[str, Sequence[float] | npt.NDArray[np.float64]],
     ) -> None:
         self.columns = columns
         self.axes = {name: np.asarray(values, dtype=np.float64) for name, values in axes.items()}
@@ -571,7 +573,7 @@ def _solve_into(table: Table, batch: Batch, finish: Finish, per_point: int, prog
     """Solve the chunks of ``batch`` that ``table`` lacks, add the rows ``finish`` makes of
     their solutions (``per_point`` a point, those of point ``p`` indexed ``p * per_point + k``,
     each with the optimum's ``converged``) and close ``table``."""
-    points_done = table.done.reshape(-1, per_point).all(axis=1)
+    points_done = np.asarray(table.done.reshape(-1, per_point).all(axis=1))
     todo = [chunk for chunk in batch.chunks if not points_done[chunk].all()]
     done = int(np.count_nonzero(points_done))
     del points_done
