@@ -16,9 +16,10 @@ peak resident set (``getrusage(RUSAGE_SELF)``: without a Dask cluster's worker p
 
 - ``--sizes`` are the grids of issue 14's table (861, 3 321 and 16 261 points), in every
   format, so that the growth per point shows.
-- With Dask installed (``--no-dask`` skips it), the ``--sizes`` grids again as CSV on a
-  ``LocalCluster`` of ``--workers`` single-threaded worker processes: the peak of the client,
-  the process that runs the sweep and writes the table.
+- With Dask installed (``--no-dask`` skips it), the ``--sizes`` grids again as CSV with the
+  scheduler and ``--workers`` single-threaded workers in processes of their own
+  (``SubprocessCluster``), as on a cluster: the peak of the client, the process that runs
+  the sweep and writes the table.
 - ``--grid`` is the large one (at least 100 000 points), in every format: throughput, peak
   resident set, table size and the writing's share of the run.
 
@@ -58,14 +59,15 @@ _CHILD = textwrap.dedent(
 
     n1, n2, output, workers = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])
     client = None
-    if sys.argv[5] == "dask":  # 2 single-threaded worker processes; the client is this one
-        from dask.distributed import Client, LocalCluster
+    if sys.argv[5] == "dask":  # scheduler and workers in processes of their own, as on a cluster
+        from dask.distributed import Client
+        from distributed.deploy.subprocess import SubprocessCluster
 
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address=None,
+        cluster = SubprocessCluster(
+            host="127.0.0.1", n_workers=workers, threads_per_worker=1, dashboard_address=":0"
         )
         client = Client(cluster)
+        client.wait_for_workers(workers)
     spent = {"add": 0.0, "write": 0.0}
 
     def timed(name, method):
@@ -198,8 +200,10 @@ def render(document: dict[str, Any]) -> str:
             "`run_sweep(..., in_memory=False)` as `ballbeam-cpp sweep` runs it, over `x0_1` in "
             "[-3, 3] by `x0_3` in [-0.3, 0.3]; each sweep in a process of its own, which "
             "reports its peak resident set (`getrusage(RUSAGE_SELF)`). The Dask column is "
-            "the client's (the process that runs the sweep, the scheduler and the table) on a "
-            f"`LocalCluster` of {document['workers']} single-threaded worker processes.",
+            "the client's (the process that runs the sweep and writes the table), with the "
+            "scheduler and "
+            f"{document['workers']} single-threaded workers in processes of their own "
+            "(`SubprocessCluster`), as on a cluster.",
             "",
             "## Peak memory against grid size",
             "",

@@ -6,12 +6,14 @@ table of each format from its journal, for two table lengths. Counted bounds, no
 Measured on a 2-core machine (docs/design-sweep.md):
 
 - sweep, 861 then 7 381 points: 318 bytes a point for CSV, 326 for NPZ (before issue 14:
-  about 65 kB);
+  about 65 kB), 740 for the client of a Dask run (CSV; its scheduler and workers in processes
+  of their own, as on a cluster; 240 bytes a point from 7 381 to 20 301 points);
 - writing a table, 4 096 then 32 768 rows: 17 (CSV), 11 (NPZ) and 42 (Parquet) bytes a row.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -67,6 +69,39 @@ def test_a_sweeps_peak_memory_grows_by_under_1_kb_a_point(tmp_path: Path, suffix
     small, large = (_sweep_peak(tmp_path, grid, suffix) for grid in (_SMALL, _LARGE))
     points = _LARGE[0] * _LARGE[1] - _SMALL[0] * _SMALL[1]
     per_point = (large - small) / points
+    assert per_point < SWEEP_BYTES_PER_POINT, f"{per_point:.0f} bytes a point"
+
+
+_DASK_CLIENT = textwrap.dedent(
+    """
+    import resource, sys
+    import numpy as np
+    import ballbeam_cpp as bb
+    from dask.distributed import Client
+    from distributed.deploy.subprocess import SubprocessCluster
+
+    n1, n2, output = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+    vary = {"x0_1": np.linspace(-3, 3, n1), "x0_3": np.linspace(-0.3, 0.3, n2)}
+    cluster = SubprocessCluster(
+        host="127.0.0.1", n_workers=2, threads_per_worker=1, dashboard_address=":0"
+    )
+    with cluster, Client(cluster) as client:
+        client.wait_for_workers(2)
+        bb.run_sweep(bb.Problem(), vary, output, client=client, progress=False, in_memory=False)
+        print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)  # this process's, in kB
+    """
+)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason="needs [dask]")
+def test_the_dask_clients_peak_memory_grows_by_under_1_kb_a_point(tmp_path: Path) -> None:
+    peaks = []
+    for grid in (_SMALL, _LARGE):
+        output = tmp_path / f"sweep_{grid[0]}x{grid[1]}.csv"
+        command = [sys.executable, "-c", _DASK_CLIENT, *map(str, (*grid, output))]
+        done = subprocess.run(command, check=True, capture_output=True, text=True, timeout=600)
+        peaks.append(int(done.stdout.split()[-1]) * 1024)
+    per_point = (peaks[1] - peaks[0]) / (_LARGE[0] * _LARGE[1] - _SMALL[0] * _SMALL[1])
     assert per_point < SWEEP_BYTES_PER_POINT, f"{per_point:.0f} bytes a point"
 
 
