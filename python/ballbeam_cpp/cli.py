@@ -407,7 +407,11 @@ def _add_controller_parsers(commands: Any) -> None:
                 "--vary NAME=SPEC": _VARY_HELP + "; rates the controllers at "
                 "every point of the grid (a rating map)"
             },
-            "execution (a rating map)": _EXECUTION,
+            "execution (a rating map)": {
+                **_EXECUTION,
+                "--max-time S": f"{option_help('max_time')}, for the optimum at each point (one "
+                "that runs out is a row with status time_limit)",
+            },
             "output": output,
         },
         ("controller",),
@@ -545,6 +549,7 @@ def _compare_command(args: argparse.Namespace, problem: Problem) -> int:
 #: The flags of a rating map only, and their defaults.
 _MAP_ONLY: Final[dict[str, Any]] = {
     "workers": None,
+    "max_time": None,
     "chunk_size": _FLAG_OPTIONS["chunk_size"]["default"],
     "warm_start": True,
     "dask": None,

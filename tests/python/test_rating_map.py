@@ -305,6 +305,7 @@ def test_cli_rating_map_with_plot(
         (["--workers", "2"], "--workers applies to a rating map (--vary) only"),
         (["--resume"], "--resume applies to a rating map (--vary) only"),
         (["--cold"], "--cold applies to a rating map (--vary) only"),
+        (["--max-time", "1"], "--max-time applies to a rating map (--vary) only"),
         (["--vary", "x0_1=1,2", "--controller", "linear"], "linear needs --gain"),
         (
             ["--vary", "T=4,6", "--vary", "R=1,2", "--vary", "x0_1=1,2", "--plot", "p.png"],
@@ -323,6 +324,20 @@ def test_cli_usage_errors_exit_2(
     assert message in captured.err
     assert "Traceback" not in captured.err
     assert not output.exists()
+
+
+def test_cli_max_time_bounds_each_points_optimum(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # At x0 = (-6, 0, 1, 0), outside docs/guide/range.md, shooting's continuation takes about
+    # 7 s to give up and the hybrid fallback minutes: --max-time makes each point a row with
+    # status time_limit instead (the fallback is not tried on a point out of time).
+    output = tmp_path / "map.csv"
+    grid = ["--vary", "x0_1=-6", "--vary", "x0_3=1.0", "--max-time", "0.2", "--no-progress"]
+    assert main(["compare", "--controller", "lqr", *grid, "--output", str(output)]) == 1
+    table = read_rating_map(output)
+    assert table["status"].tolist() == ["time_limit"]
+    assert "1 failed" in capsys.readouterr().out
 
 
 def test_cli_map_needs_an_output(capsys: pytest.CaptureFixture[str]) -> None:
