@@ -1,4 +1,5 @@
-"""Many solves at once: :func:`solve_many`, parallel threads with warm starts.
+"""Many solves at once: :func:`solve_many`, parallel threads (or worker processes for
+collocation) with warm starts.
 
 The solve order, the warm starts, the interruption and the constants: docs/design-batch.md.
 """
@@ -6,10 +7,17 @@ The solve order, the warm starts, the interruption and the constants: docs/desig
 from __future__ import annotations
 
 import itertools
+import multiprocessing
 import numbers
 import os
+import pickle
+import signal
+import traceback
+import warnings
 from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from multiprocessing import connection
+from multiprocessing.connection import Connection
 from typing import Any, Final, Optional
 
 import numpy as np
@@ -42,6 +50,15 @@ _MAX_EXTRAPOLATION: Final[float] = 2.0
 _CHUNKS_PER_THREAD: Final[int] = 2
 #: Longest wait of the main thread for a chunk before it looks at its signals again.
 _WAIT_S: Final[float] = 0.05
+#: Methods whose solves hold the process-wide Ipopt/MUMPS mutex: in worker processes.
+_PROCESS_METHODS: Final[frozenset[str]] = frozenset({"collocation", "hybrid"})
+#: How worker processes start: forked from a clean server process (not from this one,
+#: whose threads may hold locks), where the platform has one.
+_START_METHOD: Final[str] = (
+    "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+)
+#: How long a terminated worker process gets to exit before it is killed.
+_TERMINATE_S: Final[float] = 2.0
 
 
 class _Cancelled(Exception):
@@ -214,6 +231,114 @@ def _solve_chunk(
     return str(_core.__version__), [finish(i, s) for i, s in zip(chunk, solutions)]
 
 
+class _RemoteTraceback(Exception):
+    """The traceback of an exception raised in a worker process (its ``__cause__``)."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def _portable(error: Exception) -> Exception:
+    """``error`` if it survives pickling both ways, else a RuntimeError that names it."""
+    try:
+        pickle.loads(pickle.dumps(error))
+    except Exception:  # whatever the pickler raises
+        return RuntimeError(f"{type(error).__name__}: {error}")
+    return error
+
+
+def _work(tasks: Connection, settings: _Settings, finish: Finish) -> None:
+    """A worker process: solve each chunk ``(chunk, points)`` it receives on ``tasks`` and
+    send back ``("done", (version, results))`` or ``("raised", (error, traceback))``, until
+    the parent closes its end (or terminates the process)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it terminates us
+    while True:
+        try:
+            chunk, points = tasks.recv()
+        except (EOFError, OSError):  # the parent has gone
+            return
+        try:
+            reply: tuple[str, Any] = ("done", _solve_chunk(chunk, points, settings, finish))
+        except Exception as error:
+            reply = ("raised", (_portable(error), traceback.format_exc()))
+        try:
+            tasks.send(reply)
+        except (EOFError, OSError):
+            return
+        except Exception as error:  # the results do not pickle
+            tasks.send(("raised", (_portable(error), traceback.format_exc())))
+
+
+class _Worker:
+    """A worker process of :meth:`Batch.stream`, the pipe its chunks go through, and the
+    chunk it is solving."""
+
+    def __init__(self, context: Any, settings: _Settings, finish: Finish) -> None:
+        self.chunk: list[int] | None = None
+        self.replied = False  # whether it ever sent results back
+        self.tasks, theirs = context.Pipe()
+        self.process = context.Process(
+            target=_work, args=(theirs, settings, finish), name="ballbeam-cpp worker", daemon=True
+        )
+        try:
+            self.process.start()
+        finally:  # its end of the pipe is the worker's alone (it sees the end of file)
+            theirs.close()
+
+    def submit(self, chunk: list[int], points: list[Problem]) -> None:
+        self.chunk = chunk
+        try:
+            self.tasks.send((chunk, points))
+        except (EOFError, OSError):
+            raise RuntimeError(self.death()) from None
+
+    def results(self) -> tuple[list[int], list[Any]]:
+        """The chunk it finished and its results (raises what the chunk raised)."""
+        try:
+            outcome, value = self.tasks.recv()
+        except (EOFError, OSError):
+            raise RuntimeError(self.death()) from None
+        chunk, self.chunk, self.replied = self.chunk or [], None, True
+        if outcome == "raised":
+            error, text = value
+            raise error from _RemoteTraceback(f"in worker process {self.process.pid}:\n{text}")
+        version, results = value
+        if version != _core.__version__:
+            raise RuntimeError(
+                f"a worker process runs ballbeam-cpp {version}, this process "
+                f"{_core.__version__}: was the package replaced while the batch ran?"
+            )
+        return chunk, list(results)
+
+    def death(self) -> str:
+        """What happened to the process, which has ended."""
+        self.process.join(_TERMINATE_S)
+        code = self.process.exitcode
+        how = f"exit code {code}: its error is on stderr"
+        if code is not None and code < 0:
+            how = f"killed by {signal.Signals(-code).name}"
+        elif code == 1 and not self.replied:  # the worker's Python may have failed to start
+            how += '; a script needs `if __name__ == "__main__":` for worker processes'
+        return (
+            f"a worker process of the batch (pid {self.process.pid}) died while solving the "
+            f"chunk of points {self.chunk} "
+            f"({how}); the batch is stopped (the chunks returned so far are complete)"
+        )
+
+    def stop(self) -> None:
+        """Terminate the process (a running solve with it)."""
+        if self.process.is_alive():
+            self.process.terminate()
+
+    def join(self) -> None:
+        """Wait for the process to exit after :meth:`stop` (kill it if it will not)."""
+        self.process.join(_TERMINATE_S)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join()
+        self.tasks.close()
+
+
 def progress_bar(total: int, done: int, enabled: bool, label: str) -> Any:
     """A tqdm bar (on stderr) with count, rate and ETA (a disabled one when not ``enabled``)."""
     from tqdm import tqdm
@@ -302,12 +427,39 @@ class Batch:
 
     def stream(self, chunks: Sequence[Chunk], finish: Finish = None) -> _Stream:
         """Yield each of ``chunks`` with its solutions (or what ``finish``, run by the worker
-        that solved them, makes of each) as it finishes, in any order, solved in threads or on
-        the Dask client; closing it early (an exception, Ctrl-C) stops and drops the running
-        chunks, cancels the others and waits for the threads."""
+        that solved them, makes of each) as it finishes, in any order, solved in threads, in
+        worker processes (collocation and the hybrid, docs/design-batch.md) or on the Dask
+        client; closing it early (an exception, Ctrl-C) stops and drops the running chunks,
+        cancels the others and waits for the threads or terminates the processes."""
         if self.client is not None:
             yield from self._stream_dask(chunks, self.client, finish)
-            return
+        elif self._in_processes(chunks, finish):
+            yield from self._stream_processes(chunks, finish)
+        else:
+            yield from self._stream_threads(chunks, finish)
+
+    def _in_processes(self, chunks: Sequence[list[int]], finish: Finish) -> bool:
+        """Whether ``chunks`` go to worker processes: two or more workers for the chunks of
+        a method that holds the Ipopt/MUMPS mutex, and a ``finish`` that pickles (else a
+        warning, and threads)."""
+        if self.method not in _PROCESS_METHODS or min(self.workers, len(chunks)) < 2:
+            return False
+        try:
+            pickle.dumps(finish)
+        except Exception as error:  # whatever the pickler raises
+            warnings.warn(
+                f"the batch is solved in threads, one {self.method} solve at a time (MUMPS "
+                f"is not thread-safe), not in {self.workers} worker processes: what it makes "
+                f"of each solution, {finish!r}, does not pickle ({error}). The results are "
+                "the same; picklable controllers (functions or classes of a module) would "
+                "use every core",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return False
+        return True
+
+    def _stream_threads(self, chunks: Sequence[list[int]], finish: Finish) -> _Stream:
         cancel = _core.CancelToken()
         threads = max(1, min(self.workers, len(chunks)))
         pool = ThreadPoolExecutor(max_workers=threads)
@@ -332,6 +484,34 @@ class Batch:
         finally:
             cancel.set()  # stops the running solves; the queued chunks never start
             pool.shutdown(wait=True, cancel_futures=True)
+
+    def _stream_processes(self, chunks: Sequence[list[int]], finish: Finish) -> _Stream:
+        context = multiprocessing.get_context(_START_METHOD)
+        todo = iter(chunks)
+        workers: list[_Worker] = []
+        try:
+            for _ in range(min(self.workers, len(chunks))):
+                workers.append(_Worker(context, self.settings, finish))
+            for worker, chunk in zip(workers, todo):
+                worker.submit(chunk, self._points(chunk))
+            while busy := [worker for worker in workers if worker.chunk is not None]:
+                # A worker's pipe is readable when its results came, or it died (end of file).
+                waited = [worker.tasks for worker in busy] + [w.process.sentinel for w in busy]
+                ready = connection.wait(waited, timeout=_WAIT_S)
+                for worker in busy:
+                    if worker.tasks in ready:
+                        done = worker.results()
+                        following = next(todo, None)
+                        if following is not None:
+                            worker.submit(following, self._points(following))
+                        yield done
+                    elif worker.process.sentinel in ready:
+                        raise RuntimeError(worker.death())
+        finally:
+            for worker in workers:  # kills the running solves; the other chunks never start
+                worker.stop()
+            for worker in workers:
+                worker.join()
 
     def _stream_dask(self, chunks: Sequence[Chunk], client: Any, finish: Finish) -> _Stream:
         from dask.distributed import as_completed
@@ -392,7 +572,9 @@ def solve_many(
     method, tol
         As in :func:`ballbeam_cpp.solve`.
     workers : int, optional
-        Number of threads, >= 1 (``None``: ``os.cpu_count()``); ignored with ``client``.
+        Number of threads, >= 1 (``None``: ``os.cpu_count()``), or of worker processes for
+        collocation and the hybrid (whose Ipopt solves cannot share a process); ignored with
+        ``client``.
     warm_start : bool, default True
         Start each shooting or hybrid solve from the nodes of the previous point of its chunk
         with the same ``T`` (collocation is always cold).
