@@ -57,6 +57,9 @@ _PROCESS_METHODS: Final[frozenset[str]] = frozenset({"collocation", "hybrid"})
 _START_METHOD: Final[str] = (
     "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
 )
+#: What the forkserver imports before it forks the workers (multiprocessing's default,
+#: ``__main__``, and this module): 0.03 s to start a worker instead of 0.17 s.
+_PRELOAD: Final = ["__main__", __name__]
 #: How long a terminated worker process gets to exit before it is killed.
 _TERMINATE_S: Final[float] = 2.0
 
@@ -270,11 +273,11 @@ def _work(tasks: Connection, settings: _Settings, finish: Finish) -> None:
 
 
 class _Worker:
-    """A worker process of :meth:`Batch.stream`, the pipe its chunks go through, and the
-    chunk it is solving."""
+    """A worker process of :meth:`Batch.stream`, the pipe its tasks go through, and the
+    points it is solving (a chunk, or part of one)."""
 
     def __init__(self, context: Any, settings: _Settings, finish: Finish) -> None:
-        self.chunk: list[int] | None = None
+        self.part: list[int] | None = None
         self.replied = False  # whether it ever sent results back
         self.tasks, theirs = context.Pipe()
         self.process = context.Process(
@@ -285,20 +288,20 @@ class _Worker:
         finally:  # its end of the pipe is the worker's alone (it sees the end of file)
             theirs.close()
 
-    def submit(self, chunk: list[int], points: list[Problem]) -> None:
-        self.chunk = chunk
+    def submit(self, part: list[int], points: list[Problem]) -> None:
+        self.part = part
         try:
-            self.tasks.send((chunk, points))
+            self.tasks.send((part, points))
         except (EOFError, OSError):
             raise RuntimeError(self.death()) from None
 
-    def results(self) -> tuple[list[int], list[Any]]:
-        """The chunk it finished and its results (raises what the chunk raised)."""
+    def results(self) -> list[Any]:
+        """The results of the points it finished (raises what their solves raised)."""
         try:
             outcome, value = self.tasks.recv()
         except (EOFError, OSError):
             raise RuntimeError(self.death()) from None
-        chunk, self.chunk, self.replied = self.chunk or [], None, True
+        self.part, self.replied = None, True
         if outcome == "raised":
             error, text = value
             raise error from _RemoteTraceback(f"in worker process {self.process.pid}:\n{text}")
@@ -308,7 +311,7 @@ class _Worker:
                 f"a worker process runs ballbeam-cpp {version}, this process "
                 f"{_core.__version__}: was the package replaced while the batch ran?"
             )
-        return chunk, list(results)
+        return list(results)
 
     def death(self) -> str:
         """What happened to the process, which has ended."""
@@ -321,7 +324,7 @@ class _Worker:
             how += '; a script needs `if __name__ == "__main__":` for worker processes'
         return (
             f"a worker process of the batch (pid {self.process.pid}) died while solving the "
-            f"chunk of points {self.chunk} "
+            f"points {self.part} "
             f"({how}); the batch is stopped (the chunks returned so far are complete)"
         )
 
@@ -487,31 +490,58 @@ class Batch:
 
     def _stream_processes(self, chunks: Sequence[list[int]], finish: Finish) -> _Stream:
         context = multiprocessing.get_context(_START_METHOD)
-        todo = iter(chunks)
+        if _START_METHOD == "forkserver":  # workers forked with the package imported
+            multiprocessing.get_context("forkserver").set_forkserver_preload(_PRELOAD)
+        tasks = self._tasks(chunks)
         workers: list[_Worker] = []
+        place: dict[_Worker, tuple[int, int]] = {}  # a busy worker's chunk, its offset there
+        made: dict[int, list[Any]] = {}  # the results of the chunks under way, point by point
+        left: dict[int, int] = {}  # their points not yet back
+
+        def give(worker: _Worker) -> None:  # its next task, if any is left
+            k, offset, part = next(tasks, (-1, 0, []))
+            if part:
+                if offset == 0:
+                    made[k], left[k] = [None] * len(chunks[k]), len(chunks[k])
+                place[worker] = (k, offset)
+                worker.submit(part, self._points(part))
+
         try:
             for _ in range(min(self.workers, len(chunks))):
                 workers.append(_Worker(context, self.settings, finish))
-            for worker, chunk in zip(workers, todo):
-                worker.submit(chunk, self._points(chunk))
-            while busy := [worker for worker in workers if worker.chunk is not None]:
+                give(workers[-1])
+            while busy := [worker for worker in workers if worker.part is not None]:
                 # A worker's pipe is readable when its results came, or it died (end of file).
                 waited = [worker.tasks for worker in busy] + [w.process.sentinel for w in busy]
                 ready = connection.wait(waited, timeout=_WAIT_S)
                 for worker in busy:
                     if worker.tasks in ready:
-                        done = worker.results()
-                        following = next(todo, None)
-                        if following is not None:
-                            worker.submit(following, self._points(following))
-                        yield done
+                        results = worker.results()
+                        k, offset = place.pop(worker)
+                        made[k][offset : offset + len(results)] = results
+                        left[k] -= len(results)
+                        give(worker)
+                        if left[k] == 0:
+                            del left[k]
+                            yield chunks[k], made.pop(k)
                     elif worker.process.sentinel in ready:
                         raise RuntimeError(worker.death())
         finally:
-            for worker in workers:  # kills the running solves; the other chunks never start
+            for worker in workers:  # kills the running solves; the other tasks never start
                 worker.stop()
             for worker in workers:
                 worker.join()
+
+    def _tasks(self, chunks: Sequence[list[int]]) -> Iterator[tuple[int, int, list[int]]]:
+        """The worker processes' tasks, in order: a chunk's position in ``chunks``, the offset
+        of the task's points in the chunk, and those points. A chunk goes whole, or point by
+        point where each point is solved cold on its own (collocation): the same results, and
+        no worker idles while another ends a long chunk."""
+        for k, chunk in enumerate(chunks):
+            if self.method in _WARM_METHODS:
+                yield k, 0, chunk
+            else:
+                yield from ((k, offset, [index]) for offset, index in enumerate(chunk))
 
     def _stream_dask(self, chunks: Sequence[Chunk], client: Any, finish: Finish) -> _Stream:
         from dask.distributed import as_completed
