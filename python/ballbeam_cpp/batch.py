@@ -251,17 +251,17 @@ def _portable(error: Exception) -> Exception:
 
 
 def _work(tasks: Connection, settings: _Settings, finish: Finish) -> None:
-    """A worker process: solve each chunk ``(chunk, points)`` it receives on ``tasks`` and
-    send back ``("done", (version, results))`` or ``("raised", (error, traceback))``, until
-    the parent closes its end (or terminates the process)."""
+    """A worker process: solve each task ``(indices, points)``, a chunk or part of one, it
+    receives on ``tasks`` and send back ``("done", (version, results))`` or ``("raised",
+    (error, traceback))``, until the parent closes its end (or terminates the process)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it terminates us
     while True:
         try:
-            chunk, points = tasks.recv()
+            part, points = tasks.recv()
         except (EOFError, OSError):  # the parent has gone
             return
         try:
-            reply: tuple[str, Any] = ("done", _solve_chunk(chunk, points, settings, finish))
+            reply: tuple[str, Any] = ("done", _solve_chunk(part, points, settings, finish))
         except Exception as error:
             reply = ("raised", (_portable(error), traceback.format_exc()))
         try:
@@ -443,9 +443,12 @@ class Batch:
 
     def _in_processes(self, chunks: Sequence[list[int]], finish: Finish) -> bool:
         """Whether ``chunks`` go to worker processes: two or more workers for the chunks of
-        a method that holds the Ipopt/MUMPS mutex, and a ``finish`` that pickles (else a
-        warning, and threads)."""
+        a method that holds the Ipopt/MUMPS mutex, outside a daemonic process (such as a
+        ``multiprocessing.Pool``'s worker, which may not start processes), and a ``finish``
+        that pickles (else a warning, and threads)."""
         if self.method not in _PROCESS_METHODS or min(self.workers, len(chunks)) < 2:
+            return False
+        if multiprocessing.current_process().daemon:
             return False
         try:
             pickle.dumps(finish)
