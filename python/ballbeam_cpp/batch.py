@@ -277,7 +277,7 @@ class _Worker:
     points it is solving (a chunk, or part of one)."""
 
     def __init__(self, context: Any, settings: _Settings, finish: Finish) -> None:
-        self.part: list[int] | None = None
+        self.part: Chunk | None = None
         self.replied = False  # whether it ever sent results back
         self.tasks, theirs = context.Pipe()
         self.process = context.Process(
@@ -288,7 +288,7 @@ class _Worker:
         finally:  # its end of the pipe is the worker's alone (it sees the end of file)
             theirs.close()
 
-    def submit(self, part: list[int], points: list[Problem]) -> None:
+    def submit(self, part: Chunk, points: list[Problem]) -> None:
         self.part = part
         try:
             self.tasks.send((part, points))
@@ -441,7 +441,7 @@ class Batch:
         else:
             yield from self._stream_threads(chunks, finish)
 
-    def _in_processes(self, chunks: Sequence[list[int]], finish: Finish) -> bool:
+    def _in_processes(self, chunks: Sequence[Chunk], finish: Finish) -> bool:
         """Whether ``chunks`` go to worker processes: two or more workers for the chunks of
         a method that holds the Ipopt/MUMPS mutex, outside a daemonic process (such as a
         ``multiprocessing.Pool``'s worker, which may not start processes), and a ``finish``
@@ -465,7 +465,7 @@ class Batch:
             return False
         return True
 
-    def _stream_threads(self, chunks: Sequence[list[int]], finish: Finish) -> _Stream:
+    def _stream_threads(self, chunks: Sequence[Chunk], finish: Finish) -> _Stream:
         cancel = _core.CancelToken()
         threads = max(1, min(self.workers, len(chunks)))
         pool = ThreadPoolExecutor(max_workers=threads)
@@ -491,7 +491,7 @@ class Batch:
             cancel.set()  # stops the running solves; the queued chunks never start
             pool.shutdown(wait=True, cancel_futures=True)
 
-    def _stream_processes(self, chunks: Sequence[list[int]], finish: Finish) -> _Stream:
+    def _stream_processes(self, chunks: Sequence[Chunk], finish: Finish) -> _Stream:
         context = multiprocessing.get_context(_START_METHOD)
         if _START_METHOD == "forkserver":  # workers forked with the package imported
             multiprocessing.get_context("forkserver").set_forkserver_preload(_PRELOAD)
@@ -502,8 +502,9 @@ class Batch:
         left: dict[int, int] = {}  # their points not yet back
 
         def give(worker: _Worker) -> None:  # its next task, if any is left
-            k, offset, part = next(tasks, (-1, 0, []))
-            if part:
+            task = next(tasks, None)
+            if task is not None:
+                k, offset, part = task
                 if offset == 0:
                     made[k], left[k] = [None] * len(chunks[k]), len(chunks[k])
                 place[worker] = (k, offset)
@@ -535,7 +536,7 @@ class Batch:
             for worker in workers:
                 worker.join()
 
-    def _tasks(self, chunks: Sequence[list[int]]) -> Iterator[tuple[int, int, list[int]]]:
+    def _tasks(self, chunks: Sequence[Chunk]) -> Iterator[tuple[int, int, Chunk]]:
         """The worker processes' tasks, in order: a chunk's position in ``chunks``, the offset
         of the task's points in the chunk, and those points. A chunk goes whole, or point by
         point where each point is solved cold on its own (collocation): the same results, and
@@ -544,7 +545,7 @@ class Batch:
             if self.method in _WARM_METHODS:
                 yield k, 0, chunk
             else:
-                yield from ((k, offset, [index]) for offset, index in enumerate(chunk))
+                yield from ((k, offset, chunk[offset : offset + 1]) for offset in range(len(chunk)))
 
     def _stream_dask(self, chunks: Sequence[Chunk], client: Any, finish: Finish) -> _Stream:
         from dask.distributed import as_completed
