@@ -620,7 +620,8 @@ _VARY_HELP: Final = (
 )
 #: How a sweep or a rating map runs.
 _EXECUTION: Final = {
-    "--workers N": "threads (default: the number of CPUs)",
+    "--workers N": "threads, or worker processes for collocation and the hybrid (default: the "
+    "number of CPUs)",
     "--chunk-size N": "points per chunk, solved in a row with warm starts; the results "
     "depend on it (default: 16)",
     "--cold": "no warm starts: every point solved from scratch",

@@ -514,7 +514,8 @@ def run_sweep(
         The table, ``.csv``, ``.npz`` or ``.parquet`` (with the ``[parquet]`` extra), written
         as the chunks finish; it must not exist unless ``resume``.
     method, tol, workers, warm_start, chunk_size, client, **solve_options
-        As in :func:`ballbeam_cpp.solve_many`.
+        As in :func:`ballbeam_cpp.solve_many` (``workers`` are threads, or worker processes
+        for collocation and the hybrid).
     resume : bool, default False
         Continue the table at ``output`` of the same sweep, solving only its missing points.
     progress : bool, default True
