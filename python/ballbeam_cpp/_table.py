@@ -74,12 +74,15 @@ class Schema:
         """The CSV lines of ``rows``, one line each (a float as its shortest exact text, a
         line break in a text as a space), after a header if asked."""
         buffer = io.StringIO()
-        writer = csv.DictWriter(buffer, self.names, lineterminator="\n")
+        writer = csv.writer(buffer, lineterminator="\n")
         if header:
-            writer.writeheader()
-        texts = [name for name, kind in self.columns if kind == "str"]
+            writer.writerow(self.names)
+        texts = [k for k, (_, kind) in enumerate(self.columns) if kind == "str"]
         for row in rows:
-            writer.writerow({**row, **{name: _one_line(row[name]) for name in texts}})
+            values = [row[name] for name in self.names]
+            for k in texts:
+                values[k] = _one_line(values[k])
+            writer.writerow(values)
         return buffer.getvalue()
 
     def _fields(self, path: Path, repair: bool) -> Iterator[list[str]]:
