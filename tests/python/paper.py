@@ -3,7 +3,10 @@ with which the tests compare against it (each justified where it is defined)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import subprocess
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -72,3 +75,27 @@ def interrupt_after(monkeypatch: Any, chunks: int) -> None:
             yield item
 
     monkeypatch.setattr(sweep, "_stream", interrupted)
+
+
+def same_columns(a: Any, b: Any, names: Sequence[str]) -> None:
+    """Two tables (a sweep's, a rating map's) have the same rows and, bit for bit, the same
+    ``names`` columns (NaN equal to NaN)."""
+    assert len(a) == len(b)
+    for name in names:
+        if a[name].dtype.kind == "f":
+            assert np.array_equal(a[name], b[name], equal_nan=True), name
+        else:
+            assert np.array_equal(a[name], b[name]), name
+
+
+def wait_for_rows(
+    path: Path, rows: int, process: subprocess.Popen[bytes], timeout_s: float
+) -> None:
+    """Wait until the table (or journal) at ``path``, written by ``process``, has more than
+    ``rows`` lines; fail after ``timeout_s`` or if the process ends first."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and process.poll() is None:
+        if path.exists() and path.read_bytes().count(b"\n") > rows:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"{path} did not reach {rows} rows (exit {process.poll()})")

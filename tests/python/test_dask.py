@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from paper import same_columns
 
 from ballbeam_cpp import (
     Problem,
@@ -63,12 +64,7 @@ def _problems() -> list[Problem]:
 
 
 def _same_tables(a: Any, b: Any, names: list[str] = REPRODUCIBLE) -> None:
-    assert len(a) == len(b)
-    for name in names:
-        if a[name].dtype.kind == "f":
-            assert np.array_equal(a[name], b[name], equal_nan=True), name
-        else:
-            assert np.array_equal(a[name], b[name]), name
+    same_columns(a, b, names)
 
 
 def test_solve_many_on_dask_equals_local(client: Any) -> None:

@@ -16,13 +16,12 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from paper import default_sigint, interrupt_after
+from paper import default_sigint, interrupt_after, same_columns, wait_for_rows
 
 from ballbeam_cpp import (
     Problem,
@@ -94,12 +93,7 @@ def _same_solutions(a: list[Solution], b: list[Solution]) -> None:
 
 
 def _same_tables(a: Any, b: Any, names: list[str] = REPRODUCIBLE) -> None:
-    assert len(a) == len(b)
-    for name in names:
-        if a[name].dtype.kind == "f":
-            assert np.array_equal(a[name], b[name], equal_nan=True), name
-        else:
-            assert np.array_equal(a[name], b[name]), name
+    same_columns(a, b, names)
 
 
 def _after(delay: float, action: Any) -> threading.Timer:
@@ -241,15 +235,6 @@ def test_an_unpicklable_finish_falls_back_to_threads(started: list[Any]) -> None
 # -- the CLI ------------------------------------------------------------------------------
 
 
-def _wait_for_rows(path: Path, rows: int, process: subprocess.Popen[bytes]) -> None:
-    deadline = time.monotonic() + 60.0
-    while time.monotonic() < deadline and process.poll() is None:
-        if path.exists() and path.read_bytes().count(b"\n") > rows:
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"{path} did not reach {rows} rows (exit {process.poll()})")
-
-
 @pytest.mark.timeout(120)
 def test_cli_ctrl_c_with_worker_processes_keeps_the_rows_done(tmp_path: Path) -> None:
     # 24 points in 12 chunks of 2 on 2 worker processes (about 1 s of solving); Ctrl-C once 4
@@ -265,7 +250,7 @@ def test_cli_ctrl_c_with_worker_processes_keeps_the_rows_done(tmp_path: Path) ->
         preexec_fn=default_sigint,
         start_new_session=True,  # its own process group, as a terminal's foreground job
     )
-    _wait_for_rows(path, 4, process)
+    wait_for_rows(path, 4, process, 60.0)
     os.killpg(process.pid, signal.SIGINT)  # as Ctrl-C: to the workers too, which ignore it
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from paper import interrupt_after
+from paper import interrupt_after, same_columns
 
 import ballbeam_cpp
 from ballbeam_cpp import Problem, RatingMap, controllers, rate_controllers, read_rating_map
@@ -43,12 +43,7 @@ def _map(output: Path | None = None, **options: Any) -> RatingMap:
 
 
 def _equal_tables(a: RatingMap, b: RatingMap) -> None:
-    assert len(a) == len(b)
-    for name in REPRODUCIBLE:
-        if a[name].dtype.kind == "f":
-            assert np.array_equal(a[name], b[name], equal_nan=True), name
-        else:
-            assert np.array_equal(a[name], b[name]), name
+    same_columns(a, b, REPRODUCIBLE)
 
 
 @pytest.fixture(scope="module")

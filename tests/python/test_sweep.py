@@ -7,13 +7,12 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from paper import default_sigint, interrupt_after
+from paper import default_sigint, interrupt_after, same_columns, wait_for_rows
 
 import ballbeam_cpp
 from ballbeam_cpp import Problem, read_sweep, run_sweep, solve_many
@@ -41,13 +40,7 @@ def _sweep(path: Path, **options: Any) -> ballbeam_cpp.SweepResult:
 
 
 def _equal_tables(a: ballbeam_cpp.SweepResult, b: ballbeam_cpp.SweepResult) -> None:
-    assert len(a) == len(b)
-    for name in REPRODUCIBLE:
-        left, right = a[name], b[name]
-        if left.dtype.kind == "f":
-            assert np.array_equal(left, right, equal_nan=True), name
-        else:
-            assert np.array_equal(left, right), name
+    same_columns(a, b, REPRODUCIBLE)
 
 
 @pytest.fixture(scope="module")
@@ -237,15 +230,6 @@ def test_csv_line_cut_short_by_a_crash_is_dropped(tmp_path: Path) -> None:
     _equal_tables(_sweep(path, resume=True), full)
 
 
-def _wait_for_rows(path: Path, rows: int, process: subprocess.Popen[bytes]) -> None:
-    deadline = time.monotonic() + 120.0
-    while time.monotonic() < deadline and process.poll() is None:
-        if path.exists() and path.read_bytes().count(b"\n") > rows:
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"{path} did not reach {rows} rows (exit {process.poll()})")
-
-
 _CLI_GRID = ["--vary", "x0_1=1:3:13", "--vary", "x0_3=-0.2:0.2:9", "--chunk-size", "4"]
 
 
@@ -263,7 +247,7 @@ def test_cli_ctrl_c_or_a_crash_keeps_the_rows_done(
         stderr=subprocess.PIPE,
         preexec_fn=default_sigint,
     )
-    _wait_for_rows(watched, 8, process)
+    wait_for_rows(watched, 8, process, 120.0)
     process.send_signal(sig)
     _, stderr = process.communicate(timeout=60)
     if sig == signal.SIGINT:
