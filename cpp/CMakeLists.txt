@@ -10,7 +10,9 @@ add_library(ballbeam_core STATIC
   src/solution.cpp
   src/result.cpp
   src/shooting.cpp
+  src/second_order.cpp
   src/hybrid.cpp
+  src/solve.cpp
   src/collocation.cpp
   src/ipopt_journal.cpp
   src/simulate.cpp

@@ -42,8 +42,11 @@ Result common(Method method, const Solved& solved, const Problem& problem) {
   return r;
 }
 
-/// The result of the Newton solve, whose trajectory moves into it.
+/// The result of the Newton solve, whose trajectory moves into it. An extremal that failed
+/// the Jacobi test is not an answer: its numbers are dropped as for any failed solve, and its
+/// message says what it was.
 Result from_shooting(Method method, Solution shooting) {
+  if (shooting.status == Status::NotAMinimum) shooting.discard_answer();
   Result r = common(method, shooting, shooting.problem);
   r.hamiltonian_spread = shooting.hamiltonian_spread;
   r.t = std::move(shooting.t);

@@ -1129,6 +1129,17 @@ MeshOutcome free_time_outcome(const Problem& problem, const ShootingOptions& opt
   return mesh;
 }
 
+/// The second-order test of the converged extremal: one that is not a minimum is not the
+/// answer, whatever its residuals (second_order.hpp).
+void check_minimum(Solution& sol) {
+  sol.second_order = check_second_order(sol.problem, sol.node_times, sol.nodes, sol.z.back());
+  if (sol.second_order.minimum) return;
+  const std::string found = "the Newton method " + sol.message +
+                            " to an extremal with J = " + format_number(sol.cost) + ": ";
+  sol.status = sol.second_order.checked ? Status::NotAMinimum : Status::IntegrationFailure;
+  sol.message = found + sol.second_order.message;
+}
+
 /// The final pass over the converged nodes (trajectory, cost, diagnostics) and the
 /// independent check of what the Newton method claims.
 IntegratorStats certify(Solution& sol, const ShootingOptions& options, StopCondition& stop) {
@@ -1155,6 +1166,7 @@ IntegratorStats certify(Solution& sol, const ShootingOptions& options, StopCondi
         "(boundary residual " +
         std::to_string(sol.boundary_residual) + ")";
   }
+  if (sol.converged()) check_minimum(sol);
   return flow.stats();
 }
 
@@ -1211,8 +1223,9 @@ Solution solve_shooting(const Problem& problem, const ShootingOptions& options,
     final_stats = certify(sol, options, stop);
   }
   if (!sol.converged() && !stop.stopped()) explain_failure(sol);
-  // No trajectory of this problem to show: the numbers say so rather than look perfect.
-  if (!sol.converged()) sol.discard_answer();
+  // No trajectory of this problem to show: the numbers say so rather than look perfect. A
+  // rejected extremal stays for its caller to examine; results drop it (make_result).
+  if (!sol.converged() && sol.status != Status::NotAMinimum) sol.discard_answer();
   sol.stats = flows.residual.stats() + flows.sensitivity.stats() + final_stats;
   sol.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
   return sol;

@@ -11,6 +11,7 @@
 
 #include "ballbeam/integrator.hpp"
 #include "ballbeam/problem.hpp"
+#include "ballbeam/second_order.hpp"
 #include "ballbeam/status.hpp"
 #include "ballbeam/types.hpp"
 
@@ -22,15 +23,20 @@ struct Solution {
   Problem problem;
 
   /// [x(0), lambda(0)]. When the solve did not converge, z0, cost, boundary_residual and
-  /// hamiltonian_spread are NaN and there are no nodes or trajectory.
+  /// hamiltonian_spread are NaN and there are no nodes or trajectory, except for
+  /// Status::NotAMinimum: then they are the extremal the Jacobi test rejected (a Result made
+  /// of it drops them).
   Vec8 z0 = Vec8::Zero();
   double cost = 0.0;  ///< J, integrated along with the state in the final pass
   /// max |.| of x(0) - x0, x(T) - xf and the matching defects between segments, from the
   /// final, sensitivity-free integration at the solve tolerance
   double boundary_residual = 0.0;
   double hamiltonian_spread = 0.0;  ///< max |H(t) - H(0)| over the output grid
-  int iterations = 0;               ///< Newton iterations, over all continuation steps
-  int continuation_steps = 0;       ///< 0 when Newton converged from the initial guess
+  /// The Jacobi test along the extremal Newton converged to; a solve whose extremal fails it
+  /// has Status::NotAMinimum.
+  SecondOrderCheck second_order;
+  int iterations = 0;          ///< Newton iterations, over all continuation steps
+  int continuation_steps = 0;  ///< 0 when Newton converged from the initial guess
   double solve_time_s = 0.0;
   IntegratorStats stats;
 

@@ -24,10 +24,11 @@ enum class Status {
   Infeasible,           ///< the constraints cannot be met (collocation with state bounds)
   TimeLimit,            ///< max_time ran out first (see stop.hpp)
   Interrupted,          ///< stopped by a cancel token or an interruption (Ctrl-C)
+  NotAMinimum,          ///< an extremal that fails the second-order test (second_order.hpp)
 };
 
 /// The last Status value (pickled states store a status as its integer, at most this).
-inline constexpr Status kLastStatus = Status::Interrupted;
+inline constexpr Status kLastStatus = Status::NotAMinimum;
 
 /// A status and its name in the Python API and the JSON output.
 using StatusName = NamedStatus<Status>;
@@ -43,6 +44,7 @@ inline constexpr StatusTable<Status, kLastStatus> kStatusNames{{
     {Status::Infeasible, "infeasible"},
     {Status::TimeLimit, "time_limit"},
     {Status::Interrupted, "interrupted"},
+    {Status::NotAMinimum, "not_a_minimum"},
 }};
 
 static_assert(detail::in_order(kStatusNames),

@@ -1,0 +1,76 @@
+// The Jacobi test (second_order.hpp) on the paper's minimum and on the far state where
+// shooting converges to a saddle, and the search for the minimum that follows (solve.hpp).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "ballbeam/error.hpp"
+#include "ballbeam/second_order.hpp"
+#include "ballbeam/shooting.hpp"
+#include "ballbeam/solve.hpp"
+
+namespace bb = ballbeam;
+
+namespace {
+
+/// The paper's problem from x0 = (-3, 0, -1, 0): shooting from the LQ guess converges to an
+/// extremal with J = 138.136 (a saddle); collocation, the hybrid and COLNEW find J = 18.5558527
+/// (issue 24).
+bb::Problem far_state() {
+  return bb::Problem(0.7143, 9.81, 6.0, bb::Vec4(-3.0, 0.0, -1.0, 0.0), bb::Vec4::Zero(),
+                     bb::Vec4::Ones(), 1.0);
+}
+
+}  // namespace
+
+TEST(SecondOrder, ThePapersOptimumIsAMinimum) {
+  const bb::Solution sol = bb::solve_shooting(bb::Problem{});
+  ASSERT_TRUE(sol.converged()) << sol.message;
+  EXPECT_TRUE(sol.second_order.checked);
+  EXPECT_TRUE(sol.second_order.minimum) << sol.second_order.message;
+  EXPECT_TRUE(sol.second_order.conjugate_times.empty());
+  EXPECT_GT(sol.second_order.margin, bb::kJacobiFloor);
+}
+
+TEST(SecondOrder, ShootingsSaddleAtAFarStateIsRejectedWithItsConjugatePoints) {
+  const bb::Solution sol = bb::solve_shooting(far_state());
+  ASSERT_EQ(sol.status, bb::Status::NotAMinimum) << sol.message;
+  // The rejected extremal is kept on the raw solution; its J is the issue's 138.1361496088
+  // (10 digits; tol 1e-10 leaves J good to about 1e-9 relative).
+  EXPECT_NEAR(sol.cost, 138.1361496088, 1e-7);
+  ASSERT_TRUE(sol.second_order.checked);
+  EXPECT_FALSE(sol.second_order.minimum);
+  // Forward, det Phi_x,lambda(t, 0) has two zeros (t = 1.027, 2.999; the Python tests check
+  // them): by the Morse index theorem, two points conjugate to T as well.
+  ASSERT_EQ(sol.second_order.conjugate_times.size(), 2u);
+  for (double t : sol.second_order.conjugate_times) {
+    EXPECT_GT(t, 0.0);
+    EXPECT_LT(t, 6.0);
+  }
+  EXPECT_NE(sol.message.find("not a minimum"), std::string::npos) << sol.message;
+}
+
+TEST(SecondOrder, TheDefaultSolveReportsTheMinimumFromTheDirectMethod) {
+  const bb::Result r = bb::solve(far_state(), bb::Method::Shooting, {}, {});
+  ASSERT_TRUE(r.converged()) << r.message;
+  EXPECT_EQ(r.method, bb::Method::Hybrid);
+  // The issue gives J = 18.5558527 (collocation, the hybrid and COLNEW agree to its 9 digits).
+  EXPECT_NEAR(r.cost, 18.5558527, 5e-8);
+  ASSERT_TRUE(r.shooting.has_value());
+  EXPECT_TRUE(r.shooting->second_order.minimum);
+  EXPECT_NE(r.message.find("J = 138.136"), std::string::npos) << r.message;
+}
+
+TEST(SecondOrder, ARejectedExtremalIsNotAnAnswerInAResult) {
+  const bb::Result r = bb::make_result(bb::solve_shooting(far_state()));
+  EXPECT_EQ(r.status, bb::Status::NotAMinimum);
+  EXPECT_TRUE(std::isnan(r.cost));
+  EXPECT_TRUE(r.z.empty());
+}
+
+TEST(SecondOrder, RefusesNodesThatDoNotMatchTheirTimes) {
+  const std::vector<bb::Vec8> nodes(2, bb::Vec8::Zero());
+  EXPECT_THROW(bb::check_second_order(bb::Problem{}, {0.0, 6.0}, nodes, bb::Vec8::Zero()),
+               bb::InvalidArgument);
+}
