@@ -9,6 +9,7 @@
 #include "ballbeam/hybrid.hpp"
 #include "ballbeam/result.hpp"
 #include "ballbeam/shooting.hpp"
+#include "ballbeam/solve.hpp"
 #include "interrupt.hpp"
 #include "pickle_state.hpp"
 #include "pybind.hpp"
@@ -114,6 +115,25 @@ void bind_sides(py::class_<Result>& cls) {
       .def_property_readonly("continuation_steps",
                              shooting([](const Solution& s) { return s.continuation_steps; }),
                              for_collocation[4].c_str())
+      .def_property_readonly(
+          "minimum",
+          [](const Result& r) -> py::object {
+            if (!r.shooting || !r.shooting->second_order.checked) return py::none();
+            return py::bool_(r.shooting->second_order.minimum);
+          },
+          "Whether the extremal passed the second-order (Jacobi) test: a strict local minimum "
+          "(shooting, hybrid); None for collocation, which minimises J itself, and when the "
+          "test did not run.")
+      .def_property_readonly(
+          "conjugate_times",
+          [](const py::object& self) -> py::object {
+            const Result& r = of(self);
+            if (!r.shooting || !r.shooting->second_order.checked) return py::none();
+            return view(self, r.shooting->second_order.conjugate_times);
+          },
+          "Times of the points conjugate to T that the Jacobi test found along shooting's "
+          "extremal, shape (k,), latest first (empty for a minimum); None where "
+          "``minimum`` is None.")
       .def_property_readonly("intervals",
                              collocation([](const CollocationResult& c) { return c.intervals; }),
                              for_shooting[0].c_str())
@@ -298,18 +318,20 @@ otherwise.
          const CollocationOptions& collocation) {
         const Method method = method_of(name);
         if (method == Method::Collocation) {
-          return run_interruptibly(collocation, [&problem](const CollocationOptions& o) {
-            return make_result(solve_collocation(problem, o), problem);
+          return run_interruptibly(collocation, [&](const CollocationOptions& o) {
+            return solve(problem, method, shooting, o);
           });
         }
         return run_interruptibly(shooting, [&](const ShootingOptions& o) {
-          return method == Method::Shooting ? make_result(solve_shooting(problem, o))
-                                            : make_result(solve_hybrid(problem, o, collocation));
+          return solve(problem, method, o, collocation);
         });
       },
       py::arg("problem"), py::arg("method"), py::arg("shooting_options"),
       py::arg("collocation_options"), R"doc(
 Solve by ``method`` ("shooting", "collocation" or "hybrid") and return a Result.
+
+A shooting extremal that fails the Jacobi test is not the answer: the hybrid's minimum is
+returned in its place (its method "hybrid"), or status ``not_a_minimum`` (solve.hpp).
 
 Shooting reads ``shooting_options``, collocation ``collocation_options``, the hybrid both
 (``shooting_options``' max_time and cancel bound its whole call; the collocation options

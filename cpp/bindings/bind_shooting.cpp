@@ -3,6 +3,7 @@
 
 #include "arrays.hpp"
 #include "ballbeam/error.hpp"
+#include "ballbeam/second_order.hpp"
 #include "ballbeam/shooting.hpp"
 #include "ballbeam/solution.hpp"
 #include "ballbeam/status.hpp"
@@ -107,6 +108,8 @@ void bind_shooting_result(py::module_& m) {
       .def_property_readonly("hamiltonian",
                              [](const Solution& s) { return to_array(s.hamiltonian); })
       .def_property_readonly("stats", [](const Solution& s) { return stats_dict(s.stats); })
+      .def_readonly("second_order", &Solution::second_order,
+                    "The Jacobi test of the extremal Newton converged to.")
       .def(
           "evaluate",
           [](const Solution& s, const Eigen::Ref<const Eigen::VectorXd>& t) {
@@ -120,9 +123,44 @@ void bind_shooting_result(py::module_& m) {
 
 }  // namespace
 
+/// The second-order test, its result and its function (second_order.hpp).
+void bind_second_order(py::module_& m) {
+  py::class_<SecondOrderCheck>(m, "SecondOrderCheck",
+                               "What the Jacobi test found along an extremal (second_order.hpp).")
+      .def_readonly("checked", &SecondOrderCheck::checked,
+                    "Whether the test ran (False: the extremal could not be integrated).")
+      .def_readonly("minimum", &SecondOrderCheck::minimum,
+                    "Checked, with no point conjugate to T on [0, T): a strict local minimum.")
+      .def_property_readonly(
+          "conjugate_times", [](const SecondOrderCheck& c) { return to_array(c.conjugate_times); },
+          "Times of the points conjugate to T, latest first; empty for a minimum.")
+      .def_readonly("margin", &SecondOrderCheck::margin,
+                    "Smallest singular value of the orthonormalised X block at t = 0.")
+      .def_readonly("message", &SecondOrderCheck::message, "What the test found, in words.");
+  m.def(
+      "check_second_order",
+      [](const Problem& problem, const std::vector<double>& node_times, const RowsOf<8>& nodes,
+         const Eigen::Ref<const Eigen::VectorXd>& zT, double tol) {
+        std::vector<Vec8> rows(static_cast<std::size_t>(nodes.rows()));
+        for (std::size_t k = 0; k < rows.size(); ++k) {
+          rows[k] = nodes.row(static_cast<Eigen::Index>(k)).transpose();
+        }
+        if (zT.size() != 8) throw InvalidArgument("zT must have 8 entries");
+        const Vec8 end = zT;
+        py::gil_scoped_release release;
+        return check_second_order(problem, node_times, rows, end, tol);
+      },
+      py::arg("problem"), py::arg("node_times"), py::arg("nodes"), py::arg("zT"),
+      py::arg("tol") = 1e-10, R"doc(
+The Jacobi test along the extremal through ``nodes`` (z(t_k), shape (N, 8), at ``node_times``
+t_0 = 0 < ... < t_N = T) ending at ``zT``: is it a strict local minimum of J?
+)doc");
+}
+
 void bind_shooting(py::module_& m) {
   bind_enums(m);
   bind_shooting_options(m);
+  bind_second_order(m);
   bind_shooting_result(m);
 
   m.def(

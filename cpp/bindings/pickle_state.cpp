@@ -2,17 +2,17 @@
  * @file pickle_state.cpp
  * @brief Pickled states by named, versioned fields.
  *
- * Format version 3 (kVersion): a state is a dict of the type's fields by name, plus the
+ * Format version 4 (kVersion): a state is a dict of the type's fields by name, plus the
  * format version under "__version__" (a name no C++ member can have):
  *
- *     Problem         {"__version__": 3, "alpha": 0.7143, "beta": 9.81, "T": 6.0,
+ *     Problem         {"__version__": 4, "alpha": 0.7143, "beta": 9.81, "T": 6.0,
  *                      "x0": array([2., 0., 0., 0.]), "xf": ..., "Q": ..., "R": 1.0,
  *                      "limits": {"umax": None, "theta_max": 0.1, "r_max": None},
  *                      "final_conditions": {"free_mask": 0, "S": ..., "free_T": False, ...}}
- *     ShootingResult  {"__version__": 3, "status": 0, "message": "...", "problem": {"alpha":
+ *     ShootingResult  {"__version__": 4, "status": 0, "message": "...", "problem": {"alpha":
  *                      ...}, "z0": array([...]), ..., "stats": {"steps": 812, ...}, ...}
- *     HybridResult    {"__version__": 3, "solution": {...}, "collocation": {...}}
- *     Result          {"__version__": 3, "method": 0, ..., "shooting": {...} or None,
+ *     HybridResult    {"__version__": 4, "solution": {...}, "collocation": {...}}
+ *     Result          {"__version__": 4, "method": 0, ..., "shooting": {...} or None,
  *                      "collocation": {...} or None}
  *
  * The fields are each type's table below, listed once, which drives both directions. Values:
@@ -30,7 +30,8 @@
  * ("ShootingResult state 'stats': 'steps' must be an int, got str"). Adding a field: append
  * it to its table and raise kVersion, so that older builds refuse the new states by version.
  *
- * History: version 2 had no Problem final_conditions (every end fixed, T fixed) and no
+ * History: version 3 had no ShootingResult second_order (read as a test not run); version 2
+ * had no Problem final_conditions (every end fixed, T fixed) and no
  * CollocationResult T_opt (read as the end of the mesh); version 1 had no Problem limits (they
  * were collocation options). Version 0, written up to commit 92e7f10: every state, nested ones
  * too, the tuple of the fields of its table as it was at version 1, in table order
@@ -60,7 +61,7 @@
 namespace ballbeam::bindings {
 namespace {
 
-constexpr int kVersion = 3;
+constexpr int kVersion = 4;
 constexpr const char* kVersionKey = "__version__";
 
 // -- the field tables ---------------------------------------------------------------------
@@ -92,10 +93,12 @@ TABLE(IntegratorStats, FIELD(steps), FIELD(rhs_evals), FIELD(sens_rhs_evals), FI
       FIELD(nonlinear_iters), FIELD(error_test_fails), FIELD(integrations))
 TABLE(IntegratorSettings, FIELD(rtol), FIELD(atol), FIELD(max_steps), FIELD(lmm), FIELD(corrector),
       FIELD(sensitivities), FIELD(quadrature), FIELD(blowup))
+TABLE(SecondOrderCheck, FIELD(checked), FIELD(minimum), FIELD(conjugate_times), FIELD(margin),
+      FIELD(message))
 TABLE(Solution, FIELD(status), FIELD(message), FIELD(problem), FIELD(z0), FIELD(cost),
       FIELD(boundary_residual), FIELD(hamiltonian_spread), FIELD(iterations),
       FIELD(continuation_steps), FIELD(solve_time_s), FIELD(stats), FIELD(node_times), FIELD(nodes),
-      FIELD(t), FIELD(z), FIELD(hamiltonian), FIELD(integrator))
+      FIELD(t), FIELD(z), FIELD(hamiltonian), FIELD(integrator), FIELD(second_order))
 TABLE(MeshIteration, FIELD(intervals), FIELD(error_estimate), FIELD(cost), FIELD(ipopt_iterations))
 TABLE(CollocationResult, FIELD(status), FIELD(message), FIELD(ipopt_status),
       FIELD(ipopt_status_name), FIELD(ipopt_iterations), FIELD(solve_time_s), FIELD(intervals),
@@ -124,6 +127,8 @@ template <>
 constexpr std::size_t kVersion0Fields<Problem> = 7;  // limits came with version 2
 template <>
 constexpr std::size_t kVersion0Fields<CollocationResult> = 21;  // T_opt came with version 3
+template <>
+constexpr std::size_t kVersion0Fields<Solution> = 17;  // second_order came with version 4
 
 // -- errors and cross-field checks --------------------------------------------------------
 

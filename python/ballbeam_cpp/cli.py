@@ -325,6 +325,7 @@ def _add_solve_parser(commands: Any) -> None:
 _SUMMARY: Final = (
     ("J", "cost", ".13g"),
     ("Hamiltonian spread", "hamiltonian_spread", ".3g"),
+    ("minimum", "minimum", ""),
     ("iterations", "iterations", ""),
     ("boundary residual", "boundary_residual", ".3g"),
     ("segments", "segments", ""),
@@ -516,6 +517,7 @@ def _table(report: ComparisonReport) -> str:
     ]
     widths = [max(map(len, column)) for column in zip(*rows)]
     lines = [f"J* = {report.optimal_cost:.13g} ({report.optimum.method})"]
+    lines += [f"note: {report.note}"] if report.note else []
     lines += ["  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip() for row in rows]
     return "\n".join(lines)
 

@@ -37,6 +37,7 @@ _NPZ_FIELDS: Final = (
 #: A method's own diagnostics, in a ``.npz`` file when the method has them (its key is set).
 _NPZ_DIAGNOSTICS: Final = {
     "segments": ("node_times", "boundary_residual", "segments"),  # shooting and hybrid
+    "minimum": ("minimum", "conjugate_times"),  # the Jacobi test, where it ran
     "intervals": ("intervals", "max_defect", "ipopt_iterations", "ipopt_status"),  # collocation
 }
 

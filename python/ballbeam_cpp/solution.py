@@ -264,6 +264,8 @@ class Solution:
     u: _Field[_Array] = _Field()
     hamiltonian: _Field[_Array] = _Field()
     hamiltonian_spread: _Field[float] = _Field()
+    minimum: _Field[bool | None] = _Field()
+    conjugate_times: _Field[_Array | None] = _Field()
     iterations: _Field[int] = _Field()
     solve_time_s: _Field[float] = _Field()
     stats: _Field[dict[str, int | float]] = _Field()
@@ -304,7 +306,7 @@ class Solution:
     #: The keys of :meth:`to_dict` after ``problem``, ``limits``, ``tol`` and ``options``.
     _SUMMARY = (
         *("z0", "costate0", "cost", "T_opt", "x_T", "costate_T", "boundary_residual"),
-        *("hamiltonian_spread", "iterations"),
+        *("hamiltonian_spread", "minimum", "conjugate_times", "iterations"),
         *("continuation_steps", "segments", "node_times", "solve_time_s", "stats"),
         *("intervals", "max_defect", "ipopt_iterations", "ipopt_status", "start"),
     )
@@ -318,7 +320,8 @@ class Solution:
             Keys ``version``, ``method``, ``converged``, ``status``, ``message``,
             ``problem`` (all parameters, with the limits that are set), ``limits``, ``tol``,
             ``options``, then the attributes ``z0``, ``costate0``, ``cost``, ``T_opt``,
-            ``x_T``, ``costate_T``, ``boundary_residual``, ``hamiltonian_spread``, ``iterations``,
+            ``x_T``, ``costate_T``, ``boundary_residual``, ``hamiltonian_spread``, ``minimum``,
+            ``conjugate_times``, ``iterations``,
             ``continuation_steps``, ``segments``, ``node_times``, ``solve_time_s``,
             ``stats``, ``intervals``, ``max_defect``, ``ipopt_iterations``,
             ``ipopt_status`` and ``start``. Plain Python types only; a method's missing
@@ -382,7 +385,7 @@ class Solution:
 
     #: A method's own scalar diagnostics, shown where the method has them.
     _DIAGNOSTICS = (
-        *("segments", "boundary_residual", "continuation_steps"),
+        *("minimum", "segments", "boundary_residual", "continuation_steps"),
         *("intervals", "max_defect", "ipopt_iterations", "ipopt_status"),
     )
 

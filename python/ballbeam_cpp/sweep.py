@@ -75,6 +75,7 @@ COLUMNS: Final[tuple[tuple[str, str], ...]] = (
     ("intervals", "int"),
     ("max_defect", "float"),
     ("hamiltonian_spread", "float"),
+    ("minimum", "str"),
     ("solve_time_s", "float"),
     ("message", "str"),
 )
@@ -237,7 +238,7 @@ def _problem_values(problem: Problem) -> dict[str, float]:
 
 
 #: What a column holds for a method without that diagnostic (e.g. collocation's segments).
-_ABSENT: Final = {"int": 0, "float": math.nan}
+_ABSENT: Final = {"int": 0, "float": math.nan, "str": ""}
 
 
 def _row(index: int, solution: Solution) -> Row:
@@ -247,7 +248,9 @@ def _row(index: int, solution: Solution) -> Row:
     for name in _NAMES:
         if name not in row:  # the solution's attribute of the same name
             value = getattr(solution, name)
-            row[name] = _ABSENT[_KIND[name]] if value is None else value
+            if value is None:
+                value = _ABSENT[_KIND[name]]
+            row[name] = str(value) if _KIND[name] == "str" else value
     return row
 
 

@@ -289,6 +289,7 @@ def test_paper_outcome(paper: Solution) -> None:
 
 
 def test_paper_diagnostics(paper: Solution) -> None:
+    assert paper.minimum is True and paper.conjugate_times.size == 0
     assert 0.0 <= paper.boundary_residual < DIAGNOSTIC_BOUND
     assert 0.0 <= paper.hamiltonian_spread < DIAGNOSTIC_BOUND
     # The reported spread is the one of the reported Hamiltonian samples ...

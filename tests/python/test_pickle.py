@@ -191,7 +191,7 @@ CORRUPTIONS = [
     ("Problem", lambda s: replaced(s, 3, np.zeros(3)), "'x0' must have 4 entries"),
     ("ShootingResult", lambda s: (1, 2, 3), "tuple of 17 fields, got 3"),
     ("ShootingResult", lambda s: (*s, None), "tuple of 17 fields, got 18"),
-    ("ShootingResult", lambda s: replaced(s, 0, 9), "'status' must be in [0, 8], got 9"),
+    ("ShootingResult", lambda s: replaced(s, 0, 10), "'status' must be in [0, 9], got 10"),
     ("ShootingResult", lambda s: replaced(s, 0, True), "'status' must be an int, got bool"),
     ("ShootingResult", lambda s: replaced(s, 1, b"converged"), "'message' must be a str"),
     ("ShootingResult", lambda s: replaced(s, 2, "paper"), "'problem' must be a tuple"),
@@ -266,7 +266,7 @@ def test_a_state_is_a_dict_of_named_fields_with_a_version() -> None:
     state = problem.to_core().__getstate__()
     fields = ["alpha", "beta", "T", "x0", "xf", "Q", "R", "limits", "final_conditions"]
     assert list(state) == ["__version__", *fields]
-    assert (state["__version__"], state["alpha"], state["T"], state["R"]) == (3, 0.5, 3.25, 1.0)
+    assert (state["__version__"], state["alpha"], state["T"], state["R"]) == (4, 0.5, 3.25, 1.0)
     assert state["limits"] == {"umax": None, "theta_max": None, "r_max": None}
     ends = state["final_conditions"]
     assert list(ends) == ["free_mask", "S", "free_T", "time_weight"]
@@ -341,13 +341,13 @@ NAMED_CORRUPTIONS = [
     ("Problem", lambda s: {**s, "gamma": 1.0}, "Problem state: unknown field 'gamma'"),
     ("Problem", lambda s: {**s, 2: 1.0}, "Problem state: unknown field 2"),
     ("Problem", lambda s: {k: v for k, v in s.items() if k != "__version__"}, "no '__version__'"),
-    ("Problem", lambda s: {**s, "__version__": 4}, "'__version__' is 4, newer than the 3"),
+    ("Problem", lambda s: {**s, "__version__": 5}, "'__version__' is 5, newer than the 4"),
     ("Problem", lambda s: {**s, "__version__": "1"}, "'__version__' must be an int, got str"),
     ("Problem", lambda s: {**s, "__version__": 0}, "'__version__' must be >= 1 in a dict"),
     ("Problem", lambda s: {**s, "alpha": -1.0}, "Problem state: alpha must be a finite number"),
     ("Problem", lambda s: {**s, "x0": np.zeros(3)}, "Problem state: 'x0' must have 4 entries"),
     ("ShootingResult", lambda s: {**s, "cost": "8.36"}, ": 'cost' must be a float, got str"),
-    ("ShootingResult", lambda s: {**s, "status": 9}, ": 'status' must be in [0, 8], got 9"),
+    ("ShootingResult", lambda s: {**s, "status": 10}, ": 'status' must be in [0, 9], got 10"),
     ("ShootingResult", lambda s: {**s, "z": s["z"][1:]}, ": 'z' must have 13 entries"),
     (
         "ShootingResult",
@@ -455,5 +455,5 @@ def test_a_version_0_pickle_pickles_again_in_the_named_format(name: str) -> None
         assert_same_solution(value, copy)
         value, copy = value._result, copy._result
     state = value.__getstate__()
-    assert state["__version__"] == 3
+    assert state["__version__"] == 4
     assert_same_bits(copy.__getstate__(), state)

@@ -85,6 +85,8 @@ def _check(changes: dict[str, object]) -> None:
     params.update(changes)
     sol = solve(Problem(**params))  # type: ignore[arg-type]
     assert sol.converged, (changes, sol.message)
+    # The answer is a minimum, not just an extremal (the Jacobi test, issue 24).
+    assert sol.minimum is True and sol.method == "shooting", (changes, sol.message)
     size = max(1.0, float(np.abs(sol.costate).max()), float(np.abs(sol.x).max()))
     # The integration tolerance is 1e-12 relative to max(|z|, 1); the final integration's
     # defects and H's variation come out at 1e-11 .. 1e-9 relative on these cases
