@@ -7,7 +7,7 @@ import math
 import os
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Final, Union
 
 import numpy as np
@@ -25,6 +25,8 @@ __all__ = [
     "ControllerLike",
     "ControllerRun",
     "compare",
+    "contradicts",
+    "recheck_optimum",
     "require_fixed_time",
 ]
 
@@ -38,6 +40,17 @@ _PEAKS: Final[dict[str, str]] = {"umax": "peak_u", "theta_max": "peak_theta", "r
 
 #: Relative margin by which a peak must exceed a limit to break it (docs/design-compare.md).
 _LIMIT_RTOL: Final[float] = 1e-12
+
+#: Relative margin by which a run's cost must fall below J* to contradict it (besides what
+#: ending away from xf saves): a thousand
+#: times the closed-loop cost quadrature's tolerance (SimulationOptions.rtol, 1e-10) and far
+#: above J*'s own error at any tol the solve accepts (docs/design-compare.md).
+_BELOW_RTOL: Final[float] = 1e-6
+
+#: The finest collocation mesh the core takes (its option table).
+_MAX_INTERVALS: Final[int] = int(
+    next(row["highest"] for row in _core.option_table() if row["name"] == "intervals")
+)
 
 
 def _json(value: Any) -> Any:
@@ -107,6 +120,9 @@ class ComparisonReport:
     problem: Problem
     optimum: Solution = field(repr=False)
     runs: tuple[ControllerRun, ...]
+    #: What the rating had to say about J* itself: a run that cost less than the first
+    #: optimum, and what re-solving from the direct method gave (empty: nothing to say).
+    note: str = ""
 
     @property
     def optimal_cost(self) -> float:
@@ -117,12 +133,13 @@ class ComparisonReport:
         return {run.name: run for run in self.runs}[name]
 
     def to_dict(self, trajectory: bool = False) -> dict[str, Any]:
-        """JSON-ready document: ``problem``, ``optimal_cost``, ``method`` (of the optimum)
-        and ``controllers`` (a list of :meth:`ControllerRun.to_dict`)."""
+        """JSON-ready document: ``problem``, ``optimal_cost``, ``method`` (of the optimum),
+        ``note`` and ``controllers`` (a list of :meth:`ControllerRun.to_dict`)."""
         return {
             "problem": self.problem.as_dict(),
             "optimal_cost": _json(self.optimal_cost),
             "method": self.optimum.method,
+            "note": self.note,
             "controllers": [run.to_dict(trajectory) for run in self.runs],
         }
 
@@ -173,6 +190,7 @@ class ComparisonReport:
             (
                 ("J*", _display.number(self.optimal_cost, 13)),
                 ("method", self.optimum.method),
+                *((("note", self.note),) if self.note else ()),
                 ("problem", repr(self.problem)),
             )
         )
@@ -262,6 +280,49 @@ def _rate(name: str, problem: Problem, controller: object, optimal_cost: float) 
     )
 
 
+def contradicts(run: ControllerRun, optimum: Solution) -> bool:
+    """Whether a run's cost is below ``J*`` by more than the solvers' errors and ending away
+    from ``xf`` can explain (twice the first-order saving ``|lambda(T) . (x(T) - xf)|``)."""
+    if run.diverged or not optimum.converged:
+        return False
+    end = run.x[:, -1] - np.asarray(optimum.problem.xf)
+    saving = abs(float(np.dot(optimum.costate_T, end)))
+    zero = _core.SimulationOptions().atol
+    return run.cost < optimum.cost * (1.0 - _BELOW_RTOL) - zero - 2.0 * saving
+
+
+def recheck_optimum(
+    problem: Problem, optimum: Solution, name: str, cost: float
+) -> tuple[Solution, str]:
+    """The optimum again, from the direct method, after the run ``name`` cost less.
+
+    A run whose cost contradicts ``J*`` (:func:`contradicts`) means that ``J*`` is not the
+    minimum. The optimum is solved again by the hybrid (collocation minimises J, its shooting
+    polish passes the Jacobi test), or, with limits, by collocation on a mesh twice as fine.
+
+    Returns
+    -------
+    (Solution, str)
+        The optimum to rate against (the new one when it converged below the first, else
+        the first) and a note that says what was found.
+    """
+    tol = optimum.tol
+    said = (
+        f"{name} cost {cost:.10g} < J* = {optimum.cost:.10g} ({optimum.method}); "
+        "re-solved from the direct method: "
+    )
+    if problem.limits:
+        intervals = 2 * (optimum.intervals or _core.automatic_intervals(problem.to_core()))
+        again = solve(problem, "collocation", tol, intervals=min(intervals, _MAX_INTERVALS))
+    else:
+        again = solve(problem, "hybrid", tol)
+    if again.converged and again.cost < optimum.cost * (1.0 - _BELOW_RTOL):
+        return again, said + f"J* = {again.cost:.10g} ({again.method}), used for the ratios"
+    if again.converged:
+        return optimum, said + f"J* confirmed ({again.cost:.10g}, {again.method})"
+    return optimum, said + f"it did not converge ({again.message}); J* kept"
+
+
 def require_fixed_time(problem: Problem) -> None:
     """Refuse a free final time: a controller runs over ``[0, T]`` of a fixed ``T``.
 
@@ -321,7 +382,17 @@ def compare(
         optimum = solve(problem, method=default_method(problem))
     if not optimum.converged:
         raise RuntimeError(f"the optimum did not converge: {optimum.message}")
-    runs = tuple(
-        _rate(name, problem, controller, optimum.cost) for name, controller in _named(controllers)
-    )
-    return ComparisonReport(problem=problem, optimum=optimum, runs=runs)
+    named = _named(controllers)
+    runs = tuple(_rate(name, problem, controller, optimum.cost) for name, controller in named)
+    low = [run for run in runs if contradicts(run, optimum)]
+    if not low:
+        return ComparisonReport(problem=problem, optimum=optimum, runs=runs)
+    cheapest = min(low, key=lambda run: run.cost)
+    again, note = recheck_optimum(problem, optimum, cheapest.name, cheapest.cost)
+    if again is not optimum:
+        zero = simulation_options(problem).atol
+        runs = tuple(
+            replace(run, ratio=_ratio(run.cost, again.cost, zero) if not run.diverged else math.inf)
+            for run in runs
+        )
+    return ComparisonReport(problem=problem, optimum=again, runs=runs, note=note)

@@ -23,7 +23,14 @@ import numpy.typing as npt
 from . import _core, _display
 from ._table import Row, Schema, Table, checked_path
 from .batch import Batch
-from .compare import ControllerRun, _named, _rate, require_fixed_time
+from .compare import (
+    ControllerRun,
+    _named,
+    _rate,
+    contradicts,
+    recheck_optimum,
+    require_fixed_time,
+)
 from .controllers import Controller, optimal_open_loop
 from .problem import Problem
 from .solution import Solution
@@ -143,23 +150,39 @@ class _Rater:
     designs: tuple[Any, ...]
 
     def __call__(self, point: int, optimum: Solution) -> list[Row]:
+        """The point's rows; a run that contradicts J* re-solves the optimum first (as
+        :func:`~ballbeam_cpp.compare` does)."""
+        rows, low = self._rows(point, optimum)
+        if low is None:
+            return rows
+        again, note = recheck_optimum(optimum.problem, optimum, low.name, low.cost)
+        if again is not optimum:
+            rows, _ = self._rows(point, again)
+        return [{**row, "message": f"{row['message']}; {note}"} for row in rows]
+
+    def _rows(self, point: int, optimum: Solution) -> tuple[list[Row], ControllerRun | None]:
+        """The rows, and the cheapest run that contradicts J* (None: none does)."""
         solved = _row(point, optimum)
         shared: Row = {name: solved[name] for name in _OPTIMUM}
         cost = optimum.cost if optimum.converged else math.nan
         shared.update(point=point, J_opt=cost, solve_time_s=solved["solve_time_s"])
         shared["message"] = solved["message"]
         rows = []
+        low: ControllerRun | None = None
         for k, (name, design) in enumerate(zip(self.names, self.designs)):
             started = time.perf_counter()
             controller = _controller(design, optimum)
             if controller is None:
-                run = _not_run(f"no optimum to replay: {optimum.message}")
+                values = _not_run(f"no optimum to replay: {optimum.message}")
             else:
-                run = _run_values(_rate(name, optimum.problem, controller, cost))
+                run = _rate(name, optimum.problem, controller, cost)
+                if contradicts(run, optimum) and (low is None or run.cost < low.cost):
+                    low = run
+                values = _run_values(run)
             index = point * len(self.names) + k
-            row = {"index": index, **shared, "controller": name, **run}
+            row = {"index": index, **shared, "controller": name, **values}
             rows.append({**row, "run_time_s": time.perf_counter() - started})
-        return rows
+        return rows, low
 
 
 def _checked_design(name: str, design: Any, problem: Problem) -> None:

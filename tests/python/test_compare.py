@@ -197,7 +197,7 @@ def test_cli_json_keys(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> No
     out, _ = capsys.readouterr()
     assert code == 0
     document = json.loads(out)
-    assert set(document) == {"problem", "optimal_cost", "method", "controllers"}
+    assert set(document) == {"problem", "optimal_cost", "method", "note", "controllers"}
     (run,) = document["controllers"]
     assert set(run) == {
         "name",
