@@ -63,7 +63,8 @@ struct BackwardRhs {
   }
 };
 
-/// One sample of the test: det X_Q and the smallest singular value of X_Q.
+/// One sample of the test: det X_Q and the smallest singular value of X_Q, or a lower bound
+/// of it above kJacobiFloor (enough to trust the sample).
 struct Sample {
   double det = 0.0;
   double sigma_min = 0.0;
@@ -82,7 +83,11 @@ Sample normalise(State& y) {
   }
   Y = Q;
   const Mat4 X = Q.topRows<4>();
-  return {X.determinant(), Eigen::JacobiSVD<Mat4>(X).singularValues()(3)};
+  const double det = X.determinant();
+  // X's singular values are at most 1 (Q is orthonormal), so |det| <= sigma_min: a
+  // determinant above the floor already trusts the sample, and the SVD is needed only below.
+  if (std::abs(det) > kJacobiFloor) return {det, std::abs(det)};
+  return {det, Eigen::JacobiSVD<Mat4>(X).singularValues()(3)};
 }
 
 /// The terminal Lagrangian subspace: (0, e_i) for a fixed component, (e_i, 2 S_i e_i) for a
@@ -202,7 +207,8 @@ SecondOrderCheck check_second_order(const Problem& p, const std::vector<double>&
   check.checked = true;
   const Sample last = normalise(y);
   if (reference == 0 || !last.trusted()) check.conjugate_times.push_back(0.0);
-  check.margin = last.sigma_min;
+  const Mat4 X0 = basis_of(y).topRows<4>();
+  check.margin = Eigen::JacobiSVD<Mat4>(X0).singularValues()(3);
   check.minimum = check.conjugate_times.empty();
   check.message = describe(check);
   return check;
