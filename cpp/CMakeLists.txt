@@ -11,6 +11,7 @@ add_library(ballbeam_core STATIC
   src/result.cpp
   src/shooting.cpp
   src/second_order.cpp
+  src/bvp_collocation.cpp
   src/hybrid.cpp
   src/solve.cpp
   src/collocation.cpp

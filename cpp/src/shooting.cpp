@@ -14,6 +14,7 @@
 #include <string>
 #include <utility>
 
+#include "ballbeam/bvp_collocation.hpp"
 #include "ballbeam/error.hpp"
 #include "ballbeam/flow.hpp"
 #include "ballbeam/grid.hpp"
@@ -49,6 +50,10 @@ constexpr int kStallIterations = 5;
 constexpr int kDivergedTrialsPerMesh = 3;
 /// Smallest damping factor tried before the Newton method gives up.
 constexpr double kMinDamping = 1e-8;
+/// Newton iterations from the LQ guess on the automatic mesh before the collocation seed is
+/// tried: the paper's case takes 14; a guess that needs more is far from the solution, and
+/// from the seed Newton takes 2-4 (docs/design-shooting.md, "The globalisation").
+constexpr int kLqIterations = 20;
 /// Step budget of the Newton iterations' integrations per segment: kStepBudgetFactor times
 /// what the initial guess needed, at least kMinStepBudget (the guess's own pass may take
 /// kFirstPassSteps). Residuals are integrated at one tolerance throughout, so a trial that
@@ -56,6 +61,10 @@ constexpr double kMinDamping = 1e-8;
 constexpr long kStepBudgetFactor = 4;
 constexpr long kMinStepBudget = 1000;
 constexpr long kFirstPassSteps = 10000;
+/// The LQ guess's own pass has a fifth of that: far from the solution (far initial states,
+/// heavy weights) it spins the beam up, and the collocation seed takes over after it fails.
+/// That failure cost 10 000 steps on the first segment of `large_x0_weights` (about 3 ms).
+constexpr long kLqFirstPassSteps = 2000;
 /// Convergence also asks the scaled defects to be below kResidualFactor times the correction
 /// (or tol): each G_k amplifies a node error by up to exp(kGrowthPerSegment) ~ 20, so defects
 /// of up to 20 times the node error are what a correct linearisation predicts.
@@ -287,6 +296,8 @@ struct NewtonOutcome {
   double T = 0.0;  ///< the final time of `nodes` (the free one's value when T is free)
   /// When the guess itself could not be integrated: how long its failing segment lasted.
   double guess_survived = -1.0;
+  /// The mesh was given up after NewtonSettings::max_diverged diverged trials in a row.
+  bool trials_diverged = false;
 };
 
 /// The integrators of one solve: the RKF78 flow for residual passes (flow.hpp), CVODES for
@@ -304,6 +315,10 @@ struct NewtonSettings {
   /// Consecutive failed trial integrations in one iteration after which the mesh is given
   /// up (0: never; the damping goes on down to kMinDamping).
   int max_diverged = 0;
+  /// Whether a trial that diverges with a secant-updated or linearised Jacobian takes a fresh
+  /// CVODES pass; the LQ guess's probe before the collocation seed does not (on far states
+  /// such passes along spinning trajectories were two thirds of a solve).
+  bool retry_fresh = true;
 };
 
 /**
@@ -383,9 +398,10 @@ class Newton {
   /// Integrate the guess, set the step budgets from it and take the first Jacobian.
   std::optional<NewtonOutcome> start(const std::vector<Vec8>& guess,
                                      const std::vector<Mat8>& approximate_G) {
-    // The guess's own integration gets a budget too (kFirstPassSteps per segment): an LQ
-    // guess far from the nonlinear solution can drive the beam into ever faster spinning.
-    flows_.residual.set_max_steps(kFirstPassSteps);
+    // The guess's own integration gets a budget too (kFirstPassSteps per segment, the LQ
+    // guess's, which brings its linearised blocks, kLqFirstPassSteps): an LQ guess far from
+    // the nonlinear solution can drive the beam into ever faster spinning.
+    flows_.residual.set_max_steps(approximate_G.empty() ? kFirstPassSteps : kLqFirstPassSteps);
     if (!residual_at(S_, guess, current_)) {
       if (current_.stopped) return stopped(0);
       out_.guess_survived = current_.survived;
@@ -470,9 +486,10 @@ class Newton {
                      it, sys_.segments(), lambda_, trial.prop.message.c_str());
       }
       // A trial that diverges with a secant-updated (or linearised) Jacobian blames it.
-      if (!integrated && !fresh_) return Step::RetryFresh;
+      if (!integrated && !fresh_ && settings_.retry_fresh) return Step::RetryFresh;
       diverged = integrated ? 0 : diverged + 1;
       if (settings_.max_diverged > 0 && diverged >= settings_.max_diverged) {
+        out_.trials_diverged = true;
         failure_ = fail(Status::IntegrationFailure,
                         "the damped Newton steps diverged (" + std::to_string(diverged) +
                             " trial integrations failed in iteration " + std::to_string(it) +
@@ -927,8 +944,11 @@ struct MeshOutcome {
 };
 
 /// Newton from the LQ guess (or the user's nodes) on one mesh.
+/// `probe`: the LQ guess's first try before the collocation seed, given up at its first
+/// diverged trial, without a fresh CVODES pass for it.
 NewtonOutcome newton_on_mesh(const Problem& problem, const ShootingOptions& options, Flows& flows,
-                             StopCondition& stop, const std::vector<double>& t, int max_diverged) {
+                             StopCondition& stop, const std::vector<double>& t, int max_diverged,
+                             bool probe = false) {
   std::vector<Vec8> guess;
   std::vector<Mat8> lq_blocks;
   std::string why;
@@ -942,9 +962,37 @@ NewtonOutcome newton_on_mesh(const Problem& problem, const ShootingOptions& opti
     return failed;
   }
   NewtonSettings settings = newton_settings(options);
-  settings.max_diverged = max_diverged;
+  settings.max_diverged = probe ? 1 : max_diverged;
+  settings.retry_fresh = !probe;
   const ShootingSystem sys(problem, t);
   return newton(sys, flows, problem.x0(), guess, settings, stop, lq_blocks);
+}
+
+/// Newton from the collocation's seed (bvp_collocation.hpp) on the mesh the seed chose, into
+/// `out` when it converges; otherwise `out` keeps what it had and the outcome says why.
+NewtonOutcome from_collocation(const Problem& problem, const ShootingOptions& options, Flows& flows,
+                               StopCondition& stop, MeshOutcome& out) {
+  const ShootingSeed seed = collocation_seed(problem, kGrowthPerSegment, kMaxSegmentLength, &stop);
+  if (options.verbose) std::fprintf(stderr, "seed: %s\n", seed.message.c_str());
+  NewtonOutcome result;
+  if (!seed.ok) {
+    result.status = stop.stopped() ? stop.status() : Status::LineSearchFailure;
+    result.message = stop.stopped() ? stop.describe() + " in the collocation seed" : seed.message;
+    return result;
+  }
+  const ShootingSystem sys(problem, seed.node_times);
+  result = newton(sys, flows, problem.x0(), seed.nodes, newton_settings(options), stop, {});
+  out.iterations += result.iterations;
+  if (options.verbose) {
+    std::fprintf(stderr, "mesh of %zu segments from the seed: %s\n", seed.nodes.size(),
+                 result.message.c_str());
+  }
+  result.message += " from a " + seed.message;
+  if (result.status == Status::Converged) {
+    out.result = result;
+    out.t = seed.node_times;
+  }
+  return result;
 }
 
 /**
@@ -961,6 +1009,13 @@ MeshOutcome mesh_ladder(const Problem& problem, const ShootingOptions& options, 
               : options.segments > 0         ? options.segments
                                              : automatic_segments(problem);
   MeshOutcome out;
+  if (options.collocation_start && !user_mesh) {
+    out.result = from_collocation(problem, options, flows, stop, out);
+    return out;
+  }
+  bool seeded = user_mesh;  // whether the collocation seed has had its turn
+  ShootingOptions first = options;
+  if (!seeded) first.max_iter = std::min(options.max_iter, kLqIterations);
   for (int attempt = 0;; ++attempt) {
     out.t = uniform_grid(problem.T(), n_seg + 1);
     if (stop.poll()) {
@@ -971,8 +1026,8 @@ MeshOutcome mesh_ladder(const Problem& problem, const ShootingOptions& options, 
     }
     const bool refinable =
         !user_mesh && attempt + 1 < kMeshAttempts && 2 * n_seg <= kMaxRefinedSegments;
-    out.result = newton_on_mesh(problem, options, flows, stop, out.t,
-                                refinable ? kDivergedTrialsPerMesh : 0);
+    out.result = newton_on_mesh(problem, seeded ? options : first, flows, stop, out.t,
+                                refinable ? kDivergedTrialsPerMesh : 0, !seeded);
     out.iterations += out.result.iterations;
     if (options.verbose) {
       std::fprintf(stderr, "mesh of %d segments: %s\n", n_seg, out.result.message.c_str());
@@ -980,6 +1035,24 @@ MeshOutcome mesh_ladder(const Problem& problem, const ShootingOptions& options, 
     if (out.result.status == Status::Converged || stop.stopped() || user_mesh ||
         attempt + 1 >= kMeshAttempts) {
       return out;
+    }
+    // The LQ guess failed (or was slow) on the automatic mesh: the globalisation by
+    // collocation; when it fails too, the LQ guess has the same mesh again with every
+    // iteration if it ran out of them, then the finer meshes.
+    if (!seeded) {
+      seeded = true;
+      NewtonOutcome from_seed = from_collocation(problem, options, flows, stop, out);
+      if (from_seed.status == Status::Converged) return out;
+      if (stop.stopped()) {
+        out.result = std::move(from_seed);
+        return out;
+      }
+      const bool cut_short =
+          out.result.status == Status::MaxIterations || out.result.trials_diverged;
+      if (cut_short && attempt + 1 < kMeshAttempts) {
+        --attempt;
+        continue;
+      }
     }
     int next = 2 * n_seg;
     if (out.result.guess_survived > 0.0) {

@@ -153,10 +153,9 @@ class _Solver:
         coarse = max(previous.segments or 0, self.min_segments)
         meshes = [coarse, 2 * coarse] if 2 * coarse <= _MAX_WARM_SEGMENTS else [coarse]
         for segments in meshes:
-            edges = previous.node_times
-            if edges is None or segments != previous.segments:
-                edges = _core.uniform_grid(problem.T, segments + 1)
-            times = edges[:-1]
+            # initial_guess's nodes are at uniform times, whatever the previous mesh (the
+            # collocation seed grades its own).
+            times = _core.uniform_grid(problem.T, segments + 1)[:-1]
             nodes = previous(times)
             if before is not None and step != 0.0:
                 nodes = nodes + step * (nodes - before(times))

@@ -14,12 +14,19 @@ namespace bb = ballbeam;
 
 namespace {
 
-/// The paper's problem from x0 = (-3, 0, -1, 0): shooting from the LQ guess converges to an
-/// extremal with J = 138.136 (a saddle); collocation, the hybrid and COLNEW find J = 18.5558527
-/// (issue 24).
+/// The paper's problem from x0 = (-3, 0, -1, 0): shooting from the LQ guess on the automatic
+/// mesh of 4 segments converges (in 48 iterations) to an extremal with J = 138.136, a saddle;
+/// collocation, the hybrid and COLNEW find J = 18.5558527 (issue 24).
 bb::Problem far_state() {
   return bb::Problem(0.7143, 9.81, 6.0, bb::Vec4(-3.0, 0.0, -1.0, 0.0), bb::Vec4::Zero(),
                      bb::Vec4::Ones(), 1.0);
+}
+
+/// The LQ guess alone, on that mesh with all its iterations: a user's mesh takes no seed.
+bb::ShootingOptions lq_guess_only() {
+  bb::ShootingOptions o;
+  o.segments = 4;
+  return o;
 }
 
 }  // namespace
@@ -34,7 +41,7 @@ TEST(SecondOrder, ThePapersOptimumIsAMinimum) {
 }
 
 TEST(SecondOrder, ShootingsSaddleAtAFarStateIsRejectedWithItsConjugatePoints) {
-  const bb::Solution sol = bb::solve_shooting(far_state());
+  const bb::Solution sol = bb::solve_shooting(far_state(), lq_guess_only());
   ASSERT_EQ(sol.status, bb::Status::NotAMinimum) << sol.message;
   // The rejected extremal is kept on the raw solution; its J is the issue's 138.1361496088
   // (10 digits; tol 1e-10 leaves J good to about 1e-9 relative).
@@ -51,19 +58,26 @@ TEST(SecondOrder, ShootingsSaddleAtAFarStateIsRejectedWithItsConjugatePoints) {
   EXPECT_NE(sol.message.find("not a minimum"), std::string::npos) << sol.message;
 }
 
-TEST(SecondOrder, TheDefaultSolveReportsTheMinimumFromTheDirectMethod) {
-  const bb::Result r = bb::solve(far_state(), bb::Method::Shooting, {}, {});
+TEST(SecondOrder, AfterASaddleTheSolveReportsTheMinimumFromTheCollocationSeed) {
+  const bb::Result r = bb::solve(far_state(), bb::Method::Shooting, lq_guess_only(), {});
   ASSERT_TRUE(r.converged()) << r.message;
-  EXPECT_EQ(r.method, bb::Method::Hybrid);
+  // Shooting from the collocation seed finds it (the hybrid would be the next resort).
+  EXPECT_EQ(r.method, bb::Method::Shooting);
   // The issue gives J = 18.5558527 (collocation, the hybrid and COLNEW agree to its 9 digits).
   EXPECT_NEAR(r.cost, 18.5558527, 5e-8);
   ASSERT_TRUE(r.shooting.has_value());
   EXPECT_TRUE(r.shooting->second_order.minimum);
   EXPECT_NE(r.message.find("J = 138.136"), std::string::npos) << r.message;
+  // With the automatic mesh the LQ guess's probe (20 iterations) gives way to the seed before
+  // it reaches the saddle.
+  const bb::Result direct = bb::solve(far_state(), bb::Method::Shooting, {}, {});
+  ASSERT_TRUE(direct.converged()) << direct.message;
+  EXPECT_NEAR(direct.cost, 18.5558527, 5e-8);
+  EXPECT_TRUE(direct.shooting->second_order.minimum);
 }
 
 TEST(SecondOrder, ARejectedExtremalIsNotAnAnswerInAResult) {
-  const bb::Result r = bb::make_result(bb::solve_shooting(far_state()));
+  const bb::Result r = bb::make_result(bb::solve_shooting(far_state(), lq_guess_only()));
   EXPECT_EQ(r.status, bb::Status::NotAMinimum);
   EXPECT_TRUE(std::isnan(r.cost));
   EXPECT_TRUE(r.z.empty());

@@ -30,6 +30,14 @@ bb::Problem hard() {
                      bb::Vec4(10.0, 1.0, 10.0, 1.0), 0.1);
 }
 
+/// A long shooting solve: from x0 = (-6, 0, 1, 0) of the paper's problem neither the LQ guess,
+/// the collocation seed nor the finer meshes converge, and the continuation in x0 stalls
+/// after about 7 s.
+bb::Problem slow_for_shooting() {
+  return bb::Problem(0.7143, 9.81, 6.0, bb::Vec4(-6.0, 0.0, 1.0, 0.0), bb::Vec4::Zero(),
+                     bb::Vec4::Ones(), 1.0);
+}
+
 /// A condition whose hook fires at its n-th call (the n-th poll).
 bb::StopCondition fire_at_poll(long n) {
   return bb::StopCondition(0.0, nullptr, [n, calls = 0L]() mutable { return ++calls >= n; });
@@ -189,10 +197,13 @@ TEST(Promptness, TheHybridStopsInEitherStage) {
 TEST(TimeLimit, StopsShootingWithNaNResults) {
   bb::ShootingOptions o;
   o.max_time = 0.05;
-  const bb::Solution s = bb::solve_shooting(hard(), o);
+  const bb::Solution s = bb::solve_shooting(slow_for_shooting(), o);
   EXPECT_EQ(s.status, bb::Status::TimeLimit) << s.message;
   EXPECT_EQ(s.message.rfind("time limit of 0.05 s reached after ", 0), 0u) << s.message;
-  EXPECT_NE(s.message.find(" segments"), std::string::npos) << s.message;
+  // Where it stopped: on a shooting mesh, or in the collocation seed.
+  EXPECT_TRUE(s.message.find(" segments") != std::string::npos ||
+              s.message.find("collocation seed") != std::string::npos)
+      << s.message;
   expect_no_answer(s);
   EXPECT_GE(s.solve_time_s, 0.05);  // the limit never fires early
 }
@@ -267,10 +278,7 @@ TEST(Cancel, TokenSetFromAnotherThreadStopsALongShootingSolve) {
   bb::Solution s;
   {
     const DelayedCancel cancel(token, std::chrono::milliseconds(200));
-    // With R = 0.01: 429 segments, 51 Newton iterations, about 4.5 s uninterrupted.
-    s = bb::solve_shooting(bb::Problem(0.7143, 9.81, 20.0, bb::Vec4(-3.0, 0.5, 0.3, -0.5),
-                                       bb::Vec4::Zero(), bb::Vec4(10.0, 1.0, 10.0, 1.0), 0.01),
-                           o);
+    s = bb::solve_shooting(slow_for_shooting(), o);
   }
   // Interrupted, not converged: it stopped.
   EXPECT_EQ(s.status, bb::Status::Interrupted) << s.message;

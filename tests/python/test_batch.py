@@ -80,8 +80,12 @@ def test_warm_starts_are_used_and_cheaper(warm: list[Solution], cold: list[Solut
     starts = [s.start for s in warm]
     assert starts.count("warm") >= 30
     assert set(starts) <= {"warm", "cold"}
-    # Newton iterations, not time: measured 272 warm against 514 cold.
-    assert sum(s.iterations for s in warm) < 0.75 * sum(s.iterations for s in cold)
+    # Newton iterations, not time, where the cold solve starts from the LQ guess (measured 150
+    # warm against 282 cold on those 27 points); a cold solve from the collocation seed takes
+    # 3 or 4 iterations after a collocation of its own, work that the count does not see.
+    lq = [(w, c) for w, c in zip(warm, cold) if "from a collocation" not in c.message]
+    assert len(lq) >= 20
+    assert sum(w.iterations for w, _ in lq) < 0.75 * sum(c.iterations for _, c in lq)
 
 
 def test_warm_results_agree_with_cold(warm: list[Solution], cold: list[Solution]) -> None:

@@ -36,20 +36,22 @@ from ballbeam_cpp import batch as batch_module
 from ballbeam_cpp.cli import main
 
 #: A hard case: far initial state, heavy weights, long horizon. Uninterrupted (measured on
-#: the 2-core development machine, CPU time): shooting 0.9 s (183 segments), collocation
+#: the 2-core development machine, CPU time): shooting 0.02 s (from the collocation seed; 0.9
+#: s on 183 segments from the LQ guess before it), collocation
 #: 1.8 s on 1600 intervals, of which about 0.2 s is Ipopt's set-up before its first
 #: iteration, the hybrid 0.6 s.
 HARD = Problem(T=20.0, x0=(-3.0, 0.5, 0.3, -0.5), Q=(10.0, 1.0, 10.0, 1.0), R=0.1)
 
-#: Solves of at least ~2 s to interrupt, and what they are made of (measured as above):
-#: shooting with R = 0.01 and T = 45, 3.0 s (1942 segments, 41 Newton iterations; with the
-#: RKF78 residual passes the T = 20 case takes under 1 s); collocation with mesh refinement
+#: Solves of at least ~1 s to interrupt, and what they are made of (measured as above):
+#: shooting with R = 0.01 and T = 45 on a mesh of 1942 segments from the LQ guess, 1.3 s (47
+#: Newton iterations; on its own mesh, from the collocation seed, it takes 0.1 s, and the
+#: T = 20 case 0.02 s); collocation with mesh refinement
 #: from 400 intervals to tol 1e-10, 3.2 s in 10 Ipopt solves of at most 1334 intervals (a poll
 #: per Ipopt iteration, the longest step being one solve's set-up, below 0.2 s); the hybrid on
 #: shooting's problem, 3.6 s (coarse collocation on 1136 intervals, then shooting on 568
 #: segments).
 LONG: dict[str, tuple[Problem, dict[str, Any]]] = {
-    "shooting": (HARD.replace(R=0.01, T=45.0), {}),
+    "shooting": (HARD.replace(R=0.01, T=45.0), {"segments": 1942}),
     "collocation": (HARD, {"intervals": 400, "mesh_tol": 1e-10}),
     "hybrid": (HARD.replace(R=0.01, T=45.0), {}),
 }
@@ -172,8 +174,10 @@ def test_cancel_token_stops_a_solve_in_a_worker_thread() -> None:
     token = CancelToken()
     assert not token.is_set()
     results: list[Solution] = []
-    problem, _ = LONG["shooting"]
-    worker = threading.Thread(target=lambda: results.append(solve(problem, cancel=token)))
+    problem, options = LONG["shooting"]
+    worker = threading.Thread(
+        target=lambda: results.append(solve(problem, cancel=token, **options))
+    )
     worker.start()
     time.sleep(DELAY_S)
     token.set()
@@ -217,8 +221,10 @@ def test_ctrl_c_stops_a_long_solve_promptly(method: str) -> None:
 
 # -- Ctrl-C in solve_many and sweeps ------------------------------------------------------
 
-#: Four hard points (shooting, 1.3-3 s each), one per chunk, on two threads.
+#: Four hard points (shooting, about 1.3 s each with LONG's options), one per chunk, on two
+#: threads.
 BATCH = [LONG["shooting"][0].replace(x0=(-3.0 + 0.1 * i, 0.5, 0.3, -0.5)) for i in range(4)]
+BATCH_OPTIONS = LONG["shooting"][1]
 
 
 def _threads_after_a_batch() -> int:
@@ -232,7 +238,7 @@ def test_ctrl_c_stops_solve_many_and_its_threads() -> None:
     one_point_cpu = _uninterrupted_cpu("shooting")
     cpu = time.process_time()
     with interrupt_main_after(DELAY_S), pytest.raises(KeyboardInterrupt):
-        ballbeam_cpp.solve_many(BATCH, workers=2, chunk_size=1, progress=False)
+        ballbeam_cpp.solve_many(BATCH, workers=2, chunk_size=1, progress=False, **BATCH_OPTIONS)
     # The worker threads' solves stopped through the batch's token and were joined: the
     # process did less work than one of the four points needs alone (about 3 s of CPU).
     assert threading.active_count() == baseline
@@ -248,7 +254,7 @@ def test_ctrl_c_in_a_sweep_writes_no_interrupted_row(tmp_path: Path) -> None:
     baseline = _threads_after_a_batch()
     vary = {"x0_1": (-3.0, -2.9, -2.8, -2.7)}
     with interrupt_main_after(DELAY_S), pytest.raises(KeyboardInterrupt):
-        run_sweep(HARD, vary, path, workers=2, chunk_size=1, progress=False)
+        run_sweep(BATCH[0], vary, path, workers=2, chunk_size=1, progress=False, **BATCH_OPTIONS)
     assert threading.active_count() == baseline
     partial = read_sweep(path)
     assert len(partial) < 4

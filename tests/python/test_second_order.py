@@ -61,8 +61,12 @@ def _forward_conjugate_times(problem: Problem, node_times: Array, nodes: Array) 
 
 
 def _shooting(problem: Problem) -> _core.ShootingResult:
-    """Shooting alone, without the search for a minimum that solve() adds."""
-    return _core.solve_shooting(problem.to_core(), _core.ShootingOptions())
+    """Shooting alone from the LQ guess on the automatic mesh of 4 segments with all its
+    iterations (a user's mesh takes no collocation seed), without the search for a minimum
+    that solve() adds: at FAR_STATES it converges to the saddle, in 48 iterations."""
+    options = _core.ShootingOptions()
+    options.segments = 4
+    return _core.solve_shooting(problem.to_core(), options)
 
 
 def test_the_issues_hand_check_of_the_saddle_and_the_minimum() -> None:
@@ -110,9 +114,13 @@ def test_the_default_solve_gives_the_minimum_at_far_states(x0: tuple[float, ...]
     solution = solve(problem)
     assert solution.converged, solution.message
     assert solution.minimum is True
-    assert solution.method == "hybrid"
-    assert "not a minimum" in solution.message and "138.136" in solution.message
+    assert solution.method == "shooting" and "from a collocation" in solution.message
     assert solution.cost == pytest.approx(FAR_MINIMUM, abs=5e-8)
+    # On the mesh where the LQ guess reaches the saddle, the solve says so and goes on.
+    after_saddle = solve(problem, segments=4)
+    assert after_saddle.converged and after_saddle.minimum is True, after_saddle.message
+    assert "not a minimum" in after_saddle.message and "138.136" in after_saddle.message
+    assert after_saddle.cost == pytest.approx(FAR_MINIMUM, abs=5e-8)
     # Collocation minimises J itself; on its default 480 intervals it is within 2e-9
     # relative of the exact J (measured on the paper's problem), here 1e-9.
     collocation = solve(problem, method="collocation")

@@ -419,16 +419,19 @@ def test_a_table_varying_all_weights_reads_back_with_its_axis(tmp_path: Path, su
 
 
 def test_resume_keeps_the_points_the_fallback_solved(tmp_path: Path) -> None:
-    # Cold shooting held to 8 Newton iterations fails on this far, long, heavily weighted
-    # problem, and the hybrid solves it: the row's method is hybrid, in a shooting sweep.
+    # Cold shooting from the LQ guess on a mesh of 1024 segments, held to 8 Newton iterations
+    # and without continuation, fails on this far, long, heavily weighted problem (a user's
+    # mesh takes no collocation seed), and the hybrid solves it (6 iterations from its
+    # collocation): the row's method is hybrid, in a shooting sweep.
     hard = Problem(T=20.0, x0=(-3.0, 0.5, 0.3, -0.5), Q=(10.0, 1.0, 10.0, 1.0), R=0.01)
     path, vary = tmp_path / "fallback.csv", {"R": (0.01,)}
-    first = run_sweep(hard, vary, path, max_iter=8, progress=False)
+    options = {"max_iter": 8, "segments": 1024, "continuation": False}
+    first = run_sweep(hard, vary, path, progress=False, **options)
     assert (first["start"][0], first["method"][0], first["status"][0]) == (
         "fallback",
         "hybrid",
         "converged",
     )
-    _equal_tables(run_sweep(hard, vary, path, max_iter=8, resume=True, progress=False), first)
+    _equal_tables(run_sweep(hard, vary, path, resume=True, progress=False, **options), first)
     with pytest.raises(ValueError, match="point 0 has method='hybrid', this sweep 'collocation'"):
         run_sweep(hard, vary, path, "collocation", max_iter=8, resume=True, progress=False)

@@ -78,6 +78,10 @@ struct ShootingOptions {
   /// Polled like `cancel`; true means interrupted (the Python binding's Ctrl-C check). It is
   /// called often, so it must rate-limit anything expensive itself.
   std::function<bool()> interrupted;
+  /// Start from the collocation seed (bvp_collocation.hpp) on the mesh it grades, and nothing
+  /// else, instead of the LQ guess (which takes the seed only when it fails on the automatic
+  /// mesh). Method "shooting" sets it when the LQ guess's extremal is not a minimum.
+  bool collocation_start = false;
   /// Optional initial guess: node values z(t_k), k = 0..N-1, on a uniform grid of N segments
   /// (overrides `segments`).
   std::vector<Vec8> initial_nodes;

@@ -6,10 +6,12 @@
  * Shooting converges to a solution of the state/costate boundary-value problem, and at far
  * initial states (x0 = (-3, 0, -1, 0) of the paper's problem: J = 138.14 against the
  * minimum's 18.56) that can be a saddle of J. Its Jacobi test (second_order.hpp) then gives
- * Status::NotAMinimum, and method "shooting" looks for the minimum from the direct method:
- * the hybrid, whose collocation minimises J and whose shooting polish is tested again. Its
- * answer is reported when it passes (the result's method is then "hybrid" and its message
- * says what shooting found first); otherwise the status stays NotAMinimum.
+ * Status::NotAMinimum, and method "shooting" looks for the minimum: first shooting from the
+ * collocation seed (bvp_collocation.hpp, from COLNEW's straight-line start, not from the LQ
+ * guess), then the direct method, the hybrid, whose collocation minimises J. Each answer is
+ * tested again, and the first that passes is reported (its message says what shooting found
+ * first; from the hybrid, the result's method is "hybrid"); otherwise the status stays
+ * NotAMinimum.
  */
 #ifndef BALLBEAM_SOLVE_HPP
 #define BALLBEAM_SOLVE_HPP

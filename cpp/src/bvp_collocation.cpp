@@ -1,0 +1,399 @@
+#include "ballbeam/bvp_collocation.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/SparseCore>
+#include <Eigen/SparseLU>
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "ballbeam/error.hpp"
+#include "ballbeam/grid.hpp"
+#include "ballbeam/hamiltonian.hpp"
+#include "ballbeam/stop.hpp"
+
+namespace ballbeam {
+namespace {
+
+using Vec = Eigen::VectorXd;
+using SpMat = Eigen::SparseMatrix<double>;
+
+/// F and dF/dz at the mesh points and the midpoints, and the residual, at one iterate.
+struct Discretisation {
+  const Problem& p;
+  const std::vector<double>& t;
+  std::size_t n;  ///< intervals
+
+  Discretisation(const Problem& problem, const std::vector<double>& times)
+      : p(problem), t(times), n(times.size() - 1) {}
+
+  double h(std::size_t k) const { return t[k + 1] - t[k]; }
+
+  static Vec8 midpoint(const Vec8& a, const Vec8& b, const Vec8& Fa, const Vec8& Fb, double h) {
+    return 0.5 * (a + b) + (h / 8.0) * (Fa - Fb);
+  }
+
+  Vec residual(const std::vector<Vec8>& z) const {
+    std::vector<Vec8> F(n + 1);
+    for (std::size_t k = 0; k <= n; ++k) F[k] = hamiltonian_rhs(p, z[k]);
+    Vec r(8 * static_cast<Eigen::Index>(n) + 8);
+    r.head<4>() = z[0].head<4>() - p.x0();
+    for (std::size_t k = 0; k < n; ++k) {
+      const double hk = h(k);
+      const Vec8 Fm = hamiltonian_rhs(p, midpoint(z[k], z[k + 1], F[k], F[k + 1], hk));
+      r.segment<8>(4 + 8 * static_cast<Eigen::Index>(k)) =
+          z[k + 1] - z[k] - (hk / 6.0) * (F[k] + 4.0 * Fm + F[k + 1]);
+    }
+    r.tail<4>() = terminal_residual(p, z[n]);
+    return r;
+  }
+
+  /// The Jacobian's blocks: rows of defect k against z_k (A) and z_{k+1} (B).
+  void blocks(const std::vector<Vec8>& z, std::vector<Mat8>& A, std::vector<Mat8>& B) const {
+    std::vector<Vec8> F(n + 1);
+    std::vector<Mat8> J(n + 1);
+    for (std::size_t k = 0; k <= n; ++k) {
+      F[k] = hamiltonian_rhs(p, z[k]);
+      J[k] = hamiltonian_jacobian(p, z[k]);
+    }
+    const Mat8 I = Mat8::Identity();
+    A.resize(n);
+    B.resize(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      const double hk = h(k);
+      const Mat8 Jm = hamiltonian_jacobian(p, midpoint(z[k], z[k + 1], F[k], F[k + 1], hk));
+      A[k] = -I - (hk / 6.0) * (J[k] + 4.0 * Jm * (0.5 * I + (hk / 8.0) * J[k]));
+      B[k] = I - (hk / 6.0) * (J[k + 1] + 4.0 * Jm * (0.5 * I - (hk / 8.0) * J[k + 1]));
+    }
+  }
+
+  /// The Jacobian's entries in a fixed order: the identity of x_0 - x0, then each defect's
+  /// blocks A_k and B_k row by row, then E; `emit(row, col, value)` receives them.
+  template <class Emit>
+  void entries(const std::vector<Vec8>& z, Emit&& emit) const {
+    std::vector<Mat8> A, B;
+    blocks(z, A, B);
+    for (int i = 0; i < 4; ++i) emit(i, i, 1.0);
+    for (std::size_t k = 0; k < n; ++k) {
+      const int row = 4 + 8 * static_cast<int>(k), col = 8 * static_cast<int>(k);
+      for (int i = 0; i < 8; ++i) {
+        for (int j = 0; j < 8; ++j) {
+          emit(row + i, col + j, A[k](i, j));
+          emit(row + i, col + 8 + j, B[k](i, j));
+        }
+      }
+    }
+    const Eigen::Matrix<double, 4, 8> E = terminal_matrix(p);
+    const int last = 8 * static_cast<int>(n);
+    for (int i = 0; i < 4; ++i) {
+      for (int j = 0; j < 8; ++j) emit(last + 4 + i, last + j, E(i, j));
+    }
+  }
+
+  int size() const { return 8 * static_cast<int>(n) + 8; }
+
+  /// The sparse Jacobian, rows in the residual's order.
+  SpMat jacobian(const std::vector<Vec8>& z) const {
+    std::vector<Eigen::Triplet<double>> triplets;
+    triplets.reserve(4 + 128 * n + 32);
+    entries(z, [&](int i, int j, double v) { triplets.emplace_back(i, j, v); });
+    SpMat M(size(), size());
+    M.setFromTriplets(triplets.begin(), triplets.end());
+    return M;
+  }
+};
+
+/// The Jacobian's sparse matrix, built once; each iterate writes its values in place through
+/// the position of every entry in the matrix's storage.
+class JacobianStore {
+ public:
+  JacobianStore(const Discretisation& d, const std::vector<Vec8>& z) : d_(d) {
+    std::vector<Eigen::Triplet<double>> triplets;
+    d.entries(z, [&](int i, int j, double) {
+      triplets.emplace_back(i, j, static_cast<double>(triplets.size()));
+    });
+    M_.resize(d.size(), d.size());
+    M_.setFromTriplets(triplets.begin(), triplets.end());
+    position_.resize(triplets.size());
+    for (Eigen::Index k = 0; k < M_.nonZeros(); ++k) {
+      position_[static_cast<std::size_t>(M_.valuePtr()[k])] = k;
+    }
+  }
+
+  const SpMat& at(const std::vector<Vec8>& z) {
+    std::size_t next = 0;
+    double* values = M_.valuePtr();
+    d_.entries(z, [&](int, int, double v) { values[position_[next++]] = v; });
+    return M_;
+  }
+
+ private:
+  const Discretisation& d_;
+  SpMat M_;
+  std::vector<Eigen::Index> position_;
+};
+
+Vec pack(const std::vector<Vec8>& z) {
+  Vec v(8 * static_cast<Eigen::Index>(z.size()));
+  for (std::size_t k = 0; k < z.size(); ++k) v.segment<8>(8 * static_cast<Eigen::Index>(k)) = z[k];
+  return v;
+}
+
+std::vector<Vec8> unpack(const Vec& v) {
+  std::vector<Vec8> z(static_cast<std::size_t>(v.size() / 8));
+  for (std::size_t k = 0; k < z.size(); ++k) z[k] = v.segment<8>(8 * static_cast<Eigen::Index>(k));
+  return z;
+}
+
+/// The correction's size relative to max(|z|, 1), per entry (shooting's norm).
+double scaled(const Vec& dz, const Vec& z) {
+  return (dz.array().abs() / z.array().abs().max(1.0)).maxCoeff();
+}
+
+/// The damped Newton iteration (Deuflhard's natural monotonicity test with his prediction
+/// of the damping factor, as shooting's Newton).
+class Newton {
+ public:
+  /// The Jacobian's sparsity, the same at every iterate, is analysed once, at `z`.
+  Newton(const Discretisation& d, const BvpSettings& settings, StopCondition* stop,
+         const std::vector<Vec8>& z)
+      : d_(d), settings_(settings), stop_(stop), store_(d, z) {
+    lu_.analyzePattern(store_.at(z));
+  }
+
+  BvpResult run(std::vector<Vec8> guess) {
+    BvpResult out;
+    out.t = d_.t;
+    Vec z = pack(guess);
+    Vec r = d_.residual(guess);
+    double damping = 1.0;
+    for (out.iterations = 0; out.iterations < settings_.max_iter; ++out.iterations) {
+      if (stop_ != nullptr && stop_->poll()) return fail(out, stop_->describe());
+      if (!r.allFinite()) return fail(out, "the residual is not finite");
+      lu_.factorize(store_.at(unpack(z)));
+      if (lu_.info() != Eigen::Success) return fail(out, "singular Newton matrix");
+      const Vec dz = lu_.solve(-r);
+      const double size = scaled(dz, z);
+      if (!std::isfinite(size)) return fail(out, "the Newton correction is not finite");
+      if (size <= settings_.tol) {
+        z += dz;
+        return succeed(out, z);
+      }
+      if (!step(z, r, dz, size, damping)) {
+        return fail(out, "no damped step passed the monotonicity test (damping " +
+                             format_number(damping) + ")");
+      }
+    }
+    return fail(out, "no convergence in " + std::to_string(settings_.max_iter) + " iterations");
+  }
+
+ private:
+  /// One damped step from z along dz: z and r move on, `damping` becomes the next step's
+  /// first try. False when the damping falls below the least allowed.
+  bool step(Vec& z, Vec& r, const Vec& dz, double size, double& damping) {
+    double lambda = std::min(1.0, damping);
+    while (lambda >= settings_.min_damping) {
+      const Vec trial = z + lambda * dz;
+      const Vec r_trial = d_.residual(unpack(trial));
+      if (!r_trial.allFinite()) {
+        lambda *= 0.25;
+        continue;
+      }
+      const Vec simplified = lu_.solve(-r_trial);
+      const double theta = scaled(simplified, z) / size;
+      // Deuflhard's estimate of the best damping from the deviation of the simplified step.
+      const double deviation = scaled(simplified - (1.0 - lambda) * dz, z);
+      const double predicted =
+          deviation > 0.0 ? std::min(1.0, 0.5 * size * lambda * lambda / deviation) : 1.0;
+      if (theta < 1.0 - 0.25 * lambda) {
+        z = trial;
+        r = r_trial;
+        damping = lambda == 1.0 ? 1.0 : std::min(1.0, std::max(predicted, 2.0 * lambda));
+        return true;
+      }
+      lambda = std::min(0.5 * lambda, predicted);
+    }
+    damping = lambda;
+    return false;
+  }
+
+  BvpResult& fail(BvpResult& out, const std::string& why) {
+    out.converged = false;
+    out.message = why + " after " + std::to_string(out.iterations) + " iterations";
+    return out;
+  }
+
+  BvpResult& succeed(BvpResult& out, const Vec& z) {
+    out.converged = true;
+    out.z = unpack(z);
+    ++out.iterations;
+    out.message = "converged in " + std::to_string(out.iterations) + " iterations";
+    return out;
+  }
+
+  const Discretisation& d_;
+  BvpSettings settings_;
+  StopCondition* stop_;
+  JacobianStore store_;
+  /// The natural order: the rows and unknowns are already banded (block bidiagonal between
+  /// the end conditions), and COLAMD's reordering only cost time (measured).
+  Eigen::SparseLU<SpMat, Eigen::NaturalOrdering<int>> lu_;
+};
+
+void require_matching(const Problem& p, const std::vector<double>& t, const std::vector<Vec8>& z) {
+  if (t.size() < 2 || z.size() != t.size()) {
+    throw InvalidArgument("bvp collocation: the guess must have one z per mesh point (" +
+                          std::to_string(t.size()) + "), got " + std::to_string(z.size()));
+  }
+  if (p.free_T()) throw InvalidArgument("bvp collocation: the final time must be fixed");
+}
+
+/// Coarse mesh: intervals per second of horizon, and their least and largest number; a coarse
+/// solve that fails is tried again on kCoarseRetries meshes, each twice as fine.
+constexpr double kCoarsePerSecond = 2.0;
+constexpr int kCoarseMin = 12;
+constexpr int kCoarseMax = 400;
+constexpr int kCoarseRetries = 2;
+/// The graded mesh: growth of the fastest mode over one interval (h mu), and its least and
+/// largest number of intervals. At h mu = 1 Hermite-Simpson's local error, about
+/// (h mu)^5 / 2880 relative, is 3e-4: inside shooting's region of convergence, which then
+/// takes 2-4 iterations (docs/design-shooting.md has the measurements).
+constexpr double kGradedGrowth = 1.0;
+constexpr int kGradedMin = 16;
+constexpr int kGradedMax = 4000;
+/// Newton tolerances: the coarse solve only places the graded mesh; the graded one seeds
+/// shooting, whose Newton then needs a few iterations.
+constexpr double kCoarseTol = 1e-3;
+constexpr double kGradedTol = 1e-8;
+
+/// The largest |Re(eigenvalue)| of dF/dz at z: the local growth rate of the linearised flow.
+double growth_rate(const Problem& p, const Vec8& z) {
+  const Mat8 J = hamiltonian_jacobian(p, z);
+  if (!J.allFinite()) return 0.0;
+  return Eigen::EigenSolver<Mat8>(J, false).eigenvalues().real().cwiseAbs().maxCoeff();
+}
+
+/// Phi(t_k) = int_0^t_k rho dt with rho = max(growth rate, 1 / T) (trapezoid rule).
+std::vector<double> cumulative_growth(const Problem& p, const BvpResult& coarse) {
+  std::vector<double> phi(coarse.t.size(), 0.0);
+  double before = std::max(growth_rate(p, coarse.z[0]), 1.0 / p.T());
+  for (std::size_t k = 1; k < coarse.t.size(); ++k) {
+    const double now = std::max(growth_rate(p, coarse.z[k]), 1.0 / p.T());
+    phi[k] = phi[k - 1] + 0.5 * (before + now) * (coarse.t[k] - coarse.t[k - 1]);
+    before = now;
+  }
+  return phi;
+}
+
+/// The mesh on which Phi grows by equal steps, with z interpolated linearly from the coarse
+/// solution onto it.
+void graded_mesh(const BvpResult& coarse, const std::vector<double>& phi, int n,
+                 std::vector<double>& t, std::vector<Vec8>& z) {
+  t.assign(static_cast<std::size_t>(n) + 1, 0.0);
+  z.assign(t.size(), Vec8::Zero());
+  std::size_t j = 0;
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    const double target = phi.back() * static_cast<double>(k) / n;
+    while (j + 2 < phi.size() && phi[j + 1] < target) ++j;
+    const double w = std::clamp((target - phi[j]) / (phi[j + 1] - phi[j]), 0.0, 1.0);
+    t[k] = coarse.t[j] + w * (coarse.t[j + 1] - coarse.t[j]);
+    z[k] = coarse.z[j] + w * (coarse.z[j + 1] - coarse.z[j]);
+  }
+  t.front() = 0.0;
+  t.back() = coarse.t.back();
+}
+
+}  // namespace
+
+std::vector<Vec8> straight_line_guess(const Problem& p, const std::vector<double>& t) {
+  std::vector<Vec8> z(t.size(), Vec8::Zero());
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    const double s = t[k] / t.back();
+    z[k].head<4>() = (1.0 - s) * p.x0() + s * p.xf();
+  }
+  return z;
+}
+
+Eigen::VectorXd bvp_residual(const Problem& p, const std::vector<double>& t,
+                             const std::vector<Vec8>& z) {
+  require_matching(p, t, z);
+  return Discretisation(p, t).residual(z);
+}
+
+Eigen::MatrixXd bvp_jacobian(const Problem& p, const std::vector<double>& t,
+                             const std::vector<Vec8>& z) {
+  require_matching(p, t, z);
+  return Eigen::MatrixXd(Discretisation(p, t).jacobian(z));
+}
+
+BvpResult solve_bvp_collocation(const Problem& p, const std::vector<double>& t,
+                                std::vector<Vec8> guess, const BvpSettings& settings,
+                                StopCondition* stop) {
+  require_matching(p, t, guess);
+  guess.front().head<4>() = p.x0();
+  const Discretisation d(p, t);
+  Newton newton(d, settings, stop, guess);
+  return newton.run(std::move(guess));
+}
+
+}  // namespace ballbeam
+
+namespace ballbeam {
+
+ShootingSeed collocation_seed(const Problem& p, double growth_per_segment,
+                              double max_segment_length, StopCondition* stop) {
+  ShootingSeed seed;
+  int n0 =
+      std::clamp(static_cast<int>(std::ceil(kCoarsePerSecond * p.T())), kCoarseMin, kCoarseMax);
+  BvpSettings coarse_settings;
+  coarse_settings.tol = kCoarseTol;
+  BvpResult coarse;
+  for (int attempt = 0;; ++attempt, n0 *= 2) {
+    const std::vector<double> t0 = uniform_grid(p.T(), n0 + 1);
+    coarse = solve_bvp_collocation(p, t0, straight_line_guess(p, t0), coarse_settings, stop);
+    seed.iterations += coarse.iterations;
+    if (coarse.converged) break;
+    if (attempt == kCoarseRetries || (stop != nullptr && stop->stopped())) {
+      seed.message = "collocation on " + std::to_string(n0) + " intervals: " + coarse.message;
+      return seed;
+    }
+  }
+  const std::vector<double> phi = cumulative_growth(p, coarse);
+  const int n1 =
+      std::clamp(static_cast<int>(std::ceil(phi.back() / kGradedGrowth)), kGradedMin, kGradedMax);
+  std::vector<double> t1;
+  std::vector<Vec8> guess;
+  graded_mesh(coarse, phi, n1, t1, guess);
+  BvpSettings graded_settings;
+  graded_settings.tol = kGradedTol;
+  const BvpResult graded = solve_bvp_collocation(p, t1, guess, graded_settings, stop);
+  seed.iterations += graded.iterations;
+  if (!graded.converged) {
+    seed.message = "collocation on " + std::to_string(n1) + " graded intervals: " + graded.message;
+    return seed;
+  }
+  // Shooting nodes among the graded mesh points: a segment ends before Phi has grown by
+  // growth_per_segment over it (each interval adds kGradedGrowth) or it exceeds the length.
+  const int per_segment = std::max(1, static_cast<int>(growth_per_segment / kGradedGrowth));
+  std::size_t start = 0;
+  seed.node_times.push_back(0.0);
+  seed.nodes.push_back(graded.z[0]);
+  for (std::size_t k = 1; k < t1.size(); ++k) {
+    const bool last = k + 1 == t1.size();
+    const bool long_enough = static_cast<int>(k - start) >= per_segment ||
+                             (k + 1 < t1.size() && t1[k + 1] - t1[start] > max_segment_length);
+    if (last || long_enough) {
+      seed.node_times.push_back(t1[k]);
+      if (!last) seed.nodes.push_back(graded.z[k]);
+      start = k;
+    }
+  }
+  seed.ok = true;
+  seed.message = "collocation on " + std::to_string(n0) + " + " + std::to_string(n1) +
+                 " graded intervals (" + std::to_string(seed.iterations) + " iterations)";
+  return seed;
+}
+
+}  // namespace ballbeam

@@ -1,0 +1,103 @@
+// The collocation globalisation (bvp_collocation.hpp): its Jacobian against finite
+// differences, its convergence from COLNEW's straight-line start where shooting's LQ guess
+// cannot be integrated, and the shooting it seeds.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "ballbeam/bvp_collocation.hpp"
+#include "ballbeam/error.hpp"
+#include "ballbeam/grid.hpp"
+#include "ballbeam/shooting.hpp"
+
+#include "paper.hpp"
+
+namespace bb = ballbeam;
+
+namespace {
+
+/// bench.py's `large_x0_weights` case (hard = the same with T = 20): from the LQ guess
+/// shooting needed 47 damped Newton iterations on 55 segments, its guess integrable for
+/// 0.22 s only.
+bb::Problem large_x0_weights(double T) {
+  return bb::Problem(0.7143, 9.81, T, bb::Vec4(-3.0, 0.5, 0.3, -0.5), bb::Vec4::Zero(),
+                     bb::Vec4(10.0, 1.0, 10.0, 1.0), 0.1);
+}
+
+}  // namespace
+
+TEST(BvpCollocation, JacobianMatchesFiniteDifferences) {
+  // At a point off the solution (the straight line, perturbed), so every block is exercised.
+  const bb::Problem p = large_x0_weights(6.0);
+  const std::vector<double> t = bb::uniform_grid(p.T(), 7);
+  std::vector<bb::Vec8> z = bb::straight_line_guess(p, t);
+  for (std::size_t k = 0; k < z.size(); ++k) {
+    for (int i = 0; i < 8; ++i) z[k][i] += 0.3 * std::sin(1.0 + 7.0 * k + 3.0 * i);
+  }
+  const Eigen::MatrixXd J = bb::bvp_jacobian(p, t, z);
+  // Central differences: error ~ h^2 |F'''| plus rounding ~ eps / h; h = eps^(1/3) ~ 6e-6
+  // balances them near 1e-10 relative; 1e-6 relative to the largest entry leaves margin.
+  const double h = 6e-6;
+  Eigen::MatrixXd fd(J.rows(), J.cols());
+  for (Eigen::Index c = 0; c < J.cols(); ++c) {
+    std::vector<bb::Vec8> up = z, down = z;
+    up[static_cast<std::size_t>(c / 8)][c % 8] += h;
+    down[static_cast<std::size_t>(c / 8)][c % 8] -= h;
+    fd.col(c) = (bb::bvp_residual(p, t, up) - bb::bvp_residual(p, t, down)) / (2.0 * h);
+  }
+  EXPECT_LT((J - fd).cwiseAbs().maxCoeff(), 1e-6 * J.cwiseAbs().maxCoeff());
+}
+
+TEST(BvpCollocation, ConvergesFromTheStraightLineWhereTheLqGuessDiverges) {
+  const bb::Problem p = large_x0_weights(6.0);
+  const std::vector<double> t = bb::uniform_grid(p.T(), 25);
+  const bb::BvpResult r = bb::solve_bvp_collocation(p, t, bb::straight_line_guess(p, t));
+  ASSERT_TRUE(r.converged) << r.message;
+  // Counted: 9 iterations measured; a regression of the damping shows as many more.
+  EXPECT_LE(r.iterations, 15);
+  EXPECT_LT(bb::bvp_residual(p, t, r.z).cwiseAbs().maxCoeff(), 1e-8);
+  EXPECT_EQ(r.z.front().head<4>(), p.x0());
+}
+
+TEST(BvpCollocation, ApproachesThePapersSolutionAtFourthOrder) {
+  // Hermite-Simpson is O(h^4): z(0)'s error against COLNEW's was 1.73e-5, 1.09e-6 and 6.79e-8
+  // on 120, 240 and 480 intervals (ratios 15.9 and 16.0). Checked: the error on 480 and its
+  // ratio to 240's, within 20% of 16.
+  const bb::Problem p;
+  double error[2] = {0.0, 0.0};
+  for (int i = 0; i < 2; ++i) {
+    const std::vector<double> t = bb::uniform_grid(p.T(), 240 * (i + 1) + 1);
+    const bb::BvpResult r = bb::solve_bvp_collocation(p, t, bb::straight_line_guess(p, t));
+    ASSERT_TRUE(r.converged) << r.message;
+    error[i] = (r.z.front() - paper_z0()).cwiseAbs().maxCoeff();
+  }
+  EXPECT_LT(error[1], 1e-7);
+  EXPECT_NEAR(error[0] / error[1], 16.0, 3.2);
+}
+
+TEST(BvpCollocation, SeedsShootingOnTheHardCasesInAFewIterations) {
+  for (double T : {6.0, 20.0}) {
+    const bb::Problem p = large_x0_weights(T);
+    const bb::ShootingSeed seed = bb::collocation_seed(p, 3.0, 1.5, nullptr);
+    ASSERT_TRUE(seed.ok) << seed.message;
+    EXPECT_EQ(seed.node_times.size(), seed.nodes.size() + 1);
+    EXPECT_EQ(seed.node_times.front(), 0.0);
+    EXPECT_EQ(seed.node_times.back(), T);
+    EXPECT_TRUE(std::is_sorted(seed.node_times.begin(), seed.node_times.end()));
+    const bb::Solution sol = bb::solve_shooting(p);
+    ASSERT_TRUE(sol.converged()) << sol.message;
+    EXPECT_NE(sol.message.find("from a collocation"), std::string::npos) << sol.message;
+    // Counted: 3 Newton iterations measured on both (47 and 46 from the LQ guess before).
+    EXPECT_LE(sol.iterations, 6) << T;
+    EXPECT_TRUE(sol.second_order.minimum);
+  }
+}
+
+TEST(BvpCollocation, RefusesAGuessThatDoesNotMatchTheMesh) {
+  const bb::Problem p;
+  const std::vector<double> t = bb::uniform_grid(p.T(), 5);
+  EXPECT_THROW(bb::solve_bvp_collocation(p, t, std::vector<bb::Vec8>(3, bb::Vec8::Zero())),
+               bb::InvalidArgument);
+}
