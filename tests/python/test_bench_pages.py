@@ -73,7 +73,9 @@ def test_provenance_names_commit_date_and_machine() -> None:
     assert record["date"].endswith(" UTC")
 
 
-@pytest.mark.parametrize("script", ["bench", "bench_sweep", "bench_interrupt", "bench_scale"])
+@pytest.mark.parametrize(
+    "script", ["bench", "bench_sweep", "bench_interrupt", "bench_scale", "bench_map"]
+)
 def test_from_json_needs_docs(tmp_path: Path, script: str) -> None:
     done = _run(f"{script}.py", "--from-json", str(tmp_path / "results.json"))
     assert done.returncode == 2
@@ -273,3 +275,57 @@ def test_scale_page(tmp_path: Path) -> None:
     assert "csv 1049 bytes, parquet 1165 bytes, csv, Dask client 0 bytes" in text
     assert "## A grid of 10,000 points" in text
     assert "| csv | 10,000 | 500 | 45 MB | 3.0 MB | 0.10 s | 0.50 % | 0 |" in text
+
+
+def test_map_page(tmp_path: Path) -> None:
+    # Two points: one both solve alike (COLNEW twice as slow at its tol 1e-6, and 1e-8 off by
+    # more than the target), one where only COLNEW converges; the rest of the map is absent.
+    z0 = [2.0, 0.0, 0.0, 0.0, 8.5, 6.9, -22.5, -4.0]
+    ours = [
+        {
+            "x0_1": -6.0,
+            "x0_3": -1.0,
+            "status": "converged",
+            "time_s": 0.004,
+            "converged": True,
+            "cost": 10.0,
+            "z0": z0,
+            "method": "shooting",
+            "error": 1e-13,
+            "reference": z0,
+        },
+        {
+            "x0_1": -5.0,
+            "x0_3": -1.0,
+            "status": "continuation_failure",
+            "time_s": 8.0,
+            "converged": False,
+        },
+    ]
+    colnew = [
+        {"x0_1": -6.0, "x0_3": -1.0, "tol": 1e-6, "converged": True, "z0": z0, "time_s": 0.008},
+        {
+            "x0_1": -6.0,
+            "x0_3": -1.0,
+            "tol": 1e-8,
+            "converged": True,
+            "z0": [v + 1e-6 for v in z0],
+            "time_s": 0.004,
+        },
+        {"x0_1": -5.0, "x0_3": -1.0, "tol": 1e-6, "converged": True, "z0": z0, "time_s": 0.02},
+    ]
+    points = [[-6.0, -1.0], [-5.0, -1.0]]
+    document = {
+        "provenance": PROVENANCE,
+        "points": points,
+        "ours": ours,
+        "colnew": colnew,
+        "repeats": 3,
+    }
+    text = _page_from_json(tmp_path, "bench_map", document)
+    _assert_heading(
+        text, "Far initial states: against COLNEW", "tools/bench_map.py --docs docs/bench/map.md"
+    )
+    assert "| -1 | 4.0 (2.00x) | continuation_failure 8000 ms |" in text
+    assert "| COLNEW / ours there, geometric mean | 2.00x |" in text
+    assert "| only COLNEW converges | 1 [(-5.0, -1.0)] |" in text
