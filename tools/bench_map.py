@@ -14,7 +14,8 @@ converged point is timed ``--repeats`` times (medians); a failure is timed once.
 Equal achieved accuracy, as ``tools/bench.py`` compares: a reference per point is our solve
 at tol 1e-13; COLNEW runs at tol 1e-6 and 1e-8, and its fastest run within 1e-10 of the
 reference (relative to max(|z|, 1), the norm our ``tol`` is defined in) counts. A point
-where COLNEW's z(0) is far from ours (another extremal) is listed as such, with both costs.
+where COLNEW's z(0) is more than 1e-3 from ours is another extremal; one nearer, but not within
+the target at any of its tolerances, is COLNEW short of the target.
 
 The tables (stdout, Markdown): the statuses and times per point, and the summary: the points
 where both converge, the geometric mean and the worst of COLNEW's time over ours there, the
@@ -42,7 +43,9 @@ import colnew_runner
 
 X0_1 = tuple(float(v) for v in np.linspace(-6.0, 6.0, 13))
 X0_3 = tuple(float(v) for v in np.linspace(-1.0, 1.0, 9))
-COLNEW_TOLS = (1e-6, 1e-8)
+COLNEW_TOLS = (1e-6, 1e-8, 1e-10)
+#: COLNEW's z(0) this far from ours (relative) is another extremal, not an inaccurate one.
+OTHER = 1e-3
 #: Achieved accuracy both solvers must meet, relative to max(|z|, 1).
 TARGET = 1e-10
 
@@ -154,7 +157,7 @@ def _summary(data: dict) -> tuple[list[str], dict]:
     by_point: dict[tuple[float, float], list[dict]] = {}
     for run in data["colnew"]:
         by_point.setdefault((run["x0_1"], run["x0_3"]), []).append(run)
-    ratios, only_ours, only_colnew, other, both_fail = [], [], [], [], []
+    ratios, only_ours, only_colnew, other, short, both_fail = [], [], [], [], [], []
     cells: dict[tuple[float, float], str] = {}
     total_ours = sum(record["time_s"] for record in data["ours"])
     total_colnew = 0.0
@@ -167,6 +170,9 @@ def _summary(data: dict) -> tuple[list[str], dict]:
             ratio = best["time_s"] / record["time_s"]
             ratios.append((ratio, key))
             cells[key] = f"{record['time_s'] * 1e3:.1f} ({ratio:.2f}x)"
+        elif record["converged"] and best is not None and best.get("error", 1.0) < OTHER:
+            short.append(key)
+            cells[key] = f"{record['time_s'] * 1e3:.1f} (COLNEW short of the target)"
         elif record["converged"] and best is not None:
             other.append(key)
             cells[key] = f"{record['time_s'] * 1e3:.1f} (COLNEW: another z0)"
@@ -197,6 +203,7 @@ def _summary(data: dict) -> tuple[list[str], dict]:
         "only_ours": only_ours,
         "only_colnew": only_colnew,
         "other_extremal": other,
+        "colnew_short": short,
         "both_fail": both_fail,
         "total_ours_s": total_ours,
         "total_colnew_s": total_colnew,
@@ -214,6 +221,7 @@ def _summary(data: dict) -> tuple[list[str], dict]:
         else "| worst | - |",
         f"| only we converge | {len(only_ours)} {only_ours} |",
         f"| only COLNEW converges | {len(only_colnew)} {only_colnew} |",
+        f"| both converge, COLNEW short of the target at every tol | {len(short)} {short} |",
         f"| both converge, COLNEW to another z0 | {len(other)} {other} |",
         f"| both fail | {len(both_fail)} |",
         f"| whole map: ours / COLNEW (fastest tol) | {total_ours:.2f} s / {total_colnew:.2f} s |",
