@@ -12,7 +12,7 @@ skipped with a message when it is not built) from its own straight-line start. E
 converged point is timed ``--repeats`` times (medians); a failure is timed once.
 
 Equal achieved accuracy, as ``tools/bench.py`` compares: a reference per point is our solve
-at tol 1e-13; COLNEW runs at tol 1e-6 and 1e-8, and its fastest run within 1e-10 of the
+at tol 1e-13 (1e-12 where that does not converge); COLNEW runs at tol 1e-6 and 1e-8, and its fastest run within 1e-10 of the
 reference (relative to max(|z|, 1), the norm our ``tol`` is defined in) counts. A point
 where COLNEW's z(0) is more than 1e-3 from ours is another extremal; one nearer, but not within
 the target at any of its tolerances, is COLNEW short of the target.
@@ -92,6 +92,8 @@ def _ours(x01: float, x03: float, repeats: int) -> dict:
     record.update(time_s=statistics.median(times), converged=solution.converged)
     if solution.converged:
         reference = bb.solve(problem, tol=1e-13)
+        if not reference.converged:  # 1e-13 can be out of reach where |z| is ~1e4
+            reference = bb.solve(problem, tol=1e-12)
         scale = np.maximum(np.abs(reference.z0), 1.0)
         record.update(cost=solution.cost, z0=solution.z0.tolist(), method=solution.method)
         record.update(error=float(np.max(np.abs(solution.z0 - reference.z0) / scale)))
@@ -158,6 +160,7 @@ def _summary(data: dict) -> tuple[list[str], dict]:
     for run in data["colnew"]:
         by_point.setdefault((run["x0_1"], run["x0_3"]), []).append(run)
     ratios, only_ours, only_colnew, other, short, both_fail = [], [], [], [], [], []
+    unreferenced: list[tuple[float, float]] = []
     cells: dict[tuple[float, float], str] = {}
     total_ours = sum(record["time_s"] for record in data["ours"])
     total_colnew = 0.0
@@ -170,6 +173,9 @@ def _summary(data: dict) -> tuple[list[str], dict]:
             ratio = best["time_s"] / record["time_s"]
             ratios.append((ratio, key))
             cells[key] = f"{record['time_s'] * 1e3:.1f} ({ratio:.2f}x)"
+        elif record["converged"] and best is not None and best["agrees"] is None:
+            unreferenced.append(key)
+            cells[key] = f"{record['time_s'] * 1e3:.1f} (no reference)"
         elif record["converged"] and best is not None and best.get("error", 1.0) < OTHER:
             short.append(key)
             cells[key] = f"{record['time_s'] * 1e3:.1f} (COLNEW short of the target)"
@@ -222,6 +228,7 @@ def _summary(data: dict) -> tuple[list[str], dict]:
         f"| only we converge | {len(only_ours)} {only_ours} |",
         f"| only COLNEW converges | {len(only_colnew)} {only_colnew} |",
         f"| both converge, COLNEW short of the target at every tol | {len(short)} {short} |",
+        f"| both converge, our reference solve failed | {len(unreferenced)} {unreferenced} |",
         f"| both converge, COLNEW to another z0 | {len(other)} {other} |",
         f"| both fail | {len(both_fail)} |",
         f"| whole map: ours / COLNEW (fastest tol) | {total_ours:.2f} s / {total_colnew:.2f} s |",
