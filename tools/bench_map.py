@@ -13,7 +13,8 @@ converged point is timed ``--repeats`` times (medians); a failure is timed once.
 
 Equal achieved accuracy, as ``tools/bench.py`` compares: a reference per point is our solve
 at tol 1e-13 (1e-12 where that does not converge); COLNEW runs at tol 1e-6, 1e-8 and 1e-10,
-and its fastest run within 1e-10 of the reference (relative to max(|z|, 1), the norm our ``tol`` is defined in) counts. A point
+and its fastest run within 1e-10 of the reference (relative to max(|z|, 1), the norm our
+``tol`` is defined in) counts. A point
 where COLNEW's z(0) is more than 1e-3 from ours is another extremal; one nearer, but not within
 the target at any of its tolerances, is COLNEW short of the target.
 
