@@ -127,7 +127,8 @@ def test_max_time_gives_time_limit_after_part_of_the_work(method: str) -> None:
 
 @pytest.mark.parametrize("method", ["shooting", "collocation", "hybrid"])
 def test_a_time_limited_solution_pickles(method: str) -> None:
-    solution = solve(HARD, method, max_time=0.01)
+    problem, options = LONG[method]
+    solution = solve(problem, method, max_time=0.01, **options)
     copy = pickle.loads(pickle.dumps(solution))
     assert copy.status is Status.time_limit
     assert copy.message == solution.message
@@ -275,7 +276,9 @@ def test_a_batch_refuses_a_cancel_option() -> None:
 
 
 def test_max_time_reaches_every_point_of_a_batch() -> None:
-    solutions = ballbeam_cpp.solve_many(BATCH[:2], workers=1, progress=False, max_time=0.05)
+    solutions = ballbeam_cpp.solve_many(
+        BATCH[:2], workers=1, progress=False, max_time=0.05, **BATCH_OPTIONS
+    )
     assert [s.status for s in solutions] == [Status.time_limit] * 2
     assert [s.start for s in solutions] == ["cold", "cold"]  # no fallback after a time limit
 
@@ -284,7 +287,8 @@ def test_max_time_reaches_every_point_of_a_batch() -> None:
 
 
 def test_cli_max_time_exits_1_with_status_time_limit(capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(["solve", "--max-time", "0.01", "--json", "--T", "20", "--x0", "-3,.5,.3,-.5"])
+    # From x0 = (-6, 0, 1, 0) the solve fails after about 8 s (the continuation in x0 stalls).
+    code = main(["solve", "--max-time", "0.01", "--json", "--x0=-6,0,1,0"])
     document = json.loads(capsys.readouterr().out)
     assert code == 1
     assert document["status"] == "time_limit"
