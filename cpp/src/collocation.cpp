@@ -4,6 +4,8 @@
 #include <coin/IpSolveStatistics.hpp>
 #include <coin/IpTNLP.hpp>
 
+#include <unsupported/Eigen/MatrixFunctions>
+
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -36,15 +38,38 @@ constexpr double kInf = 2e19;
 constexpr int kVarsPerPoint = 5;  // x1..x4, u
 constexpr int kDefectRows = 8;    // 4 Simpson + 4 Hermite rows per interval
 
-/// Structural non-zeros of row i of [df/dx | df/du | I] for one point, the same pattern for
-/// every (defect, point) pair so the Jacobian code is one loop; entries that happen to be
-/// zero for a given pair (e.g. the identity at a midpoint of a Simpson row) are stored as 0.
-constexpr std::array<std::pair<int, int>, 10> kJacPattern{
-    {{0, 0}, {0, 1}, {1, 0}, {1, 1}, {1, 2}, {1, 3}, {2, 2}, {2, 3}, {3, 3}, {3, 4}}};
-/// Lower-triangle non-zeros of one point's Hessian block: the diagonal of the objective and
-/// the second derivatives of f2 = alpha (x1 x4^2 - beta sin x3), the only nonlinear component.
-constexpr std::array<std::pair<int, int>, 6> kHessPattern{
-    {{0, 0}, {1, 1}, {2, 2}, {3, 0}, {3, 3}, {4, 4}}};
+/// One entry of a sparsity pattern, within a point's block.
+struct Entry {
+  int row;
+  int col;
+};
+
+/// The entries of a dense block of `Rows` x 5 (the five unknowns of a point), row by row; with
+/// `lower`, only those on or below the diagonal.
+template <int Rows, bool lower>
+constexpr auto dense_block() {
+  constexpr int count = lower ? Rows * (Rows + 1) / 2 : Rows * kVarsPerPoint;
+  std::array<Entry, count> entries{};
+  int e = 0;
+  for (int i = 0; i < Rows; ++i) {
+    for (int j = 0; j < (lower ? i + 1 : kVarsPerPoint); ++j) entries[e++] = Entry{i, j};
+  }
+  return entries;
+}
+
+/// The Jacobian's block of one (defect, point) pair: all of the 4 x 5 [df/dx | df/du] (+ the
+/// identity), the same for every pair so the Jacobian code is one loop. Ten of its twenty
+/// entries are zero at every point; they are stored anyway (and a point's Hessian block dense,
+/// see kHessPattern) because the pattern is all that MUMPS's AMD ordering sees: with every
+/// unknown of a point alike and every row of an interval alike, they become supervariables,
+/// the elimination tree has a quarter of the nodes, and MUMPS's time on these small fronts
+/// goes by nodes, not flops. Twice the flops, half the time of a factorisation (measured in
+/// docs/design-collocation.md, "Where the time goes").
+constexpr auto kJacPattern = dense_block<4, false>();
+/// Lower triangle of one point's Hessian block, dense (see kJacPattern); its non-zeros are the
+/// diagonal of the objective and the second derivatives of f2 = alpha (x1 x4^2 - beta sin x3),
+/// the only nonlinear component: (2, 2), (3, 0), (3, 3).
+constexpr auto kHessPattern = dense_block<kVarsPerPoint, true>();
 
 std::string format(double v) {
   std::ostringstream os;
@@ -95,6 +120,73 @@ const char* return_status_name(Ipopt::ApplicationReturnStatus s) {
       return "Internal_Error";
   }
   return "Unknown_Ipopt_Status";
+}
+
+/**
+ * The linear-quadratic guess (lq_guess) at the points t[0 .. n-2] of the uniform grid t with
+ * spacing dt, solved at every m-th point only, on about automatic_segments segments (over which
+ * the linearised flow grows by at most e^3; 4 on the paper's problem), and carried to the
+ * points between by the exact flow of the linear system, w(t + dt) = Phi(dt) w(t) + psi(dt)
+ * with w = z - zf ([[Phi, psi], [0, 1]] = exp([[M, c], [0, 0]] dt), as lq_guess does per
+ * segment): the same values to rounding, for one matrix exponential and a small linear solve
+ * instead of 2N exponentials and a 2N-segment one. Empty if a value is not finite.
+ * @throws Error as lq_guess does.
+ */
+std::vector<Vec8> lq_guess_carried(const Problem& p, const std::vector<double>& t, double dt) {
+  const int steps = static_cast<int>(t.size()) - 1;
+  const int coarse = std::clamp(automatic_segments(p), 1, steps);
+  const int stride = (steps + coarse - 1) / coarse;
+  std::vector<double> nodes_t;
+  for (int k = 0; k < steps; k += stride) nodes_t.push_back(t[static_cast<std::size_t>(k)]);
+  nodes_t.push_back(t.back());
+  const std::vector<Vec8> nodes = lq_guess(p, nodes_t);
+  const Linearisation lin = linearise_at_target(p);
+  Eigen::Matrix<double, 9, 9> aug = Eigen::Matrix<double, 9, 9>::Zero();
+  aug.topLeftCorner<8, 8>() = lin.M * dt;
+  aug.topRightCorner<8, 1>() = lin.c * dt;
+  const Eigen::Matrix<double, 9, 9> E = aug.exp();
+  const Mat8 Phi = E.topLeftCorner<8, 8>();
+  const Vec8 psi = E.topRightCorner<8, 1>();
+  Vec8 zf = Vec8::Zero();
+  zf.head<4>() = p.xf();
+  std::vector<Vec8> out;
+  out.reserve(static_cast<std::size_t>(steps));
+  for (const Vec8& node : nodes) {
+    Vec8 w = node - zf;
+    for (int i = 0; i < stride && static_cast<int>(out.size()) < steps; ++i) {
+      out.push_back(zf + w);
+      w = Phi * w + psi;
+    }
+  }
+  const bool finite =
+      std::all_of(out.begin(), out.end(), [](const Vec8& z) { return z.allFinite(); });
+  return finite ? out : std::vector<Vec8>{};
+}
+
+/// The linear-quadratic guess at the points t[0 .. n-2] of the grid t: lq_guess_carried on a
+/// uniform grid, else (or where that fails) lq_guess at every point; empty when neither can be
+/// formed (a singular LQ system or an overflowing flow: the caller then starts from the
+/// straight line).
+std::vector<Vec8> lq_guess_at(const Problem& p, const std::vector<double>& t) {
+  const int steps = static_cast<int>(t.size()) - 1;
+  const double dt = (t.back() - t.front()) / steps;
+  bool uniform = steps >= 1;
+  for (int k = 0; k < steps && uniform; ++k) {
+    uniform = std::abs(t[k + 1] - t[k] - dt) <= 1e-9 * dt;
+  }
+  try {
+    if (uniform) {
+      std::vector<Vec8> carried = lq_guess_carried(p, t, dt);
+      if (!carried.empty()) return carried;
+    }
+  } catch (const Error&) {
+    // the coarse segments' flow overflowed or their system was singular: try every point
+  }
+  try {
+    return lq_guess(p, t);
+  } catch (const Error&) {
+    return {};
+  }
 }
 
 /// Where a solve starts: the unknowns (empty: the linear-quadratic guess) and, for a free T,
@@ -215,10 +307,37 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
     });
   }
 
-  bool get_starting_point(Index, bool init_x, Number* x, bool init_z, Number*, Number*, Index,
-                          bool init_lambda, Number*) override {
-    if (!init_x || init_z || init_lambda) return false;
-    return guard([&] { starting_point(x); });
+  /// Make the starting point (once: Ipopt 3.11 asks for it twice, for its gradient-based
+  /// scaling and for its first iterate, and the linear-quadratic guess is the costly part).
+  /// @return whether it comes with the constraints' multipliers (start_multipliers_).
+  bool prepare_start() {
+    if (start_point_.empty()) {
+      start_point_.resize(static_cast<std::size_t>(n()));
+      starting_point(start_point_.data());
+    }
+    return !start_multipliers_.empty();
+  }
+
+  /// The point of prepare_start, and its multipliers when Ipopt asks for them (it does with
+  /// warm_start_init_point, set only when prepare_start has them; no unknown has bounds then,
+  /// so the bounds' multipliers are never read).
+  bool get_starting_point(Index, bool init_x, Number* x, bool init_z, Number* z_L, Number* z_U,
+                          Index m, bool init_lambda, Number* lambda) override {
+    if (!init_x) return false;
+    return guard([&] {
+      const bool has_multipliers = prepare_start();
+      std::copy(start_point_.begin(), start_point_.end(), x);
+      if (init_z) {
+        std::fill(z_L, z_L + n(), 0.0);
+        std::fill(z_U, z_U + n(), 0.0);
+      }
+      if (init_lambda) {
+        if (!has_multipliers || static_cast<Index>(start_multipliers_.size()) != m) {
+          throw Error("internal: no starting multipliers for this NLP");
+        }
+        std::copy(start_multipliers_.begin(), start_multipliers_.end(), lambda);
+      }
+    });
   }
 
   /// J_h = sum_q T wtau_q L_q + phi(x_N, T).
@@ -475,19 +594,20 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
       const int o = kVarsPerPoint * q;
       const double so = sigma * weight(q, T) * 2.0;
       const double w = T * multipliers_[static_cast<std::size_t>(q)][1];  // weight of f2
-      const Index diagonal = e;
-      values[e++] = so * Q[0];
-      values[e++] = so * Q[1];
-      values[e++] = so * Q[2] + w * ab * std::sin(v[o + 2]);
-      values[e++] = w * 2.0 * a * v[o + 3];
-      values[e++] = so * Q[3] + w * 2.0 * a * v[o];
-      values[e++] = so * p_.R();
+      Eigen::Matrix<double, kVarsPerPoint, kVarsPerPoint> B;
+      B.setZero();
+      B(0, 0) = so * Q[0];
+      B(1, 1) = so * Q[1];
+      B(2, 2) = so * Q[2] + w * ab * std::sin(v[o + 2]);
+      B(3, 0) = w * 2.0 * a * v[o + 3];
+      B(3, 3) = so * Q[3] + w * 2.0 * a * v[o];
+      B(4, 4) = so * p_.R();
       if (q == 2 * N_) {
-        static constexpr std::array<int, 4> kDiagonalEntry{0, 1, 2, 4};  // (i, i) in kHessPattern
         for (int i = 0; i < 4; ++i) {
-          if (p_.free_final(i)) values[diagonal + kDiagonalEntry[i]] += sigma * 2.0 * p_.S()[i];
+          if (p_.free_final(i)) B(i, i) += sigma * 2.0 * p_.S()[i];
         }
       }
+      for (const auto& [r, c] : kHessPattern) values[e++] = B(r, c);
     }
     if (p_.free_T()) {
       for (int q = 0; q < points(); ++q) {
@@ -539,12 +659,7 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
     std::vector<double> t(static_cast<std::size_t>(points()));
     for (int q = 0; q < points(); ++q) t[static_cast<std::size_t>(q)] = point_time(q, T);
     t.back() = p_.T();
-    std::vector<Vec8> lq;
-    try {
-      lq = lq_guess(p_, t);  // values at t[0 .. points()-2]
-    } catch (const Error&) {
-      lq.clear();  // a singular LQ system: fall back to the straight line
-    }
+    std::vector<Vec8> lq = lq_guess_at(p_, t);  // values at t[0 .. points()-2]
     const bool use_lq =
         lq.size() + 1 == static_cast<std::size_t>(points()) &&
         std::all_of(lq.begin(), lq.end(), [](const Vec8& z) { return z.allFinite(); });
@@ -564,6 +679,25 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
       v[o + 4] = u;
     }
     if (p_.free_T()) v[time_index()] = p_.T();
+    if (use_lq && !p_.free_T() && !p_.limits().any()) start_multipliers_ = lq_multipliers(lq);
+  }
+
+  /// The constraints' multipliers that the linear-quadratic costates lambda at the points
+  /// (lq, as starting_point has them) predict, by the relations of "Costate estimate" in
+  /// collocation.hpp to leading order: nu_k = -lambda(t_{k+1/2}) for the Simpson rows, mu_k = 0
+  /// (it is O(h)) for the Hermite rows, pi_0 = -lambda(0), pi_N,i = lambda_i at the last point
+  /// of lq (t_{N-1/2}). They replace Ipopt's least-squares estimate, whose factorisation of
+  /// [I J^T; J 0] was one of the solve's four.
+  std::vector<double> lq_multipliers(const std::vector<Vec8>& lq) const {
+    std::vector<double> y(static_cast<std::size_t>(m()), 0.0);
+    for (int k = 0; k < N_; ++k) {
+      const Vec4 lambda = lq[static_cast<std::size_t>(2 * k + 1)].tail<4>();
+      for (int i = 0; i < 4; ++i) y[static_cast<std::size_t>(kDefectRows * k + i)] = -lambda[i];
+    }
+    for (int i = 0; i < 4; ++i)
+      y[static_cast<std::size_t>(kDefectRows * N_ + i)] = -lq.front()[4 + i];
+    for (int i : fixed_) y[static_cast<std::size_t>(end_row(i))] = lq.back()[4 + i];
+    return y;
   }
 
   Problem p_;
@@ -571,11 +705,13 @@ class HermiteSimpsonNlp : public Ipopt::TNLP {
   int N_;
   std::vector<double> mesh_;  // t_0 .. t_N, or tau_0 .. tau_N for a free T
   NlpStart start_;
-  StopCondition* stop_;            // or null
-  std::vector<double> dtau_;       // mesh_[k + 1] - mesh_[k]
-  std::vector<double> wtau_;       // Simpson weight of each point in J_h per unit of T
-  std::vector<int> fixed_;         // the fixed components of x(T), in increasing order
-  std::vector<Vec4> multipliers_;  // eval_h workspace, see sum_multipliers
+  StopCondition* stop_;              // or null
+  std::vector<double> dtau_;         // mesh_[k + 1] - mesh_[k]
+  std::vector<double> wtau_;         // Simpson weight of each point in J_h per unit of T
+  std::vector<int> fixed_;           // the fixed components of x(T), in increasing order
+  std::vector<Vec4> multipliers_;    // eval_h workspace, see sum_multipliers
+  std::vector<double> start_point_;  // made by prepare_start
+  mutable std::vector<double> start_multipliers_;  // by starting_point, when it can
 };
 
 std::pair<Status, std::string> map_status(Ipopt::ApplicationReturnStatus s) {
@@ -652,6 +788,12 @@ Ipopt::SmartPtr<Ipopt::IpoptApplication> make_app(
   require_option(options.SetIntegerValue("print_level", o.print_level), "print_level",
                  std::to_string(o.print_level));
   options.SetStringValue("sb", "yes");
+  // Iterative refinement only where the step's residual asks for it (ratio above Ipopt's
+  // residual_ratio_max, 1e-10), not one forced step per solve (Ipopt's default): on this
+  // well-scaled KKT system the forced step cost a back-solve per iteration and changed no
+  // answer beyond rounding nor any iteration count (the paper's problem, limited and refined,
+  // and the benchmark's cases; docs/design-collocation.md).
+  options.SetIntegerValue("min_refinement_steps", 0);
   require_option(options.SetStringValue("linear_solver", o.linear_solver),
                  "linear_solver (one of Ipopt's linear solvers, e.g. 'mumps')", o.linear_solver);
   if (o.linear_solver == "mumps") {
@@ -800,6 +942,10 @@ CollocationResult solve_on_mesh(const Problem& problem, const std::vector<double
     // Declared before the application, so released only after it is destroyed.
     const std::lock_guard<std::mutex> lock(ipopt_mutex());
     Ipopt::SmartPtr<Ipopt::IpoptApplication> app = make_app(options, log);
+    // The linear-quadratic guess's costates give the multipliers, where it has them (a first
+    // solve without limits and with T fixed): Ipopt then starts from them instead of its
+    // least-squares estimate, one factorisation less.
+    if (nlp->prepare_start()) app->Options()->SetStringValue("warm_start_init_point", "yes");
     initialize(*app);
     s = app->OptimizeTNLP(GetRawPtr(nlp));
     if (Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics(); IsValid(stats)) {

@@ -454,15 +454,23 @@ TEST(Collocation, RepeatedSolvesAgreeBitForBit) {
   }
 }
 
-// The fixed-end problems (every component of x(T) fixed, T fixed) solve exactly as before
-// collocation learnt free final conditions: the same NLP (unknowns, rows, Jacobian and Hessian
-// patterns and values, evaluated in the same order) gives the same Ipopt path, so the cost,
-// z0 and lambda(T) equal bit for bit those the build of commit d4d86b6 wrote into
-// collocation_reference.hpp (write_collocation_reference.py), with the same iteration counts.
-// The reference is this machine's (Debian 12's Ipopt, MUMPS with AMD, OpenBLAS): another BLAS
-// or compiler may round differently, and then this test, not the method, needs a new
-// reference from the old build.
-TEST(Collocation, FixedEndAnswersAreUnchangedBitForBit) {
+// The fixed-end problems (every component of x(T) fixed, T fixed) solve as the build of commit
+// d4d86b6 did, before collocation learnt free final conditions: the same NLP (unknowns, rows,
+// values), with the same iteration counts, to the answers that build wrote into
+// collocation_reference.hpp (write_collocation_reference.py). Bit for bit until the Jacobian and
+// Hessian were stored as dense blocks (collocation.cpp, kJacPattern) and Ipopt started from the
+// linear-quadratic guess's multipliers: MUMPS then orders and factors the KKT matrix
+// differently, Ipopt's first iterate differs, and the answers move by a few units in the last
+// place (largest difference measured: 1.9e-15 relative to max(|v|, 1) over cost, z0 and
+// lambda(T); x_0 itself meets x_0 - x0 = 0 to 5e-20 instead of 1e-33), far below Ipopt's tol of
+// 1e-10, which bounds how far any converged answer may be from the NLP's solution. kRounding is
+// that with a margin of about 50. The reference is this machine's (Debian 12's Ipopt, MUMPS with
+// AMD, OpenBLAS): another BLAS or compiler may round differently.
+TEST(Collocation, FixedEndAnswersAreUnchangedToRounding) {
+  constexpr double kRounding = 1e-13;
+  const auto near = [](double v, double reference) {
+    return std::abs(v - reference) <= kRounding * std::max(std::abs(reference), 1.0);
+  };
   const auto problem = [](const std::string& name) {
     if (name == "paper_umax") {
       bb::Limits l;
@@ -480,10 +488,10 @@ TEST(Collocation, FixedEndAnswersAreUnchangedBitForBit) {
     ASSERT_TRUE(r.converged()) << ref.name << ": " << r.message;
     EXPECT_EQ(r.intervals, ref.final_intervals) << ref.name;
     EXPECT_EQ(r.ipopt_iterations, ref.ipopt_iterations) << ref.name;
-    EXPECT_EQ(r.cost, ref.cost) << ref.name;
-    for (int i = 0; i < 8; ++i) EXPECT_EQ(r.z0[i], ref.z0[i]) << ref.name << " z0 " << i;
+    EXPECT_PRED2(near, r.cost, ref.cost) << ref.name;
+    for (int i = 0; i < 8; ++i) EXPECT_PRED2(near, r.z0[i], ref.z0[i]) << ref.name << " z0 " << i;
     for (int i = 0; i < 4; ++i) {
-      EXPECT_EQ(r.lambda.back()[i], ref.lambda_T[i]) << ref.name << " lambda(T) " << i;
+      EXPECT_PRED2(near, r.lambda.back()[i], ref.lambda_T[i]) << ref.name << " lambda(T) " << i;
     }
     EXPECT_EQ(r.T_opt, p.T()) << ref.name;  // the fixed T, exactly
     EXPECT_EQ(r.t.back(), p.T()) << ref.name;

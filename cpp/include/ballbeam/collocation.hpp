@@ -63,7 +63,16 @@
  * Verified numerically against the shooting solution on the paper's problem: the max error of
  * lambda_k over the mesh falls like h^4 (0.59, 6.4e-2, 4.7e-3, 3.1e-4 for N = 10, 20, 40, 80).
  *
- * First derivatives and the Hessian of the Lagrangian are exact and sparse.
+ * Starting point: the linear-quadratic solution about (xf, 0) (lq_guess) at every point, x and
+ * u = -lambda_4 / (2R); without limits and with T fixed, also the multipliers its costate
+ * predicts by the relations above (nu_k = -lambda(t_{k+1/2}), mu_k = 0, pi_0 = -lambda(0),
+ * pi_N = lambda near T), from which Ipopt starts instead of its least-squares estimate.
+ *
+ * First derivatives and the Hessian of the Lagrangian are exact and sparse. Their patterns are
+ * blocks, dense within each: 4 x 5 per (defect, point) pair in the Jacobian, the lower triangle
+ * of 5 x 5 per point in the Hessian, structural zeros included, because the pattern decides the
+ * linear solver's elimination tree and with it most of the solve time
+ * (docs/design-collocation.md, "Where the time goes").
  *
  * Non-uniform meshes. Everything above holds with h replaced by h_k = t_{k+1} - t_k in the
  * defects and costate of interval k; a mesh point's Simpson weight is (h_{k-1} + h_k) / 6.
