@@ -35,9 +35,11 @@ A second COLNEW table compares at equal nominal tol (1e-10). COLNEW runs in its 
 skipped with a message when it is not built.
 
 A second table compares our three methods (shooting, collocation, hybrid) on the same
-cases, and, when CasADi is installed (optional, benchmark only), a third one compares our
-Hermite-Simpson collocation with CasADi's Opti + Ipopt on the same transcription and mesh
-(``tools/casadi_peer.py``).
+cases, and a third one our Hermite-Simpson collocation with CasADi + Ipopt on the same
+transcription, mesh and tolerance (``tools/casadi_peer.py``), timed two ways: CasADi's
+``Opti`` build and solve, and its prebuilt ``nlpsol`` alone (built once, outside the timing).
+CasADi comes with the ``[bench]`` extra, which ``tools/setup.sh`` installs; without it the
+table is skipped with a message.
 
 ``--docs docs/bench/solve.md`` writes the documentation site's page from the run (with the
 machine, commit and date); ``--from-json`` writes it from a run saved with ``--json``, running
@@ -84,7 +86,10 @@ PAGE_COMMAND = "tools/bench.py --docs docs/bench/solve.md"
 NO_COLNEW = (
     "COLNEW was not built, so its comparison is skipped (bash ../shared/peers/colnew_build.sh)."
 )
-NO_CASADI = "CasADi is not installed: the collocation-vs-CasADi comparison is skipped."
+NO_CASADI = (
+    "CasADi is not installed: the collocation-vs-CasADi comparison is skipped "
+    '(pip install "ballbeam-cpp[bench]").'
+)
 
 
 def _load_reference():
@@ -436,7 +441,8 @@ def print_methods(rows: list[dict]) -> None:
 
 
 def bench_casadi(peer, intervals: list[int], repeats: int) -> list[dict]:
-    """Our collocation against CasADi Opti + Ipopt on the same transcription and mesh."""
+    """Our collocation against CasADi + Ipopt on the same transcription, mesh and tol: CasADi's
+    Opti build and solve, and its nlpsol built once and timed alone (after one untimed call)."""
     problem = _problem(ref.PAPER_PROBLEM)
     rows = []
     for n in intervals:
@@ -448,26 +454,35 @@ def bench_casadi(peer, intervals: list[int], repeats: int) -> list[dict]:
             peer.solve_hermite_simpson(**ref.PAPER_PROBLEM, intervals=n, tol=TOL)
             for _ in range(repeats)
         ]
-        theirs = theirs_runs[-1]
+        prepared = peer.prepare_hermite_simpson(**ref.PAPER_PROBLEM, intervals=n, tol=TOL)
+        prepared.solve()
+        alone_runs = [prepared.solve() for _ in range(repeats)]
+        theirs, alone = theirs_runs[-1], alone_runs[-1]
         rows.append(
             {
                 "intervals": n,
                 "ours_ms": 1e3 * statistics.median(times),
                 "casadi_ms": 1e3
                 * statistics.median([r["solve_time_s"] + r["build_time_s"] for r in theirs_runs]),
+                "casadi_solve_ms": 1e3 * statistics.median([r["solve_time_s"] for r in alone_runs]),
                 "ours_cost_error": abs(ours.cost - ref.PAPER_COST) / ref.PAPER_COST,
                 "casadi_cost_error": abs(theirs["cost"] - ref.PAPER_COST) / ref.PAPER_COST,
-                "ours_lambda0_error": float(
-                    np.max(np.abs(ours.costate0 - ref.PAPER_Z0[4:]) / np.abs(ref.PAPER_Z0[4:]))
-                ),
-                "casadi_lambda0_error": float(
-                    np.max(np.abs(theirs["lambda0"] - ref.PAPER_Z0[4:]) / np.abs(ref.PAPER_Z0[4:]))
-                ),
+                "casadi_solve_cost_error": abs(alone["cost"] - ref.PAPER_COST) / ref.PAPER_COST,
+                "ours_lambda0_error": _lambda0_error(ours.costate0),
+                "casadi_lambda0_error": _lambda0_error(theirs["lambda0"]),
+                "casadi_solve_lambda0_error": _lambda0_error(alone["lambda0"]),
                 "ours_iterations": ours.ipopt_iterations,
                 "casadi_iterations": theirs["iterations"],
+                "casadi_solve_iterations": alone["iterations"],
             }
         )
     return rows
+
+
+def _lambda0_error(lambda0) -> float:
+    """Largest error of lambda(0) against the paper's, relative per component."""
+    paper = ref.PAPER_Z0[4:]
+    return float(np.max(np.abs(np.asarray(lambda0) - paper) / np.abs(paper)))
 
 
 def casadi_table(rows: list[dict]) -> str:
@@ -477,22 +492,33 @@ def casadi_table(rows: list[dict]) -> str:
             r["intervals"],
             f"{r['ours_ms']:.1f}",
             f"{r['casadi_ms']:.1f}",
+            f"{r['casadi_solve_ms']:.1f}",
             f"{r['casadi_ms'] / r['ours_ms']:.2f}x",
+            f"{r['casadi_solve_ms'] / r['ours_ms']:.2f}x",
             f"{r['ours_cost_error']:.1e}",
-            f"{r['casadi_cost_error']:.1e}",
+            _pair(f"{r['casadi_cost_error']:.1e}", f"{r['casadi_solve_cost_error']:.1e}"),
             f"{r['ours_lambda0_error']:.1e}",
-            f"{r['casadi_lambda0_error']:.1e}",
-            f"{r['ours_iterations']} / {r['casadi_iterations']}",
+            _pair(f"{r['casadi_lambda0_error']:.1e}", f"{r['casadi_solve_lambda0_error']:.1e}"),
+            f"{r['ours_iterations']} / "
+            + _pair(str(r["casadi_iterations"]), str(r["casadi_solve_iterations"])),
         ]
         for r in rows
     ]
-    header = ["N", "ours ms", "CasADi ms", "CasADi / ours", "ours J err", "CasADi J err"]
+    header = ["N", "ours ms", "CasADi build + solve ms", "CasADi solve ms"]
+    header += ["build + solve / ours", "solve / ours", "ours J err", "CasADi J err"]
     header += ["ours lambda(0) err", "CasADi lambda(0) err", "Ipopt iterations ours / CasADi"]
     return (
-        f"Hermite-Simpson collocation + Ipopt on the paper's problem, same mesh (tol {TOL:g}); "
-        "CasADi's time is its Opti build plus solve, ours the whole `bb.solve` call:\n\n"
+        f"Hermite-Simpson collocation + Ipopt on the paper's problem, same mesh (tol {TOL:g}). "
+        "Ours is the whole `bb.solve` call; CasADi's is its Opti build plus solve, and its "
+        "`nlpsol` (built once, outside the timing) called alone. CasADi's errors are those of "
+        "both timings (one number where they agree, else build + solve / solve):\n\n"
         + bench_page.table(header, lines)
     )
+
+
+def _pair(build_and_solve: str, solve: str) -> str:
+    """One of CasADi's numbers from both timings: once if they print the same, else both."""
+    return build_and_solve if build_and_solve == solve else f"{build_and_solve} / {solve}"
 
 
 def print_casadi(rows: list[dict]) -> None:

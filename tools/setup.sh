@@ -2,8 +2,8 @@
 # Set up a development environment for ballbeam-cpp at the repository root:
 #   1. the Debian packages the C++ core builds against (installed only when missing);
 #   2. a virtual environment .venv made with python3 (or $PYTHON);
-#   3. the package with its extras (test, plot, parquet, dask, dev) installed into it,
-#      skipped when the sources are unchanged since the last install;
+#   3. the package with its extras (test, plot, parquet, dask, dev, bench) installed into it,
+#      skipped when the sources and the extras are unchanged since the last install;
 #   4. a smoke run of the installed CLI on the paper's problem.
 # Idempotent: a second run with nothing to do takes a few seconds.
 #
@@ -74,14 +74,17 @@ if [[ ! -x "$venv/bin/python" ]]; then
 fi
 
 # -- 3. the package -------------------------------------------------------------------------
-# A hash of everything the wheel is built from; when it matches the last install's and the
-# package imports, the (slow) rebuild is skipped.
+# A hash of everything the wheel is built from and of the extras asked for; when it matches the
+# last install's and the package imports, the (slow) rebuild is skipped. bench brings the
+# benchmarks' peers (CasADi), so that tools/bench.py's comparisons run.
+extras="test,plot,parquet,dask,dev,bench"
 sources=(CMakeLists.txt pyproject.toml cpp python)
 [[ -f README.md ]] && sources+=(README.md)
 stamp_file="$venv/.ballbeam-cpp-sources.sha256"
 stamp="$(
   {
     "$venv/bin/python" --version
+    echo "extras: $extras"
     find "${sources[@]}" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 \
       | LC_ALL=C sort -z | xargs -0 sha256sum
   } | sha256sum | cut -d' ' -f1
@@ -90,11 +93,11 @@ if [[ "${BALLBEAM_REINSTALL:-0}" != "1" && -f "$stamp_file" && "$(cat "$stamp_fi
   && "$venv/bin/python" -c "import ballbeam_cpp" >/dev/null 2>&1; then
   log "ballbeam-cpp is up to date in .venv"
 else
-  log "installing ballbeam-cpp[test,plot,parquet,dask,dev] into .venv"
+  log "installing ballbeam-cpp[$extras] into .venv"
   rm -f "$stamp_file"
   # pybind11 also goes into the venv itself so tools/test.sh can hand its CMake config to
   # the plain-CMake build (the wheel build has its own copy in build isolation).
-  "$venv/bin/python" -m pip install --quiet ".[test,plot,parquet,dask,dev]" "pybind11>=3.1,<3.2"
+  "$venv/bin/python" -m pip install --quiet ".[$extras]" "pybind11>=3.1,<3.2"
   if ! "$venv/bin/python" -c "import ballbeam_cpp" ; then
     log "the installed package does not import (is the extension ballbeam_cpp._core in the wheel?)"
     exit 1
