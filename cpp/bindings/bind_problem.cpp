@@ -481,7 +481,8 @@ py::array_t<double> real_array(const py::handle& value, const std::string& name,
       array.attr("astype")(numpy.attr("float64")));
 }
 
-void bind_problem(py::module_& m) {
+/// The problem's field rules and the checks Python's layer shares with the core.
+void bind_field_rules(py::module_& m) {
   m.attr("MAX_HORIZON") = kMaxHorizon;
   py::dict rules;
   for (const std::string_view field : kProblemFields) {
@@ -491,6 +492,20 @@ void bind_problem(py::module_& m) {
   m.def("real_array", &real_array, py::arg("value"), py::arg("name"), py::arg("rule"),
         "``value`` as a new float64 array; ValueError \"<name> <rule>, got <repr(value)>\" for "
         "text, booleans, ragged or non-numeric sequences and complex numbers.");
+  m.def(
+      "models_limits", [](const std::string& method) { return models_limits(method_of(method)); },
+      py::arg("method"), "Whether a method (\"shooting\", ...) models the problem's limits.");
+  m.def(
+      "require_modelled_limits",
+      [](const Problem& p, const std::string& method) {
+        require_modelled_limits(p, method_of(method));
+      },
+      py::arg("problem"), py::arg("method"),
+      "Raise ValueError (the message users see) if the method does not model the problem's "
+      "limits.");
+}
+
+void bind_problem(py::module_& m) {
   py::class_<Problem> cls(m, "Problem", R"doc(
 Immutable ball-and-beam optimal control problem, validated on construction; the fields and
 their rules are :class:`ballbeam_cpp.Problem`'s (which is this class, keyword-only).
@@ -552,18 +567,7 @@ earlier builds still loads).
           "The weight w of the cost term w T when T is free, else None.")
       .def(py::pickle(&pickle_state<Problem>, &from_pickle_state<Problem>));
   bind_problem_values(cls);
-
-  m.def(
-      "models_limits", [](const std::string& method) { return models_limits(method_of(method)); },
-      py::arg("method"), "Whether a method (\"shooting\", ...) models the problem's limits.");
-  m.def(
-      "require_modelled_limits",
-      [](const Problem& p, const std::string& method) {
-        require_modelled_limits(p, method_of(method));
-      },
-      py::arg("problem"), py::arg("method"),
-      "Raise ValueError (the message users see) if the method does not model the problem's "
-      "limits.");
+  bind_field_rules(m);
   bind_dynamics(m);
   bind_costs(m);
   bind_linearisation(m);

@@ -64,12 +64,14 @@ auto side_field(std::optional<Side> Result::*side, Get get) {
   };
 }
 
-void bind_sides(py::class_<Result>& cls) {
+/// The documentation of a property that one method leaves ``None``.
+std::string none_for(const char* doc, const char* method) {
+  return std::string(doc) + "; ``None`` for " + method + ".";
+}
+
+/// The shooting side of a result: its Newton solve, mesh and second-order test.
+void bind_shooting_side(py::class_<Result>& cls) {
   const auto shooting = [](auto get) { return side_field(&Result::shooting, get); };
-  const auto collocation = [](auto get) { return side_field(&Result::collocation, get); };
-  const auto none_for = [](const char* doc, const char* method) {
-    return std::string(doc) + "; ``None`` for " + method + ".";
-  };
   static const std::string for_collocation[] = {
       none_for("Shooting segments", "collocation"),
       none_for("Shooting node times, shape (segments + 1,)", "collocation"),
@@ -77,19 +79,9 @@ void bind_sides(py::class_<Result>& cls) {
       none_for("Largest boundary-condition or segment-matching residual", "collocation"),
       none_for("Homotopy steps in ``x0`` taken (0: Newton converged from the initial guess)",
                "collocation")};
-  static const std::string for_shooting[] = {
-      none_for("Collocation mesh intervals", "shooting"),
-      none_for("Largest collocation defect or boundary residual", "shooting"),
-      none_for("Ipopt iterations, over all meshes", "shooting"),
-      none_for("Ipopt's return status name (e.g. ``\"Solve_Succeeded\"``)", "shooting"),
-      none_for("Re-solves done by mesh refinement", "shooting"),
-      none_for("Largest per-interval error estimate of the final mesh", "shooting")};
   cls.def_property_readonly(
          "shooting", [](const Result& r) { return r.shooting; },
          "The Newton solve (a ShootingResult without its trajectory) or ``None``.")
-      .def_property_readonly(
-          "collocation", [](const Result& r) { return r.collocation; },
-          "The collocation solve (a CollocationResult) or ``None``.")
       .def_property_readonly("segments", shooting([](const Solution& s) { return s.segments(); }),
                              for_collocation[0].c_str())
       .def_property_readonly(
@@ -133,7 +125,22 @@ void bind_sides(py::class_<Result>& cls) {
           },
           "Times of the points conjugate to T that the Jacobi test found along shooting's "
           "extremal, shape (k,), latest first (empty for a minimum); None where "
-          "``minimum`` is None.")
+          "``minimum`` is None.");
+}
+
+/// The collocation side of a result: its mesh and Ipopt's report.
+void bind_collocation_side(py::class_<Result>& cls) {
+  const auto collocation = [](auto get) { return side_field(&Result::collocation, get); };
+  static const std::string for_shooting[] = {
+      none_for("Collocation mesh intervals", "shooting"),
+      none_for("Largest collocation defect or boundary residual", "shooting"),
+      none_for("Ipopt iterations, over all meshes", "shooting"),
+      none_for("Ipopt's return status name (e.g. ``\"Solve_Succeeded\"``)", "shooting"),
+      none_for("Re-solves done by mesh refinement", "shooting"),
+      none_for("Largest per-interval error estimate of the final mesh", "shooting")};
+  cls.def_property_readonly(
+         "collocation", [](const Result& r) { return r.collocation; },
+         "The collocation solve (a CollocationResult) or ``None``.")
       .def_property_readonly("intervals",
                              collocation([](const CollocationResult& c) { return c.intervals; }),
                              for_shooting[0].c_str())
@@ -156,6 +163,11 @@ void bind_sides(py::class_<Result>& cls) {
                                return c.error_estimate;
                              }),
                              for_shooting[5].c_str());
+}
+
+void bind_sides(py::class_<Result>& cls) {
+  bind_shooting_side(cls);
+  bind_collocation_side(cls);
 }
 
 /// Half of the trajectory's last state/costate (`first` 0: x(T), 4: lambda(T)), a new array.
