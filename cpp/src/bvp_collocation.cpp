@@ -2,7 +2,6 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/SparseCore>
-#include <Eigen/SparseLU>
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -13,6 +12,7 @@
 #include "ballbeam/grid.hpp"
 #include "ballbeam/hamiltonian.hpp"
 #include "ballbeam/stop.hpp"
+#include "lapack_band.hpp"
 
 namespace ballbeam {
 namespace {
@@ -105,34 +105,30 @@ struct Discretisation {
   }
 };
 
-/// The Jacobian's sparse matrix, built once; each iterate writes its values in place through
-/// the position of every entry in the matrix's storage.
-class JacobianStore {
+/// The Jacobian in band storage (lapack_band.hpp): its bandwidths are read once from the
+/// entries' positions, and each iterate writes its values in place.
+class BandJacobian {
  public:
-  JacobianStore(const Discretisation& d, const std::vector<Vec8>& z) : d_(d) {
-    std::vector<Eigen::Triplet<double>> triplets;
-    d.entries(z, [&](int i, int j, double) {
-      triplets.emplace_back(i, j, static_cast<double>(triplets.size()));
-    });
-    M_.resize(d.size(), d.size());
-    M_.setFromTriplets(triplets.begin(), triplets.end());
-    position_.resize(triplets.size());
-    for (Eigen::Index k = 0; k < M_.nonZeros(); ++k) {
-      position_[static_cast<std::size_t>(M_.valuePtr()[k])] = k;
-    }
-  }
+  BandJacobian(const Discretisation& d, const std::vector<Vec8>& z)
+      : d_(d), lu_(d.size(), bandwidth(d, z, true), bandwidth(d, z, false)) {}
 
-  const SpMat& at(const std::vector<Vec8>& z) {
-    std::size_t next = 0;
-    double* values = M_.valuePtr();
-    d_.entries(z, [&](int, int, double v) { values[position_[next++]] = v; });
-    return M_;
+  /// The matrix at z, factorised; false when it is singular.
+  bool factorize(const std::vector<Vec8>& z) {
+    lu_.clear();
+    d_.entries(z, [&](int i, int j, double v) { lu_.at(i, j) = v; });
+    return lu_.factorize();
   }
+  Vec solve(const Vec& b) const { return lu_.solve(b); }
 
  private:
+  static int bandwidth(const Discretisation& d, const std::vector<Vec8>& z, bool lower) {
+    int width = 0;
+    d.entries(z, [&](int i, int j, double) { width = std::max(width, lower ? i - j : j - i); });
+    return width;
+  }
+
   const Discretisation& d_;
-  SpMat M_;
-  std::vector<Eigen::Index> position_;
+  BandLu lu_;
 };
 
 Vec pack(const std::vector<Vec8>& z) {
@@ -156,12 +152,10 @@ double scaled(const Vec& dz, const Vec& z) {
 /// of the damping factor, as shooting's Newton).
 class Newton {
  public:
-  /// The Jacobian's sparsity, the same at every iterate, is analysed once, at `z`.
+  /// The Jacobian's band, the same at every iterate, is found once, at `z`.
   Newton(const Discretisation& d, const BvpSettings& settings, StopCondition* stop,
          const std::vector<Vec8>& z)
-      : d_(d), settings_(settings), stop_(stop), store_(d, z) {
-    lu_.analyzePattern(store_.at(z));
-  }
+      : d_(d), settings_(settings), stop_(stop), lu_(d, z) {}
 
   BvpResult run(std::vector<Vec8> guess) {
     BvpResult out;
@@ -172,8 +166,7 @@ class Newton {
     for (out.iterations = 0; out.iterations < settings_.max_iter; ++out.iterations) {
       if (stop_ != nullptr && stop_->poll()) return fail(out, stop_->describe());
       if (!r.allFinite()) return fail(out, "the residual is not finite");
-      lu_.factorize(store_.at(unpack(z)));
-      if (lu_.info() != Eigen::Success) return fail(out, "singular Newton matrix");
+      if (!lu_.factorize(unpack(z))) return fail(out, "singular Newton matrix");
       const Vec dz = lu_.solve(-r);
       const double size = scaled(dz, z);
       if (!std::isfinite(size)) return fail(out, "the Newton correction is not finite");
@@ -236,10 +229,7 @@ class Newton {
   const Discretisation& d_;
   BvpSettings settings_;
   StopCondition* stop_;
-  JacobianStore store_;
-  /// The natural order: the rows and unknowns are already banded (block bidiagonal between
-  /// the end conditions), and COLAMD's reordering only cost time (measured).
-  Eigen::SparseLU<SpMat, Eigen::NaturalOrdering<int>> lu_;
+  BandJacobian lu_;
 };
 
 void require_matching(const Problem& p, const std::vector<double>& t, const std::vector<Vec8>& z) {
@@ -267,6 +257,84 @@ constexpr int kGradedMax = 4000;
 /// shooting, whose Newton then needs a few iterations.
 constexpr double kCoarseTol = 1e-3;
 constexpr double kGradedTol = 1e-8;
+
+/// The coarse solve's fallback when the straight line fails on every coarse mesh: a
+/// continuation in x0, x0(s) = xf + s (x0 - xf) from z = [xf, 0] at s = 0, on the coarse mesh,
+/// whose intervals are halved when the step in s falls below kMinStep. Far initial states whose
+/// costates reach 1e5-1e6 need it (x0 = (6, 0, -0.75, 0) of the paper's problem: 384 intervals,
+/// 17 steps, 0.12 s, where the straight line fails on every mesh; docs/design-shooting.md).
+constexpr double kFirstStep = 0.25;
+constexpr double kMinStep = 1.0 / 64.0;
+constexpr int kContinuationMax = 1600;
+constexpr int kContinuationSteps = 100;
+constexpr int kContinuationIterations = 15;
+constexpr double kContinuationTol = 1e-4;
+
+/// The problem with the initial state x0(s) = xf + s (x0 - xf).
+Problem with_x0_at(const Problem& p, double s) {
+  return Problem(p.alpha(), p.beta(), p.T(), p.xf() + s * (p.x0() - p.xf()), p.xf(), p.Q(), p.R(),
+                 p.limits(), p.final_conditions());
+}
+
+/// z on the mesh with every interval halved (midpoints linear).
+std::vector<Vec8> halved(const std::vector<Vec8>& z) {
+  std::vector<Vec8> out;
+  out.reserve(2 * z.size() - 1);
+  for (std::size_t k = 0; k + 1 < z.size(); ++k) {
+    out.push_back(z[k]);
+    out.push_back(0.5 * (z[k] + z[k + 1]));
+  }
+  out.push_back(z.back());
+  return out;
+}
+
+BvpResult coarse_by_continuation(const Problem& p, int n, const BvpSettings& final_settings,
+                                 StopCondition* stop, int& iterations) {
+  std::vector<double> t = uniform_grid(p.T(), n + 1);
+  Vec8 zf = Vec8::Zero();
+  zf.head<4>() = p.xf();
+  std::vector<Vec8> done(t.size(), zf), before = done;
+  double s_done = 0.0, s_before = 0.0, ds = kFirstStep;
+  BvpResult last;
+  for (int step = 0; step < kContinuationSteps && s_done < 1.0; ++step) {
+    if (ds < kMinStep) {
+      if (2 * n > kContinuationMax) break;
+      n *= 2;
+      t = uniform_grid(p.T(), n + 1);
+      done = halved(done);
+      before = halved(before);
+      ds = std::min(kFirstStep, 4.0 * ds);
+    }
+    const double s = std::min(1.0, s_done + ds);
+    // The secant through the last two solutions predicts (the first step starts at [xf, 0]).
+    std::vector<Vec8> guess = done;
+    if (s_done > 0.0) {
+      const double w = (s - s_done) / (s_done - s_before);
+      for (std::size_t k = 0; k < guess.size(); ++k) guess[k] += w * (done[k] - before[k]);
+    }
+    BvpSettings settings = final_settings;
+    if (s < 1.0) settings.tol = kContinuationTol;
+    settings.max_iter = kContinuationIterations;
+    last = solve_bvp_collocation(with_x0_at(p, s), t, guess, settings, stop);
+    iterations += last.iterations;
+    if (stop != nullptr && stop->stopped()) break;
+    if (!last.converged) {
+      ds *= 0.5;
+      continue;
+    }
+    before = std::move(done);
+    done = last.z;
+    s_before = s_done;
+    s_done = s;
+    if (last.iterations <= 4) ds *= 2.0;
+  }
+  if (!(s_done >= 1.0)) {
+    last.converged = false;
+    last.message = "the continuation in x0 stalled at s = " + format_number(s_done) + " on " +
+                   std::to_string(n) + " intervals";
+  }
+  return last;
+}
 
 /// The largest |Re(eigenvalue)| of dF/dz at z: the local growth rate of the linearised flow.
 double growth_rate(const Problem& p, const Vec8& z) {
@@ -343,7 +411,9 @@ BvpResult solve_bvp_collocation(const Problem& p, const std::vector<double>& t,
 namespace ballbeam {
 
 ShootingSeed collocation_seed(const Problem& p, double growth_per_segment,
-                              double max_segment_length, StopCondition* stop) {
+                              double max_segment_length, StopCondition* stop, int refinement) {
+  if (refinement < 1) throw InvalidArgument("collocation_seed: refinement must be at least 1");
+  const double graded_growth = kGradedGrowth / refinement;
   ShootingSeed seed;
   int n0 =
       std::clamp(static_cast<int>(std::ceil(kCoarsePerSecond * p.T())), kCoarseMin, kCoarseMax);
@@ -355,14 +425,23 @@ ShootingSeed collocation_seed(const Problem& p, double growth_per_segment,
     coarse = solve_bvp_collocation(p, t0, straight_line_guess(p, t0), coarse_settings, stop);
     seed.iterations += coarse.iterations;
     if (coarse.converged) break;
-    if (attempt == kCoarseRetries || (stop != nullptr && stop->stopped())) {
+    if (stop != nullptr && stop->stopped()) {
       seed.message = "collocation on " + std::to_string(n0) + " intervals: " + coarse.message;
+      return seed;
+    }
+    if (attempt == kCoarseRetries) {
+      const std::string straight = coarse.message;
+      coarse = coarse_by_continuation(p, n0, coarse_settings, stop, seed.iterations);
+      if (coarse.converged) break;
+      seed.homotopy_failed = stop == nullptr || !stop->stopped();
+      seed.message = "collocation on up to " + std::to_string(n0) +
+                     " intervals from the straight line: " + straight + "; " + coarse.message;
       return seed;
     }
   }
   const std::vector<double> phi = cumulative_growth(p, coarse);
-  const int n1 =
-      std::clamp(static_cast<int>(std::ceil(phi.back() / kGradedGrowth)), kGradedMin, kGradedMax);
+  const int n1 = std::clamp(static_cast<int>(std::ceil(phi.back() / graded_growth)),
+                            kGradedMin * refinement, kGradedMax * refinement);
   std::vector<double> t1;
   std::vector<Vec8> guess;
   graded_mesh(coarse, phi, n1, t1, guess);
@@ -375,8 +454,8 @@ ShootingSeed collocation_seed(const Problem& p, double growth_per_segment,
     return seed;
   }
   // Shooting nodes among the graded mesh points: a segment ends before Phi has grown by
-  // growth_per_segment over it (each interval adds kGradedGrowth) or it exceeds the length.
-  const int per_segment = std::max(1, static_cast<int>(growth_per_segment / kGradedGrowth));
+  // growth_per_segment over it (each interval adds graded_growth) or it exceeds the length.
+  const int per_segment = std::max(1, static_cast<int>(growth_per_segment / graded_growth));
   std::size_t start = 0;
   seed.node_times.push_back(0.0);
   seed.nodes.push_back(graded.z[0]);
@@ -391,8 +470,9 @@ ShootingSeed collocation_seed(const Problem& p, double growth_per_segment,
     }
   }
   seed.ok = true;
-  seed.message = "collocation on " + std::to_string(n0) + " + " + std::to_string(n1) +
-                 " graded intervals (" + std::to_string(seed.iterations) + " iterations)";
+  seed.message = "collocation on " + std::to_string(coarse.t.size() - 1) + " + " +
+                 std::to_string(n1) + " graded intervals (" + std::to_string(seed.iterations) +
+                 " iterations)";
   return seed;
 }
 

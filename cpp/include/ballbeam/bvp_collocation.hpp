@@ -75,6 +75,9 @@ struct ShootingSeed {
   bool ok = false;
   std::string message;
   int iterations = 0;  ///< collocation Newton iterations, both meshes
+  /// The straight line failed on every coarse mesh and so did the continuation in x0 (on
+  /// meshes of up to 1600 intervals): the direct method found no path to x0.
+  bool homotopy_failed = false;
   std::vector<double> node_times;
   std::vector<Vec8> nodes;
 };
@@ -88,9 +91,10 @@ struct ShootingSeed {
  * The growth rate at a point is the largest |Re| of the eigenvalues of dF/dz there: near a far
  * initial state it can be twenty times the rate at the target (mu = 56 against 2.8 on the
  * `large_x0_weights` case), so uniform segments sized at the target diverge.
+ * `refinement`: the graded mesh has that many times the intervals (mu h = 1 / refinement).
  */
 ShootingSeed collocation_seed(const Problem& problem, double growth_per_segment,
-                              double max_segment_length, StopCondition* stop);
+                              double max_segment_length, StopCondition* stop, int refinement = 1);
 
 }  // namespace ballbeam
 
