@@ -10,6 +10,10 @@ add_library(ballbeam_core STATIC
   src/solution.cpp
   src/result.cpp
   src/shooting.cpp
+  src/shooting_system.cpp
+  src/shooting_newton.cpp
+  src/shooting_ladder.cpp
+  src/shooting_free_time.cpp
   src/second_order.cpp
   src/bvp_collocation.cpp
   src/hybrid.cpp
@@ -29,7 +33,7 @@ target_compile_options(ballbeam_core PRIVATE
 target_link_libraries(ballbeam_core
   PUBLIC Eigen3::Eigen ballbeam_sanitize
   PRIVATE Boost::headers SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense
-          SUNDIALS::sunlinsoldense PkgConfig::IPOPT)
+          SUNDIALS::sunlinsoldense PkgConfig::IPOPT LAPACK::LAPACK)
 
 if(BALLBEAM_BUILD_PYTHON)
   find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)

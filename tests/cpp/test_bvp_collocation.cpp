@@ -95,6 +95,48 @@ TEST(BvpCollocation, SeedsShootingOnTheHardCasesInAFewIterations) {
   }
 }
 
+/// The paper's problem from x0 = (x1, 0, x3, 0): issue 24's map of far initial states.
+bb::Problem paper_from(double x1, double x3) {
+  const bb::Problem paper;
+  return bb::Problem(paper.alpha(), paper.beta(), paper.T(), bb::Vec4(x1, 0.0, x3, 0.0), paper.xf(),
+                     paper.Q(), paper.R());
+}
+
+TEST(BvpCollocation, ReachesAFarStateByContinuationInX0WhereTheStraightLineFails) {
+  // x0 = (6, 0, -0.75, 0): the straight line fails on 12, 24 and 48 intervals; COLNEW converges
+  // (tol 1e-8, 693 mesh points) to lambda(0) = (75001.0549, 91010.7185, -959390.442, -1536.467).
+  const bb::Problem p = paper_from(6.0, -0.75);
+  const bb::ShootingSeed seed = bb::collocation_seed(p, 3.0, 1.5, nullptr);
+  ASSERT_TRUE(seed.ok) << seed.message;
+  EXPECT_FALSE(seed.homotopy_failed);
+  // Hermite-Simpson's graded solution is O(h^4) off: measured 2.7 % off COLNEW's lambda_3.
+  EXPECT_NEAR(seed.nodes[0][6], -959390.442, 0.1 * 959390.442);
+  const bb::Solution sol = bb::solve_shooting(p);
+  ASSERT_TRUE(sol.converged()) << sol.message;
+  EXPECT_TRUE(sol.second_order.minimum);
+  // COLNEW's digits as printed (JSON of colnew_peer.py), relative to max(|z|, 1); ours agreed
+  // to 1.3e-12 at tol 1e-10.
+  const bb::Vec8 colnew = (bb::Vec8() << 6.0, 0.0, -0.75, 0.0, 75001.05490586167, 91010.71847512375,
+                           -959390.4422355061, -1536.4671513759995)
+                              .finished();
+  const bb::Vec8 scale = colnew.cwiseAbs().cwiseMax(1.0);
+  EXPECT_LT(((sol.z0 - colnew).array().abs() / scale.array()).maxCoeff(), 1e-9);
+}
+
+TEST(BvpCollocation, AFarStateWithoutAPathFailsWithoutShootingsLaterStages) {
+  // x0 = (6, 0, -1, 0): the continuation in x0 folds near s = 0.82 (COLNEW fails there too).
+  const bb::Problem p = paper_from(6.0, -1.0);
+  const bb::ShootingSeed seed = bb::collocation_seed(p, 3.0, 1.5, nullptr);
+  EXPECT_FALSE(seed.ok);
+  EXPECT_TRUE(seed.homotopy_failed) << seed.message;
+  const bb::Solution sol = bb::solve_shooting(p);
+  EXPECT_EQ(sol.status, bb::Status::ContinuationFailure) << sol.message;
+  // Counted, not timed: no shooting continuation step, and only the LQ probe's iterations
+  // (at most 20) before the seed; the finer meshes' 4 x 100 iterations are skipped.
+  EXPECT_EQ(sol.continuation_steps, 0);
+  EXPECT_LE(sol.iterations, 20);
+}
+
 TEST(BvpCollocation, RefusesAGuessThatDoesNotMatchTheMesh) {
   const bb::Problem p;
   const std::vector<double> t = bb::uniform_grid(p.T(), 5);

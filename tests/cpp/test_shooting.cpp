@@ -58,7 +58,7 @@ TEST(Shooting, ALooselyIntegratedResidualIsReintegratedNotTrustedNearConvergence
   ASSERT_TRUE(sol.converged()) << sol.message;
   EXPECT_EQ(sol.segments(), bb::automatic_segments(p));
   EXPECT_EQ(sol.continuation_steps, 0);
-  EXPECT_LE(sol.iterations, 5);  // measured 2
+  EXPECT_LE(sol.iterations, 6);  // measured 6 (5 before the fresh Jacobian asked at convergence)
   EXPECT_LT(sol.boundary_residual, 1e-8);
 }
 
