@@ -162,7 +162,8 @@ def _ladder(tol: float, ms: float, error: float) -> dict[str, Any]:
     }
 
 
-def test_solve_page(tmp_path: Path) -> None:
+def _solve_document(casadi: list[dict[str, Any]]) -> dict[str, Any]:
+    """A bench.py run's document: the paper's case in every table, CasADi's rows as given."""
     case = {
         "case": "paper",
         "ours_converged": True,
@@ -200,9 +201,13 @@ def test_solve_page(tmp_path: Path) -> None:
             }
         ],
         "colnew": [colnew],
-        "casadi": [],
+        "casadi": casadi,
     }
-    text = _page_from_json(tmp_path, "bench", document)
+    return document
+
+
+def test_solve_page(tmp_path: Path) -> None:
+    text = _page_from_json(tmp_path, "bench", _solve_document([]))
     _assert_heading(
         text,
         "Single solves: against scipy, COLNEW and CasADi",
@@ -223,6 +228,35 @@ def test_solve_page(tmp_path: Path) -> None:
         "16.0 ms, err 2.0e-12/2.0e-11 | 6.00x | 0.75x |" in text
     )
     assert "CasADi is not installed" in text
+
+
+def test_solve_page_casadi_table(tmp_path: Path) -> None:
+    # Both CasADi timings and both ratios; an error the two agree on printed once.
+    row = {
+        "intervals": 400,
+        "ours_ms": 20.0,
+        "casadi_ms": 80.0,
+        "casadi_solve_ms": 50.0,
+        "ours_cost_error": 4.1e-9,
+        "casadi_cost_error": 4.1e-9,
+        "casadi_solve_cost_error": 4.1e-9,
+        "ours_lambda0_error": 2.2e-8,
+        "casadi_lambda0_error": 2.2e-8,
+        "casadi_solve_lambda0_error": 2.3e-8,
+        "ours_iterations": 3,
+        "casadi_iterations": 4,
+        "casadi_solve_iterations": 4,
+    }
+    text = _page_from_json(tmp_path, "bench", _solve_document([row]))
+    assert "CasADi is not installed" not in text
+    assert (
+        "| N | ours ms | CasADi build + solve ms | CasADi solve ms | build + solve / ours | "
+        "solve / ours |" in text
+    )
+    assert (
+        "| 400 | 20.0 | 80.0 | 50.0 | 4.00x | 2.50x | 4.1e-09 | 4.1e-09 | 2.2e-08 | "
+        "2.2e-08 / 2.3e-08 | 3 / 4 |" in text
+    )
 
 
 def _scale_run(

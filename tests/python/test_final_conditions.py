@@ -1,10 +1,10 @@
 """The paper's general cost, eq. (3): free final components with terminal weights S, and a
 free final time priced by time_weight (Problem's final conditions).
 
-Cross-checks: the paper's case unchanged bit for bit, the transversality conditions, the
-penalty's approach to the fixed end at the rate theory gives, the value function's gradient,
-the free-T optimum against fixed-T solves at its neighbours, shooting against collocation,
-and the flags refused where they do not apply.
+Cross-checks: the paper's case unchanged (bit for bit by shooting, to rounding by
+collocation), the transversality conditions, the penalty's approach to the fixed end at the
+rate theory gives, the value function's gradient, the free-T optimum against fixed-T solves at
+its neighbours, shooting against collocation, and the flags refused where they do not apply.
 """
 
 from __future__ import annotations
@@ -43,15 +43,33 @@ def free_time() -> Solution:
 # -- the paper's case is unchanged ----------------------------------------------------------
 
 
+#: How far collocation's answers (and the hybrid's, seeded by them) may move from the reference
+#: by rounding, relative to max(|v|, 1): since the collocation's Jacobian and Hessian became
+#: dense blocks and Ipopt starts from the LQ guess's multipliers, MUMPS orders and factors its
+#: KKT matrix differently and Ipopt's first iterate differs (measured: 1.9e-15 in the
+#: collocation's z(0), 3.4e-15 in the hybrid's x4), far below the solve's tol of 1e-10.
+ROUNDING = 1e-13
+
+
 @pytest.mark.parametrize("method", ["shooting", "collocation", "hybrid"])
-def test_the_papers_case_is_unchanged_bit_for_bit(method: str) -> None:
+def test_the_papers_case_is_unchanged(method: str) -> None:
     # Written by the build of 83f0c35, before the final conditions existed (float.hex): z(0),
-    # J and, as "x_last", the last state component x4 on the whole output grid.
+    # J and, as "x_last", the last state component x4 on the whole output grid. Shooting's
+    # are unchanged bit for bit; collocation's and the hybrid's to ROUNDING.
     reference = json.loads((DATA / "paper_bits_83f0c35.json").read_text())[method]
     solution = solve(Problem(), method=method)
-    assert [float(v).hex() for v in solution.z0] == reference["z0"]
-    assert float(solution.cost).hex() == reference["cost"]
-    assert [float(v).hex() for v in solution.x[-1]] == reference["x_last"]
+    pairs = {
+        "z0": (solution.z0, reference["z0"]),
+        "cost": ([solution.cost], [reference["cost"]]),
+        "x_last": (solution.x[-1], reference["x_last"]),
+    }
+    for name, (values, bits) in pairs.items():
+        if method == "shooting":
+            assert [float(v).hex() for v in values] == bits, name
+        else:
+            expected = np.array([float.fromhex(v) for v in bits])
+            scale = np.maximum(np.abs(expected), 1.0)
+            assert np.max(np.abs(np.asarray(values) - expected) / scale) <= ROUNDING, name
 
 
 # -- free final components ----------------------------------------------------------------

@@ -37,23 +37,24 @@ from ballbeam_cpp.cli import main
 
 #: A hard case: far initial state, heavy weights, long horizon. Uninterrupted (measured on
 #: the 2-core development machine, CPU time): shooting 0.02 s (from the collocation seed; 0.9
-#: s on 183 segments from the LQ guess before it), collocation
-#: 1.8 s on 1600 intervals, of which about 0.2 s is Ipopt's set-up before its first
-#: iteration, the hybrid 0.6 s.
+#: s on 183 segments from the LQ guess before it), collocation 0.3 s on 1600 intervals (0.75 s
+#: before its Jacobian and Hessian became dense blocks), the hybrid 0.15 s.
 HARD = Problem(T=20.0, x0=(-3.0, 0.5, 0.3, -0.5), Q=(10.0, 1.0, 10.0, 1.0), R=0.1)
 
 #: Solves of at least ~1 s to interrupt, and what they are made of (measured as above):
-#: shooting with R = 0.01 and T = 45 on a mesh of 1942 segments from the LQ guess, 1.3 s (47
+#: shooting with R = 0.01 and T = 45 on a mesh of 1942 segments from the LQ guess, 1.2 s (47
 #: Newton iterations; on its own mesh, from the collocation seed, it takes 0.1 s, and the
-#: T = 20 case 0.02 s); collocation with mesh refinement
-#: from 400 intervals to tol 1e-10, 3.2 s in 10 Ipopt solves of at most 1334 intervals (a poll
-#: per Ipopt iteration, the longest step being one solve's set-up, below 0.2 s); the hybrid on
-#: shooting's problem, 3.6 s (coarse collocation on 1136 intervals, then shooting on 568
-#: segments).
+#: T = 20 case 0.02 s); collocation with mesh refinement from 3200 intervals to tol 1e-10,
+#: 1.8-2.0 s in 10 Ipopt solves of at most 3472 intervals (a poll per Ipopt iteration, the
+#: longest step being one solve's set-up, well below 0.2 s; from 400 intervals it took 0.55 s
+#: since the dense blocks, too close to twice DELAY_S); the hybrid on shooting's problem with a
+#: coarse collocation on 4000 intervals (4544 once graded), 1.35-1.5 s: its shooting from that
+#: seed fails and it goes on from the LQ guess (on its own coarse mesh of 1136 intervals it
+#: takes 0.4 s since the dense blocks).
 LONG: dict[str, tuple[Problem, dict[str, Any]]] = {
     "shooting": (HARD.replace(R=0.01, T=45.0), {"segments": 1942}),
-    "collocation": (HARD, {"intervals": 400, "mesh_tol": 1e-10}),
-    "hybrid": (HARD.replace(R=0.01, T=45.0), {}),
+    "collocation": (HARD, {"intervals": 3200, "mesh_tol": 1e-10}),
+    "hybrid": (HARD.replace(R=0.01, T=45.0), {"intervals": 4000}),
 }
 
 #: When the interrupt comes: well inside every solve above.
@@ -76,7 +77,7 @@ _UNINTERRUPTED: dict[str, tuple[Solution, float]] = {}
 
 
 def _uninterrupted(method: str) -> Solution:
-    """LONG[method] solved to the end (once per test session: about 10 s in all)."""
+    """LONG[method] solved to the end (once per test session: about 5 s in all)."""
     if method not in _UNINTERRUPTED:
         problem, options = LONG[method]
         cpu = time.thread_time()
@@ -117,7 +118,7 @@ def test_max_time_gives_time_limit_after_part_of_the_work(method: str) -> None:
     assert math.isnan(solution.cost)
     assert np.isnan(solution.z0).all()
     assert solution.t.size == 0
-    # Whole, the solve takes 2.3-4.5 s (947 637 evaluations; 10 Ipopt solves).
+    # Whole, each of these solves takes 1.2-2 s of CPU time (see LONG).
     assert _work(solution) < _work(_uninterrupted(method))
     document = solution.to_dict()
     assert document["status"] == "time_limit"

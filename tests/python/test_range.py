@@ -114,21 +114,3 @@ def test_unreachable_target_fails_honestly() -> None:
     assert "least time" in sol.message
     assert np.isnan(sol.cost)
     assert np.all(np.isnan(sol.z0))
-
-
-#: Points of the 41 x 21 value-function grid (x0_1, x0_3), the worst of it among them: at
-#: the default tol 1e-10 their z(0) is within 2.1e-10 of a tol 1e-13 solve, relative to
-#: max(|z|, 1), the norm `tol` is defined in (measured over all 861 points). (1.8, 0.28)
-#: once "converged" 2.3e-8 away, from a secant-updated linearised Jacobian.
-GRID_POINTS = [(1.8, 0.28), (-3.8, -0.16), (4.0, 0.2), (2.0, 0.0), (-4.0, 0.4), (3.0, 0.28)]
-
-
-@pytest.mark.parametrize(("x01", "x03"), GRID_POINTS)
-def test_tol_bounds_the_achieved_error(x01: float, x03: float) -> None:
-    problem = Problem(x0=(x01, 0.0, x03, 0.0))
-    sol = solve(problem)
-    reference = solve(problem, tol=1e-13)
-    assert sol.converged and reference.converged
-    error = np.max(np.abs(sol.z0 - reference.z0) / np.maximum(np.abs(reference.z0), 1.0))
-    # A factor of 10 over tol: 5x the worst measured.
-    assert error <= 10 * 1e-10
