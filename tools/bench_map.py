@@ -50,15 +50,17 @@ OTHER = 1e-3
 #: Achieved accuracy both solvers must meet, relative to max(|z|, 1).
 TARGET = 1e-10
 
-#: Runs in COLNEW's venv: the peer module's make_problem and solve over every point.
+#: Runs in COLNEW's venv: the peer module's make_problem and solve over every problem (given as
+#: the keyword arguments of ``bb.Problem``, every field present), one JSON record per tol.
 _COLNEW_DRIVER = """
 import json, statistics, sys, time
 import numpy as np
 sys.path.insert(0, sys.argv[1])
 import colnew_peer
-points, tols, repeats = json.loads(sys.argv[2]), json.loads(sys.argv[3]), int(sys.argv[4])
-for x01, x03 in points:
-    problem = colnew_peer.make_problem(0.7143, 9.81, 6.0, [x01, 0, x03, 0], [0] * 4, [1] * 4, 1)
+problems, tols, repeats = json.loads(sys.argv[2]), json.loads(sys.argv[3]), int(sys.argv[4])
+for index, p in enumerate(problems):
+    problem = colnew_peer.make_problem(p["alpha"], p["beta"], p["T"], p["x0"], p["xf"], p["Q"],
+                                       p["R"])
     for tol in tols:
         times, z0, ok = [], None, True
         for k in range(repeats):
@@ -71,7 +73,7 @@ for x01, x03 in points:
             if not ok:
                 break
             z0 = [float(v) for v in solution(np.array([0.0]))[0]]
-        print(json.dumps({"x0_1": x01, "x0_3": x03, "tol": tol, "converged": ok, "z0": z0,
+        print(json.dumps({"index": index, "tol": tol, "converged": ok, "z0": z0,
                           "time_s": statistics.median(times)}), flush=True)
 """
 
@@ -81,7 +83,13 @@ def _progress(message: str) -> None:
 
 
 def _ours(x01: float, x03: float, repeats: int) -> dict:
-    problem = bb.Problem(x0=(x01, 0.0, x03, 0.0))
+    record = ours_record(bb.Problem(x0=(x01, 0.0, x03, 0.0)), repeats)
+    return {"x0_1": x01, "x0_3": x03, **record}
+
+
+def ours_record(problem: bb.Problem, repeats: int) -> dict:
+    """The default solve of ``problem`` timed ``repeats`` times (once if it fails), with its
+    error in z(0) against our solve at tol 1e-13 (1e-12 where that does not converge)."""
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -89,7 +97,7 @@ def _ours(x01: float, x03: float, repeats: int) -> dict:
         times.append(time.perf_counter() - start)
         if not solution.converged:
             break
-    record = {"x0_1": x01, "x0_3": x03, "status": solution.status.value}
+    record = {"status": solution.status.value}
     record.update(time_s=statistics.median(times), converged=solution.converged)
     if solution.converged:
         reference = bb.solve(problem, tol=1e-13)
@@ -97,17 +105,21 @@ def _ours(x01: float, x03: float, repeats: int) -> dict:
             reference = bb.solve(problem, tol=1e-12)
         scale = np.maximum(np.abs(reference.z0), 1.0)
         record.update(cost=solution.cost, z0=solution.z0.tolist(), method=solution.method)
+        record.update(minimum=solution.minimum)
         record.update(error=float(np.max(np.abs(solution.z0 - reference.z0) / scale)))
         record.update(reference=reference.z0.tolist() if reference.converged else None)
     return record
 
 
-def _colnew(points: list[tuple[float, float]], repeats: int) -> list[dict] | str:
+def colnew_records(problems: list[dict], repeats: int) -> list[dict] | str:
+    """COLNEW at each of COLNEW_TOLS on every problem (``bb.Problem``'s keyword arguments, every
+    field present): one record per problem and tol, its ``index`` in ``problems``; or a
+    sentence saying why COLNEW cannot run."""
     located = colnew_runner.locate()
     if isinstance(located, str):
         return located
     python, script = located
-    argv = [str(python), "-c", _COLNEW_DRIVER, str(script.parent), json.dumps(points)]
+    argv = [str(python), "-c", _COLNEW_DRIVER, str(script.parent), json.dumps(problems)]
     argv += [json.dumps(list(COLNEW_TOLS)), str(repeats)]
     done = subprocess.run(argv, capture_output=True, text=True, timeout=3600, check=False)
     if done.returncode != 0:
@@ -115,7 +127,25 @@ def _colnew(points: list[tuple[float, float]], repeats: int) -> list[dict] | str
     return [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
 
 
-def _best_colnew(runs: list[dict], reference: list[float] | None) -> dict | None:
+def problem_fields(problem: bb.Problem) -> dict:
+    """The fields COLNEW's driver needs, as plain numbers and lists."""
+    fields = {name: float(getattr(problem, name)) for name in ("alpha", "beta", "T", "R")}
+    fields.update({name: [float(v) for v in getattr(problem, name)] for name in ("x0", "xf", "Q")})
+    return fields
+
+
+def _colnew(points: list[tuple[float, float]], repeats: int) -> list[dict] | str:
+    problems = [problem_fields(bb.Problem(x0=(x01, 0.0, x03, 0.0))) for x01, x03 in points]
+    records = colnew_records(problems, repeats)
+    if isinstance(records, str):
+        return records
+    for record in records:
+        x01, x03 = points[record.pop("index")]
+        record.update(x0_1=x01, x0_3=x03)
+    return records
+
+
+def best_colnew(runs: list[dict], reference: list[float] | None) -> dict | None:
     """COLNEW's fastest run within TARGET of our reference (None: none converged)."""
     converged = [run for run in runs if run["converged"]]
     if not converged:
@@ -169,7 +199,7 @@ def _summary(data: dict) -> tuple[list[str], dict]:
         key = (record["x0_1"], record["x0_3"])
         runs = by_point.get(key, [])
         total_colnew += min((run["time_s"] for run in runs), default=0.0)
-        best = _best_colnew(runs, record.get("reference"))
+        best = best_colnew(runs, record.get("reference"))
         if record["converged"] and best is not None and best["agrees"]:
             ratio = best["time_s"] / record["time_s"]
             ratios.append((ratio, key))

@@ -74,7 +74,7 @@ def test_provenance_names_commit_date_and_machine() -> None:
 
 
 @pytest.mark.parametrize(
-    "script", ["bench", "bench_sweep", "bench_interrupt", "bench_scale", "bench_map"]
+    "script", ["bench", "bench_sweep", "bench_interrupt", "bench_scale", "bench_map", "bench_broad"]
 )
 def test_from_json_needs_docs(tmp_path: Path, script: str) -> None:
     done = _run(f"{script}.py", "--from-json", str(tmp_path / "results.json"))
@@ -363,3 +363,75 @@ def test_map_page(tmp_path: Path) -> None:
     assert "| -1 | 4.0 (2.00x) | continuation_failure 8000 ms |" in text
     assert "| COLNEW / ours there, geometric mean | 2.00x |" in text
     assert "| only COLNEW converges | 1 [(-5.0, -1.0)] |" in text
+
+
+def test_broad_page(tmp_path: Path) -> None:
+    # Three cases: the paper's, both converging alike (COLNEW's tol 1e-6 run on target, twice
+    # as slow as ours; its 1e-8 run faster but off by more than the target); one only COLNEW
+    # converges on; one both fail on.
+    z0 = [2.0, 0.0, 0.0, 0.0, 8.5, 6.9, -22.5, -4.0]
+    converged = {"status": "converged", "converged": True, "cost": 8.4, "z0": z0}
+    ours = [
+        {
+            **converged,
+            "time_s": 0.004,
+            "method": "shooting",
+            "minimum": True,
+            "error": 1e-13,
+            "reference": z0,
+        },
+        {"status": "continuation_failure", "time_s": 0.3, "converged": False},
+        {"status": "continuation_failure", "time_s": 0.25, "converged": False},
+    ]
+    colnew = [
+        {"index": 0, "tol": 1e-6, "converged": True, "z0": z0, "time_s": 0.008},
+        {"index": 0, "tol": 1e-8, "converged": True, "z0": [v + 1e-6 for v in z0], "time_s": 0.002},
+        {"index": 1, "tol": 1e-6, "converged": True, "z0": z0, "time_s": 0.02},
+        {"index": 2, "tol": 1e-6, "converged": False, "z0": None, "time_s": 0.5},
+    ]
+    cases = [
+        {"name": "paper", "changes": {}},
+        {"name": "far", "changes": {"x0": [-5.0, 0.0, 0.0, 0.0], "T": 20.0}},
+        {"name": "box 1", "changes": {"R": 0.01}},
+    ]
+    document = {
+        "provenance": PROVENANCE,
+        "cases": cases,
+        "ours": ours,
+        "colnew": colnew,
+        "repeats": 3,
+    }
+    text = _page_from_json(tmp_path, "bench_broad", document)
+    _assert_heading(
+        text,
+        "A broad list of problems: against COLNEW",
+        "tools/bench_broad.py --docs docs/bench/broad.md",
+    )
+    assert "| paper | the paper's problem | 4.0 ms | 8.0 ms (tol 1e-06) | 2.00x |" in text
+    assert (
+        "| far | x0 = (-5, 0, 0, 0); T = 20 | continuation_failure (300.0 ms) | 20.0 ms (tol "
+        "1e-06) | - |" in text
+    )
+    assert "| box 1 | R = 0.01 | continuation_failure (250.0 ms) | fails | - |" in text
+    assert "| cases where both converge (to the same z0) | 1 of 3 |" in text
+    assert "| COLNEW / ours there, geometric mean | 2.00x |" in text
+    assert "| worst | 2.00x (paper) |" in text
+    assert "| only COLNEW converges | 1 |" in text
+    assert "| both fail | 1 |" in text
+
+
+def test_broad_case_list_spans_the_issues_ranges() -> None:
+    # Issue 24: far initial states, Q_i from 0.1 to 100, R from 0.01 to 10, T from 2 to 60;
+    # the same list in every run.
+    code = "import json, bench_broad; print(json.dumps([c for _, c in bench_broad.cases()]))"
+    first, second = _run("-c", code), _run("-c", code)
+    assert first.returncode == 0, first.stderr
+    assert first.stdout == second.stdout
+    changes = json.loads(first.stdout)
+    field = lambda name, default: [c.get(name, default) for c in changes]  # noqa: E731
+    assert min(field("T", 6.0)) == 2.0 and max(field("T", 6.0)) == 60.0
+    assert min(field("R", 1.0)) == 0.01 and max(field("R", 1.0)) == 10.0
+    qs = [q for Q in field("Q", [1.0] * 4) for q in Q]
+    assert min(qs) == 0.1 and max(qs) == 100.0
+    assert max(abs(x0[0]) for x0 in field("x0", [2.0, 0, 0, 0])) >= 4.5
+    assert max(abs(x0[2]) for x0 in field("x0", [2.0, 0, 0, 0])) == 1.0
