@@ -257,6 +257,15 @@ constexpr int kGradedMax = 4000;
 /// shooting, whose Newton then needs a few iterations.
 constexpr double kCoarseTol = 1e-3;
 constexpr double kGradedTol = 1e-8;
+/// Where Newton fails on the graded mesh from the coarse solution, the coarse mesh is refined
+/// (settled_coarse) until the total growth along its solution changes by at most kSettled, each
+/// refinement solved to kStepTol, and the graded mesh placed again from that.
+constexpr double kSettled = 0.25;
+constexpr double kStepTol = 1e-4;
+/// Newton iterations of the first graded solve before the coarse mesh is refined: at most 12
+/// were needed over issue 24's map and tools/bench_broad.py's cases where it converges; where
+/// it fails it does so by damping after 20-25 iterations of 10 ms each (2000 intervals).
+constexpr int kGradedIterations = 15;
 
 /// The coarse solve's fallback when the straight line fails on every coarse mesh: a
 /// continuation in x0, x0(s) = xf + s (x0 - xf) from z = [xf, 0] at s = 0, on the coarse mesh,
@@ -373,6 +382,48 @@ void graded_mesh(const BvpResult& coarse, const std::vector<double>& phi, int n,
   t.back() = coarse.t.back();
 }
 
+/**
+ * The coarse solution refined until the growth it grades by has settled: the uniform mesh's
+ * intervals halved (z interpolated, solved to kStepTol from there) until the total growth
+ * Phi(T) along two successive solutions differs by at most kSettled of the latter, or the mesh
+ * would exceed kContinuationMax intervals. `iterations` gains every solve's. A coarse
+ * solution far from the answer (costates 4x too large on 168 intervals) grades the mesh where
+ * its own growth is, not the answer's, and Newton then fails on that graded mesh.
+ */
+BvpResult settled_coarse(const Problem& p, BvpResult coarse, StopCondition* stop, int& iterations) {
+  BvpSettings settings;
+  settings.tol = kStepTol;
+  double before = cumulative_growth(p, coarse).back();
+  while (2 * (coarse.t.size() - 1) <= static_cast<std::size_t>(kContinuationMax)) {
+    const std::vector<double> t =
+        uniform_grid(p.T(), static_cast<int>(2 * (coarse.t.size() - 1)) + 1);
+    BvpResult finer = solve_bvp_collocation(p, t, halved(coarse.z), settings, stop);
+    iterations += finer.iterations;
+    if (!finer.converged) return finer;
+    coarse = std::move(finer);
+    const double after = cumulative_growth(p, coarse).back();
+    if (std::abs(after - before) <= kSettled * after) break;
+    before = after;
+  }
+  return coarse;
+}
+
+/// The graded mesh placed by the growth along `coarse` (at h mu = graded_growth, between
+/// kGradedMin and kGradedMax times `refinement` intervals) into `t`, solved there to kGradedTol
+/// in at most max_iter Newton iterations from `coarse` interpolated.
+BvpResult solve_graded(const Problem& p, const BvpResult& coarse, double graded_growth,
+                       int refinement, int max_iter, StopCondition* stop, std::vector<double>& t) {
+  const std::vector<double> phi = cumulative_growth(p, coarse);
+  const int n = std::clamp(static_cast<int>(std::ceil(phi.back() / graded_growth)),
+                           kGradedMin * refinement, kGradedMax * refinement);
+  std::vector<Vec8> guess;
+  graded_mesh(coarse, phi, n, t, guess);
+  BvpSettings settings;
+  settings.tol = kGradedTol;
+  settings.max_iter = max_iter;
+  return solve_bvp_collocation(p, t, guess, settings, stop);
+}
+
 }  // namespace
 
 std::vector<Vec8> straight_line_guess(const Problem& p, const std::vector<double>& t) {
@@ -439,16 +490,19 @@ ShootingSeed collocation_seed(const Problem& p, double growth_per_segment,
       return seed;
     }
   }
-  const std::vector<double> phi = cumulative_growth(p, coarse);
-  const int n1 = std::clamp(static_cast<int>(std::ceil(phi.back() / graded_growth)),
-                            kGradedMin * refinement, kGradedMax * refinement);
   std::vector<double> t1;
-  std::vector<Vec8> guess;
-  graded_mesh(coarse, phi, n1, t1, guess);
-  BvpSettings graded_settings;
-  graded_settings.tol = kGradedTol;
-  const BvpResult graded = solve_bvp_collocation(p, t1, guess, graded_settings, stop);
+  BvpResult graded =
+      solve_graded(p, coarse, graded_growth, refinement, kGradedIterations, stop, t1);
   seed.iterations += graded.iterations;
+  const bool settled = !graded.converged && (stop == nullptr || !stop->stopped());
+  if (settled) {
+    coarse = settled_coarse(p, std::move(coarse), stop, seed.iterations);
+    if (coarse.converged) {
+      graded = solve_graded(p, coarse, graded_growth, refinement, BvpSettings{}.max_iter, stop, t1);
+      seed.iterations += graded.iterations;
+    }
+  }
+  const int n1 = static_cast<int>(t1.size()) - 1;
   if (!graded.converged) {
     seed.message = "collocation on " + std::to_string(n1) + " graded intervals: " + graded.message;
     return seed;
@@ -472,7 +526,7 @@ ShootingSeed collocation_seed(const Problem& p, double growth_per_segment,
   seed.ok = true;
   seed.message = "collocation on " + std::to_string(coarse.t.size() - 1) + " + " +
                  std::to_string(n1) + " graded intervals (" + std::to_string(seed.iterations) +
-                 " iterations)";
+                 " iterations" + (settled ? ", the coarse mesh refined" : "") + ")";
   return seed;
 }
 

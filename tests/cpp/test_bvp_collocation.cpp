@@ -123,6 +123,29 @@ TEST(BvpCollocation, ReachesAFarStateByContinuationInX0WhereTheStraightLineFails
   EXPECT_LT(((sol.z0 - colnew).array().abs() / scale.array()).maxCoeff(), 1e-9);
 }
 
+TEST(BvpCollocation, RefinesACoarseSolutionTooFarFromTheAnswerToPlaceTheGradedMesh) {
+  // Box 6 of tools/bench_broad.py: the coarse solution on 168 intervals has costates 4x too
+  // large, the mesh graded by its growth (1972 intervals) defeats Newton, and shooting then took
+  // 93 damped iterations on 1054 segments from the LQ guess. Refined to 672 intervals the growth
+  // settles (Phi(T) 1972, 924, 858) and the graded mesh of 859 intervals converges.
+  const bb::Problem paper;
+  const bb::Problem p(paper.alpha(), paper.beta(), 20.72, bb::Vec4(-3.98, -0.81, 0.35, 0.65),
+                      paper.xf(), bb::Vec4(35.4, 0.537, 0.586, 9.69), 0.0568);
+  const bb::ShootingSeed seed = bb::collocation_seed(p, 3.0, 1.5, nullptr);
+  ASSERT_TRUE(seed.ok) << seed.message;
+  EXPECT_NE(seed.message.find("the coarse mesh refined"), std::string::npos) << seed.message;
+  const bb::Solution sol = bb::solve_shooting(p);
+  ASSERT_TRUE(sol.converged()) << sol.message;
+  EXPECT_TRUE(sol.second_order.minimum);
+  EXPECT_LE(sol.iterations, 8);  // measured 5
+  // COLNEW's z(0) at tol 1e-8 (colnew_peer.py, 641 mesh points), relative to max(|z|, 1).
+  const bb::Vec8 colnew = (bb::Vec8() << -3.98, -0.81, 0.35, 0.65, -2146.3057279243303,
+                           -2438.5748835425393, 15097.777738682606, 68.91868347072213)
+                              .finished();
+  const bb::Vec8 scale = colnew.cwiseAbs().cwiseMax(1.0);
+  EXPECT_LT(((sol.z0 - colnew).array().abs() / scale.array()).maxCoeff(), 1e-9);
+}
+
 TEST(BvpCollocation, AFarStateWithoutAPathFailsWithoutShootingsLaterStages) {
   // x0 = (6, 0, -1, 0): the continuation in x0 folds near s = 0.82 (COLNEW fails there too).
   const bb::Problem p = paper_from(6.0, -1.0);
