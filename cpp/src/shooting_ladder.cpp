@@ -32,6 +32,18 @@ constexpr int kLqIterations = 20;
 /// x0 = (6, 0, -0.75, 0) (costates near 1e6) the seed on 3114 intervals was 2.7 % off and Newton
 /// needed 59 iterations or stalled, depending on rounding; from 6228 it converges in 12.
 constexpr int kSeedRefinement = 2;
+/// Newton iterations from the first seed before the finer one is made: from a seed Newton
+/// converged in at most 10 over issue 24's map, bench_broad.py's and bench.py's cases (3-4 on
+/// most), and the first seed at x0 = (6, 0, -0.75, 0) took 43-59 iterations, 1.5 s, to stall.
+constexpr int kSeedIterations = 15;
+/// The LQ guess's probe goes before the collocation seed where the terms its linearisation
+/// neglects stay within this fraction of the linear one along it (lq_nonlinearity). Measured
+/// on 156 problems (issue 24's map, tools/bench_broad.py's and tools/bench.py's cases; C++
+/// driver, medians of 5), probe first against seed first on each: at most 0.15 (26 problems,
+/// the paper's case at 0.10 among them) the probe first was faster on 22 (geometric mean 1.1x);
+/// above it the seed first was faster on 114 of 124 (1.5x, up to 6x), where the probe took up
+/// to its 20 iterations before giving up.
+constexpr double kNearlyLinear = 0.15;
 
 /**
  * Homotopy x0(s) = xf + s (x0 - xf), s: 0 -> 1, on a fixed mesh. At s = 0 the solution is
@@ -99,16 +111,42 @@ NewtonOutcome continuation(const Problem& problem, const ShootingSystem& sys, Fl
   }
 }
 
+/// The LQ guess on one mesh, made once: a solve's first look at it decides whether its probe
+/// or the collocation seed goes first, and the probe then starts from it.
+struct LqStart {
+  std::vector<Vec8> nodes;  ///< empty: not made (or already taken)
+  std::vector<Mat8> blocks;
+};
+
+/// The LQ guess on the automatic mesh of n_seg segments where it stays near its linearisation
+/// (lq_nonlinearity at most kNearlyLinear): its probe then goes first. Empty where it leaves it
+/// or cannot be formed: the collocation seed goes first.
+LqStart nearly_linear_lq(const Problem& problem, int n_seg) {
+  LqStart lq;
+  std::string why;
+  const std::vector<double> t = uniform_grid(problem.T(), n_seg + 1);
+  if (!try_lq_guess(problem, t, lq.nodes, why, &lq.blocks) ||
+      lq_nonlinearity(problem, t, lq.nodes) > kNearlyLinear) {
+    lq.nodes.clear();
+  }
+  return lq;
+}
+
 /// Newton from the LQ guess (or the user's nodes) on one mesh.
 /// `probe`: the LQ guess's first try before the collocation seed, given up at its first
-/// diverged trial, without a fresh CVODES pass for it.
+/// diverged trial, without a fresh CVODES pass for it. `lq`: the LQ guess on this mesh when it
+/// was made already (taken from it), else null.
 NewtonOutcome newton_on_mesh(const Problem& problem, const ShootingOptions& options, Flows& flows,
                              StopCondition& stop, const std::vector<double>& t, int max_diverged,
-                             bool probe = false) {
+                             bool probe = false, LqStart* lq = nullptr) {
   std::vector<Vec8> guess;
   std::vector<Mat8> lq_blocks;
   std::string why;
-  if (!options.initial_nodes.empty()) {
+  if (lq != nullptr && !lq->nodes.empty()) {
+    guess = std::move(lq->nodes);
+    lq_blocks = std::move(lq->blocks);
+    lq->nodes.clear();
+  } else if (!options.initial_nodes.empty()) {
     guess = options.initial_nodes;
     guess[0].head<4>() = problem.x0();
   } else if (!try_lq_guess(problem, t, guess, why, &lq_blocks)) {
@@ -143,7 +181,10 @@ NewtonOutcome from_collocation(const Problem& problem, const ShootingOptions& op
       return result;
     }
     const ShootingSystem sys(problem, seed.node_times);
-    result = newton(sys, flows, problem.x0(), seed.nodes, newton_settings(options), stop, {});
+    NewtonSettings settings = newton_settings(options);
+    if (refinement < kSeedRefinement)
+      settings.max_iter = std::min(settings.max_iter, kSeedIterations);
+    result = newton(sys, flows, problem.x0(), seed.nodes, settings, stop, {});
     out.iterations += result.iterations;
     if (options.verbose) {
       std::fprintf(stderr, "mesh of %zu segments from the seed: %s\n", seed.nodes.size(),
@@ -174,6 +215,15 @@ MeshOutcome mesh_ladder(const Problem& problem, const ShootingOptions& options, 
     return out;
   }
   bool seeded = user_mesh;  // whether the collocation seed has had its turn
+  LqStart lq = seeded ? LqStart{} : nearly_linear_lq(problem, n_seg);
+  if (!seeded && lq.nodes.empty()) {
+    seeded = true;
+    NewtonOutcome from_seed = from_collocation(problem, options, flows, stop, out);
+    if (from_seed.status == Status::Converged || stop.stopped() || out.exhausted) {
+      if (from_seed.status != Status::Converged) out.result = std::move(from_seed);
+      return out;
+    }
+  }
   ShootingOptions first = options;
   if (!seeded) first.max_iter = std::min(options.max_iter, kLqIterations);
   for (int attempt = 0;; ++attempt) {
@@ -187,7 +237,7 @@ MeshOutcome mesh_ladder(const Problem& problem, const ShootingOptions& options, 
     const bool refinable =
         !user_mesh && attempt + 1 < kMeshAttempts && 2 * n_seg <= kMaxRefinedSegments;
     out.result = newton_on_mesh(problem, seeded ? options : first, flows, stop, out.t,
-                                refinable ? kDivergedTrialsPerMesh : 0, !seeded);
+                                refinable ? kDivergedTrialsPerMesh : 0, !seeded, &lq);
     out.iterations += out.result.iterations;
     if (options.verbose) {
       std::fprintf(stderr, "mesh of %d segments: %s\n", n_seg, out.result.message.c_str());

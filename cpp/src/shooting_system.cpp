@@ -2,6 +2,8 @@
 
 #include <unsupported/Eigen/MatrixFunctions>
 
+#include <algorithm>
+#include <cmath>
 #include <utility>
 
 #include "ballbeam/error.hpp"
@@ -162,6 +164,38 @@ LqSolution lq_solution(const Problem& p, const std::vector<double>& t) {
     throw Error("the linear-quadratic guess is singular");
   }
   return {sys.unpack(sys.pack(nodes) + dS, p.x0()), std::move(G)};
+}
+
+double lq_nonlinearity(const Problem& p, const std::vector<double>& t,
+                       const std::vector<Vec8>& nodes) {
+  constexpr int kNonlinearitySamples = 16;
+  const Linearisation lin = linearise_at_target(p);
+  Vec8 zf = Vec8::Zero();
+  zf.head<4>() = p.xf();
+  double neglected = 0.0;
+  double linear = 0.0;
+  double h = -1.0;
+  Eigen::Matrix<double, 9, 9> E;
+  for (std::size_t k = 0; k < nodes.size(); ++k) {
+    const double dt = (t[k + 1] - t[k]) / kNonlinearitySamples;
+    if (dt != h) {  // a uniform mesh needs one exponential
+      Eigen::Matrix<double, 9, 9> aug = Eigen::Matrix<double, 9, 9>::Zero();
+      aug.topLeftCorner<8, 8>() = lin.M * dt;
+      aug.topRightCorner<8, 1>() = lin.c * dt;
+      E = aug.exp();
+      h = dt;
+    }
+    Vec8 w = nodes[k] - zf;
+    for (int i = 0; i < kNonlinearitySamples; ++i) {
+      const Vec8 z = zf + w;
+      neglected =
+          std::max(neglected, std::abs(z[0] * z[3] * z[3] - p.beta() * (std::sin(z[2]) - z[2])));
+      linear = std::max(linear, p.beta() * std::abs(z[2]));
+      w = E.topLeftCorner<8, 8>() * w + E.topRightCorner<8, 1>();
+    }
+  }
+  if (!std::isfinite(neglected) || !std::isfinite(linear)) return HUGE_VAL;
+  return linear > 0.0 ? neglected / linear : 0.0;
 }
 
 bool try_lq_guess(const Problem& p, const std::vector<double>& t, std::vector<Vec8>& guess,

@@ -163,6 +163,14 @@ struct LqSolution {
 /// linearised flow overflows over a segment or its shooting matrix is singular.
 LqSolution lq_solution(const Problem& p, const std::vector<double>& t);
 
+/// How far the LQ guess (its `nodes` on the mesh t, from lq_solution) leaves the linearisation
+/// it was made with: the largest neglected term of f2, |x1 x4^2 - beta (sin x3 - x3)|, over the
+/// largest linear one, beta |x3|, along the LQ trajectory (the nodes carried by their linear
+/// flow to kNonlinearitySamples points a segment); 0 where x3 stays 0, infinite where the
+/// trajectory is not finite.
+double lq_nonlinearity(const Problem& p, const std::vector<double>& t,
+                       const std::vector<Vec8>& nodes);
+
 /// lq_solution as an outcome: false (with the reason in `why`) when it cannot be formed on this
 /// mesh, which for a valid problem is an algorithmic failure (extreme parameters make the
 /// linearised flow overflow or its shooting matrix singular), not a usage error.

@@ -62,6 +62,24 @@ TEST(Shooting, ALooselyIntegratedResidualIsReintegratedNotTrustedNearConvergence
   EXPECT_LT(sol.boundary_residual, 1e-8);
 }
 
+TEST(Shooting, TheLqProbeGoesFirstOnlyNearItsLinearisation) {
+  // The paper's problem: along the LQ guess the terms its linearisation neglects reach 0.10 of
+  // the linear one, below kNearlyLinear (0.15): the LQ guess converges on the automatic mesh.
+  const bb::Solution paper = bb::solve_shooting(bb::Problem{});
+  ASSERT_TRUE(paper.converged()) << paper.message;
+  EXPECT_EQ(paper.message.find("from a collocation"), std::string::npos) << paper.message;
+  EXPECT_EQ(paper.segments(), bb::automatic_segments(bb::Problem{}));
+  // x0 = (4, 0, 1, 0) of the map: 0.85. The seed goes first; the probe there took 24 Newton
+  // iterations before the seed and 4 more (counted, not timed).
+  const bb::Problem far(0.7143, 9.81, 6.0, bb::Vec4(4.0, 0.0, 1.0, 0.0), bb::Vec4::Zero(),
+                        bb::Vec4::Ones(), 1.0);
+  const bb::Solution sol = bb::solve_shooting(far);
+  ASSERT_TRUE(sol.converged()) << sol.message;
+  EXPECT_NE(sol.message.find("from a collocation"), std::string::npos) << sol.message;
+  EXPECT_LE(sol.iterations, 6);  // measured 4
+  EXPECT_TRUE(sol.second_order.minimum);
+}
+
 TEST(Shooting, ADivergingCoarseMeshIsGivenUpEarly) {
   // x0 = (4, 0, -0.3, 0), far out on the value-function grid: on the automatic 4 segments the
   // damped trial steps spin the beam up until each integration runs out of its step budget.

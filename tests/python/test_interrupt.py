@@ -303,12 +303,14 @@ def test_cli_ctrl_c_in_solve_exits_130_without_traceback() -> None:
         "ballbeam_cpp",
         "solve",
         "--T",
-        "20",
+        "45",
         "--x0=-3,0.5,0.3,-0.5",
         "--Q",
         "10,1,10,1",
         "--R",
         "0.01",
+        "--segments",
+        "1942",
         "--verbose",
     ]
     process = subprocess.Popen(
@@ -317,9 +319,9 @@ def test_cli_ctrl_c_in_solve_exits_130_without_traceback() -> None:
     try:
         assert process.stderr is not None
         # The verbose log's first line comes from the solver itself: it is running. (LONG's
-        # shooting case: that line says the first mesh failed at once; the next takes 4.5 s.)
+        # shooting case: that line is its first Newton iteration's of 56, 1.3 s in all.)
         first = process.stderr.readline()
-        assert first.startswith(b"mesh of ")
+        assert first.startswith(b"  newton   1 ")
         process.send_signal(signal.SIGINT)
         stdout, stderr = process.communicate(timeout=60)  # a guard against a hang
     finally:
