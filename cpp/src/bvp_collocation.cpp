@@ -281,8 +281,7 @@ constexpr double kContinuationTol = 1e-4;
 
 /// The problem with the initial state x0(s) = xf + s (x0 - xf).
 Problem with_x0_at(const Problem& p, double s) {
-  return Problem(p.alpha(), p.beta(), p.T(), p.xf() + s * (p.x0() - p.xf()), p.xf(), p.Q(), p.R(),
-                 p.limits(), p.final_conditions());
+  return p.with_x0(p.xf() + s * (p.x0() - p.xf()));
 }
 
 /// z on the mesh with every interval halved (midpoints linear).
@@ -424,6 +423,38 @@ BvpResult solve_graded(const Problem& p, const BvpResult& coarse, double graded_
   return solve_bvp_collocation(p, t, guess, settings, stop);
 }
 
+/**
+ * The coarse uniform mesh's solution from the straight line, retried on kCoarseRetries meshes
+ * each twice as fine, then by the continuation in x0 (coarse_by_continuation), into `coarse`.
+ * False when every try failed (the reason in seed.message, seed.homotopy_failed when the
+ * continuation stalled); seed.iterations gains every solve's.
+ */
+bool coarse_stage(const Problem& p, StopCondition* stop, ShootingSeed& seed, BvpResult& coarse) {
+  int n0 =
+      std::clamp(static_cast<int>(std::ceil(kCoarsePerSecond * p.T())), kCoarseMin, kCoarseMax);
+  BvpSettings coarse_settings;
+  coarse_settings.tol = kCoarseTol;
+  for (int attempt = 0;; ++attempt, n0 *= 2) {
+    const std::vector<double> t0 = uniform_grid(p.T(), n0 + 1);
+    coarse = solve_bvp_collocation(p, t0, straight_line_guess(p, t0), coarse_settings, stop);
+    seed.iterations += coarse.iterations;
+    if (coarse.converged) return true;
+    if (stop != nullptr && stop->stopped()) {
+      seed.message = "collocation on " + std::to_string(n0) + " intervals: " + coarse.message;
+      return false;
+    }
+    if (attempt == kCoarseRetries) {
+      const std::string straight = coarse.message;
+      coarse = coarse_by_continuation(p, n0, coarse_settings, stop, seed.iterations);
+      if (coarse.converged) return true;
+      seed.homotopy_failed = stop == nullptr || !stop->stopped();
+      seed.message = "collocation on up to " + std::to_string(n0) +
+                     " intervals from the straight line: " + straight + "; " + coarse.message;
+      return false;
+    }
+  }
+}
+
 }  // namespace
 
 std::vector<Vec8> straight_line_guess(const Problem& p, const std::vector<double>& t) {
@@ -462,33 +493,17 @@ BvpResult solve_bvp_collocation(const Problem& p, const std::vector<double>& t,
 namespace ballbeam {
 
 ShootingSeed collocation_seed(const Problem& p, double growth_per_segment,
-                              double max_segment_length, StopCondition* stop, int refinement) {
+                              double max_segment_length, StopCondition* stop, int refinement,
+                              const BvpResult* coarse_start) {
   if (refinement < 1) throw InvalidArgument("collocation_seed: refinement must be at least 1");
   const double graded_growth = kGradedGrowth / refinement;
   ShootingSeed seed;
-  int n0 =
-      std::clamp(static_cast<int>(std::ceil(kCoarsePerSecond * p.T())), kCoarseMin, kCoarseMax);
-  BvpSettings coarse_settings;
-  coarse_settings.tol = kCoarseTol;
   BvpResult coarse;
-  for (int attempt = 0;; ++attempt, n0 *= 2) {
-    const std::vector<double> t0 = uniform_grid(p.T(), n0 + 1);
-    coarse = solve_bvp_collocation(p, t0, straight_line_guess(p, t0), coarse_settings, stop);
-    seed.iterations += coarse.iterations;
-    if (coarse.converged) break;
-    if (stop != nullptr && stop->stopped()) {
-      seed.message = "collocation on " + std::to_string(n0) + " intervals: " + coarse.message;
-      return seed;
-    }
-    if (attempt == kCoarseRetries) {
-      const std::string straight = coarse.message;
-      coarse = coarse_by_continuation(p, n0, coarse_settings, stop, seed.iterations);
-      if (coarse.converged) break;
-      seed.homotopy_failed = stop == nullptr || !stop->stopped();
-      seed.message = "collocation on up to " + std::to_string(n0) +
-                     " intervals from the straight line: " + straight + "; " + coarse.message;
-      return seed;
-    }
+  if (coarse_start != nullptr && coarse_start->converged) {
+    require_matching(p, coarse_start->t, coarse_start->z);
+    coarse = *coarse_start;
+  } else if (!coarse_stage(p, stop, seed, coarse)) {
+    return seed;
   }
   std::vector<double> t1;
   BvpResult graded =
@@ -524,6 +539,7 @@ ShootingSeed collocation_seed(const Problem& p, double growth_per_segment,
     }
   }
   seed.ok = true;
+  seed.coarse = coarse;
   seed.message = "collocation on " + std::to_string(coarse.t.size() - 1) + " + " +
                  std::to_string(n1) + " graded intervals (" + std::to_string(seed.iterations) +
                  " iterations" + (settled ? ", the coarse mesh refined" : "") + ")";

@@ -109,6 +109,14 @@ Problem Problem::with_T(double T) const {
   return Problem(alpha_, beta_, T, x0_, xf_, Q_, R_, limits_, final_);
 }
 
+Problem Problem::with_x0(const Vec4& x0) const {
+  return Problem(alpha_, beta_, T_, x0, xf_, Q_, R_, limits_, final_);
+}
+
+Problem Problem::with_final_conditions(const FinalConditions& final_conditions) const {
+  return Problem(alpha_, beta_, T_, x0_, xf_, Q_, R_, limits_, final_conditions);
+}
+
 bool Problem::operator==(const Problem& other) const {
   return alpha_ == other.alpha_ && beta_ == other.beta_ && T_ == other.T_ && x0_ == other.x0_ &&
          xf_ == other.xf_ && Q_ == other.Q_ && R_ == other.R_ &&

@@ -20,7 +20,7 @@ Problem fixed_time(const Problem& p) {
   FinalConditions ends = p.final_conditions();
   ends.free_T = false;
   ends.time_weight = 0.0;
-  return Problem(p.alpha(), p.beta(), p.T(), p.x0(), p.xf(), p.Q(), p.R(), p.limits(), ends);
+  return p.with_final_conditions(ends);
 }
 
 /// Fixed-T solves of a free-T problem's outer iteration: at most this many, and close enough

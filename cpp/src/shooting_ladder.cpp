@@ -168,9 +168,11 @@ NewtonOutcome newton_on_mesh(const Problem& problem, const ShootingOptions& opti
 NewtonOutcome from_collocation(const Problem& problem, const ShootingOptions& options, Flows& flows,
                                StopCondition& stop, MeshOutcome& out) {
   NewtonOutcome result;
+  BvpResult coarse;  // the first seed's, for the finer one
   for (int refinement = 1; refinement <= kSeedRefinement; refinement *= kSeedRefinement) {
-    const ShootingSeed seed =
-        collocation_seed(problem, kGrowthPerSegment, kMaxSegmentLength, &stop, refinement);
+    ShootingSeed seed =
+        collocation_seed(problem, kGrowthPerSegment, kMaxSegmentLength, &stop, refinement, &coarse);
+    coarse = std::move(seed.coarse);
     if (options.verbose) std::fprintf(stderr, "seed: %s\n", seed.message.c_str());
     if (!seed.ok) {
       out.exhausted = seed.homotopy_failed;

@@ -97,9 +97,7 @@ TEST(BvpCollocation, SeedsShootingOnTheHardCasesInAFewIterations) {
 
 /// The paper's problem from x0 = (x1, 0, x3, 0): issue 24's map of far initial states.
 bb::Problem paper_from(double x1, double x3) {
-  const bb::Problem paper;
-  return bb::Problem(paper.alpha(), paper.beta(), paper.T(), bb::Vec4(x1, 0.0, x3, 0.0), paper.xf(),
-                     paper.Q(), paper.R());
+  return bb::Problem{}.with_x0(bb::Vec4(x1, 0.0, x3, 0.0));
 }
 
 TEST(BvpCollocation, ReachesAFarStateByContinuationInX0WhereTheStraightLineFails) {
@@ -144,6 +142,22 @@ TEST(BvpCollocation, RefinesACoarseSolutionTooFarFromTheAnswerToPlaceTheGradedMe
                               .finished();
   const bb::Vec8 scale = colnew.cwiseAbs().cwiseMax(1.0);
   EXPECT_LT(((sol.z0 - colnew).array().abs() / scale.array()).maxCoeff(), 1e-9);
+}
+
+TEST(BvpCollocation, AFinerSeedStartsFromTheFirstSeedsCoarseSolution) {
+  // x0 = (6, 0, -0.75, 0): the coarse stage (the continuation in x0, 279 of the first seed's 286
+  // iterations) is not repeated for the finer seed, which is the same bit for bit.
+  const bb::Problem p = paper_from(6.0, -0.75);
+  const bb::ShootingSeed first = bb::collocation_seed(p, 3.0, 1.5, nullptr);
+  ASSERT_TRUE(first.ok) << first.message;
+  ASSERT_TRUE(first.coarse.converged);
+  const bb::ShootingSeed reused = bb::collocation_seed(p, 3.0, 1.5, nullptr, 2, &first.coarse);
+  const bb::ShootingSeed fresh = bb::collocation_seed(p, 3.0, 1.5, nullptr, 2);
+  ASSERT_TRUE(reused.ok && fresh.ok) << reused.message << "; " << fresh.message;
+  EXPECT_EQ(reused.node_times, fresh.node_times);
+  ASSERT_EQ(reused.nodes.size(), fresh.nodes.size());
+  for (std::size_t k = 0; k < fresh.nodes.size(); ++k) EXPECT_EQ(reused.nodes[k], fresh.nodes[k]);
+  EXPECT_LT(reused.iterations, fresh.iterations / 10);  // measured 7 against 286
 }
 
 TEST(BvpCollocation, AFarStateWithoutAPathFailsWithoutShootingsLaterStages) {

@@ -75,3 +75,21 @@ TEST(Problem, EqualityIsByEveryField) {
   EXPECT_NE(paper, limited);
   EXPECT_NE(paper, bb::Problem(0.7143, 9.81, 5.0, paper.x0(), paper.xf(), paper.Q(), 1.0));
 }
+
+TEST(Problem, WithAnotherFieldKeepsTheRestAndIsValidated) {
+  bb::Limits limits;
+  limits.umax = 1.5;
+  bb::FinalConditions ends;
+  ends.free_T = true;
+  ends.time_weight = 2.0;
+  const bb::Problem p(0.7143, 9.81, 6.0, bb::Vec4(2, 0, 0, 0), bb::Vec4::Zero(), bb::Vec4::Ones(),
+                      1.0, limits, ends);
+  const bb::Vec4 x0(-3.0, 0.5, 0.3, -0.5);
+  EXPECT_EQ(p.with_x0(x0), bb::Problem(0.7143, 9.81, 6.0, x0, bb::Vec4::Zero(), bb::Vec4::Ones(),
+                                       1.0, limits, ends));
+  const bb::Problem fixed = p.with_final_conditions(bb::FinalConditions{});
+  EXPECT_FALSE(fixed.free_T());
+  EXPECT_EQ(fixed.limits().umax, 1.5);
+  EXPECT_EQ(fixed.with_final_conditions(ends), p);
+  EXPECT_THROW(p.with_x0(bb::Vec4(std::nan(""), 0, 0, 0)), bb::InvalidArgument);
+}

@@ -80,6 +80,9 @@ struct ShootingSeed {
   bool homotopy_failed = false;
   std::vector<double> node_times;
   std::vector<Vec8> nodes;
+  /// The coarse solution the graded mesh was placed by (set when ok): a finer seed of the same
+  /// problem can start from it (collocation_seed's `coarse_start`).
+  BvpResult coarse;
 };
 
 /**
@@ -92,9 +95,12 @@ struct ShootingSeed {
  * initial state it can be twenty times the rate at the target (mu = 56 against 2.8 on the
  * `large_x0_weights` case), so uniform segments sized at the target diverge.
  * `refinement`: the graded mesh has that many times the intervals (mu h = 1 / refinement).
+ * `coarse_start`: a converged coarse solution of this problem (an earlier seed's `coarse`) to
+ * place the graded mesh by instead of solving the coarse mesh again.
  */
 ShootingSeed collocation_seed(const Problem& problem, double growth_per_segment,
-                              double max_segment_length, StopCondition* stop, int refinement = 1);
+                              double max_segment_length, StopCondition* stop, int refinement = 1,
+                              const BvpResult* coarse_start = nullptr);
 
 }  // namespace ballbeam
 

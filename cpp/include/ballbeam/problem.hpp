@@ -136,6 +136,10 @@ class Problem {
   double time_weight() const { return final_.time_weight; }
   /// The same problem with another final time (a free-T solve's answer, or a trial T).
   Problem with_T(double T) const;
+  /// The same problem from another initial state (a continuation in x0).
+  Problem with_x0(const Vec4& x0) const;
+  /// The same problem with other final conditions (a free-T problem with T fixed).
+  Problem with_final_conditions(const FinalConditions& final_conditions) const;
 
   /// Every field equal (the limits and final conditions included).
   bool operator==(const Problem& other) const;
