@@ -21,8 +21,6 @@ test.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import statistics
 import sys
@@ -199,21 +197,8 @@ def render(data: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--json", type=Path, help="save the run's results to this file")
-    bench_page.add_arguments(parser)
-    args = parser.parse_args(argv)
-    if bench_page.page_only(args, parser, render, TITLE, COMMAND):
-        return 0
-    data = run(args.repeats)
-    if args.json:
-        args.json.write_text(json.dumps(data), encoding="utf-8")
-    body = render(data)
-    print(body)
-    if args.docs:
-        bench_page.write_page(args.docs, TITLE, COMMAND, data, body)
-    return 0
+    description = (__doc__ or "").splitlines()[0]
+    return bench_page.repeats_main(argv, description, run, render, TITLE, COMMAND)
 
 
 if __name__ == "__main__":

@@ -113,3 +113,30 @@ def page_only(
     document = json.loads(args.from_json.read_text(encoding="utf-8"))
     write_page(args.docs, title, command, document, render(document))
     return True
+
+
+def repeats_main(
+    argv: Sequence[str] | None,
+    description: str,
+    run: Callable[[int], dict[str, Any]],
+    render: Callable[[dict[str, Any]], str],
+    title: str,
+    command: str,
+) -> int:
+    """The command line of a benchmark whose only options are ``--repeats N`` (3), ``--json
+    FILE`` and the page's: run it (or only write the page), print the tables, save them."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--json", type=Path, help="save the run's results to this file")
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    if page_only(args, parser, render, title, command):
+        return 0
+    data = run(args.repeats)
+    if args.json:
+        args.json.write_text(json.dumps(data), encoding="utf-8")
+    body = render(data)
+    print(body)
+    if args.docs:
+        write_page(args.docs, title, command, data, body)
+    return 0
