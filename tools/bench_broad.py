@@ -122,22 +122,15 @@ def _summary(data: dict) -> tuple[list[str], dict]:
         colnew_cell, ratio_cell = "fails", "-"
         if best is not None:
             colnew_cell = f"{best['time_s'] * 1e3:.1f} ms (tol {best['tol']:g})"
-        if ours["converged"] and best is not None and best["agrees"]:
-            ratio = best["time_s"] / ours["time_s"]
+        kind = bench_map.classify(ours, best)
+        if kind == "ratio":
+            ratio = best["time_s"] / ours["time_s"]  # type: ignore[index]
             ratios.append((ratio, case["name"]))
             ratio_cell = f"{ratio:.2f}x"
-        elif ours["converged"] and best is not None and best["agrees"] is None:
-            ratio_cell = "no reference"
-        elif ours["converged"] and best is not None:
-            key = "short" if best.get("error", 1.0) < bench_map.OTHER else "other"
-            counts[key] += 1
-            ratio_cell = "COLNEW short of the target" if key == "short" else "COLNEW: another z0"
-        elif ours["converged"]:
-            counts["only_ours"] += 1
-        elif best is not None:
-            counts["only_colnew"] += 1
-        else:
-            counts["both_fail"] += 1
+        elif kind in ("unreferenced", "short", "other"):
+            ratio_cell = bench_map.KINDS[kind]
+        if kind in counts:
+            counts[kind] += 1
         if ours["converged"] and ours.get("minimum") is False:
             not_minimum += 1
         ours_cell = f"{ours['time_s'] * 1e3:.1f} ms"

@@ -162,6 +162,32 @@ def best_colnew(runs: list[dict], reference: list[float] | None) -> dict | None:
     return {**min(converged, key=lambda run: run["error"]), "agrees": False}
 
 
+#: How one problem's runs compare (classify), as a table cell says it.
+KINDS = {
+    "unreferenced": "no reference",
+    "short": "COLNEW short of the target",
+    "other": "COLNEW: another z0",
+    "only_ours": "COLNEW fails",
+}
+
+
+def classify(record: dict, best: dict | None) -> str:
+    """How our run of a problem (ours_record) and COLNEW's best (best_colnew) compare: "ratio"
+    (both converge to z(0) within TARGET of each other), "unreferenced" (both converge, our
+    reference solve failed), "short" (COLNEW's z(0) is near ours but short of the target at every
+    tol), "other" (COLNEW converges to another extremal), "only_ours", "only_colnew" or
+    "both_fail"."""
+    if record["converged"] and best is not None:
+        if best["agrees"]:
+            return "ratio"
+        if best["agrees"] is None:
+            return "unreferenced"
+        return "short" if best.get("error", 1.0) < OTHER else "other"
+    if record["converged"]:
+        return "only_ours"
+    return "only_colnew" if best is not None else "both_fail"
+
+
 def run(repeats: int) -> dict:
     points = [(x01, x03) for x01 in X0_1 for x03 in X0_3]
     _progress(f"COLNEW on {len(points)} points")
@@ -189,8 +215,8 @@ def _summary(data: dict) -> tuple[list[str], dict]:
     by_point: dict[tuple[float, float], list[dict]] = {}
     for run in data["colnew"]:
         by_point.setdefault((run["x0_1"], run["x0_3"]), []).append(run)
-    ratios, only_ours, only_colnew, other, short, both_fail = [], [], [], [], [], []
-    unreferenced: list[tuple[float, float]] = []
+    ratios: list[tuple[float, tuple[float, float]]] = []
+    kinds: dict[str, list[tuple[float, float]]] = {}
     cells: dict[tuple[float, float], str] = {}
     total_ours = sum(record["time_s"] for record in data["ours"])
     total_colnew = 0.0
@@ -199,28 +225,21 @@ def _summary(data: dict) -> tuple[list[str], dict]:
         runs = by_point.get(key, [])
         total_colnew += min((run["time_s"] for run in runs), default=0.0)
         best = best_colnew(runs, record.get("reference"))
-        if record["converged"] and best is not None and best["agrees"]:
-            ratio = best["time_s"] / record["time_s"]
+        kind = classify(record, best)
+        ours_ms = record["time_s"] * 1e3
+        if kind == "ratio":
+            ratio = best["time_s"] / record["time_s"]  # type: ignore[index]
             ratios.append((ratio, key))
-            cells[key] = f"{record['time_s'] * 1e3:.1f} ({ratio:.2f}x)"
-        elif record["converged"] and best is not None and best["agrees"] is None:
-            unreferenced.append(key)
-            cells[key] = f"{record['time_s'] * 1e3:.1f} (no reference)"
-        elif record["converged"] and best is not None and best.get("error", 1.0) < OTHER:
-            short.append(key)
-            cells[key] = f"{record['time_s'] * 1e3:.1f} (COLNEW short of the target)"
-        elif record["converged"] and best is not None:
-            other.append(key)
-            cells[key] = f"{record['time_s'] * 1e3:.1f} (COLNEW: another z0)"
-        elif record["converged"]:
-            only_ours.append(key)
-            cells[key] = f"{record['time_s'] * 1e3:.1f} (COLNEW fails)"
-        elif best is not None:
-            only_colnew.append(key)
-            cells[key] = f"{record['status']} {record['time_s'] * 1e3:.0f} ms"
+            cells[key] = f"{ours_ms:.1f} ({ratio:.2f}x)"
+        elif kind in ("only_colnew", "both_fail"):
+            cells[key] = (
+                f"{record['status']} {ours_ms:.0f} ms"
+                if kind == "only_colnew"
+                else f"both fail ({ours_ms:.0f} ms)"
+            )
         else:
-            both_fail.append(key)
-            cells[key] = f"both fail ({record['time_s'] * 1e3:.0f} ms)"
+            cells[key] = f"{ours_ms:.1f} ({KINDS[kind]})"
+        kinds.setdefault(kind, []).append(key)
     header = "| x0_3 \\ x0_1 | " + " | ".join(f"{v:g}" for v in X0_1) + " |"
     lines += [
         "Our time in ms at each point (COLNEW's time / ours at equal achieved accuracy):",
@@ -232,6 +251,9 @@ def _summary(data: dict) -> tuple[list[str], dict]:
         row = [cells.get((x01, x03), "-") for x01 in X0_1]
         lines.append(f"| {x03:g} | " + " | ".join(row) + " |")
     values = [r for r, _ in ratios]
+    only_ours, only_colnew = kinds.get("only_ours", []), kinds.get("only_colnew", [])
+    other, short = kinds.get("other", []), kinds.get("short", [])
+    both_fail, unreferenced = kinds.get("both_fail", []), kinds.get("unreferenced", [])
     summary = {
         "both_converge": len(ratios),
         "geometric_mean": math.exp(statistics.fmean(map(math.log, values))) if values else None,
