@@ -59,9 +59,6 @@ find_package(Boost 1.74 CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 # Ipopt 3.11 ships no CMake config on Debian 12; its pkg-config file is the supported way in.
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt>=3.11)
-# LAPACK's banded LU factorises the collocation seed's Newton matrix (cpp/src/lapack_band.hpp);
-# Ipopt and MUMPS link it already.
-find_package(LAPACK REQUIRED)
 
 add_subdirectory(cpp)
 

@@ -33,7 +33,7 @@ target_compile_options(ballbeam_core PRIVATE
 target_link_libraries(ballbeam_core
   PUBLIC Eigen3::Eigen ballbeam_sanitize
   PRIVATE Boost::headers SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense
-          SUNDIALS::sunlinsoldense PkgConfig::IPOPT LAPACK::LAPACK)
+          SUNDIALS::sunlinsoldense PkgConfig::IPOPT)
 
 if(BALLBEAM_BUILD_PYTHON)
   find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)

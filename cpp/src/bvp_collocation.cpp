@@ -8,11 +8,11 @@
 #include <utility>
 #include <vector>
 
+#include "abd_lu.hpp"
 #include "ballbeam/error.hpp"
 #include "ballbeam/grid.hpp"
 #include "ballbeam/hamiltonian.hpp"
 #include "ballbeam/stop.hpp"
-#include "lapack_band.hpp"
 
 namespace ballbeam {
 namespace {
@@ -105,30 +105,26 @@ struct Discretisation {
   }
 };
 
-/// The Jacobian in band storage (lapack_band.hpp): its bandwidths are read once from the
-/// entries' positions, and each iterate writes its values in place.
-class BandJacobian {
+/// The Jacobian's blocks, factorised in almost-block-diagonal form (abd_lu.hpp).
+class BlockJacobian {
  public:
-  BandJacobian(const Discretisation& d, const std::vector<Vec8>& z)
-      : d_(d), lu_(d.size(), bandwidth(d, z, true), bandwidth(d, z, false)) {}
+  explicit BlockJacobian(const Discretisation& d) : d_(d) {
+    initial_.setZero();
+    initial_.leftCols<4>().setIdentity();
+  }
 
   /// The matrix at z, factorised; false when it is singular.
   bool factorize(const std::vector<Vec8>& z) {
-    lu_.clear();
-    d_.entries(z, [&](int i, int j, double v) { lu_.at(i, j) = v; });
-    return lu_.factorize();
+    d_.blocks(z, A_, B_);
+    return lu_.factorize(initial_, A_, B_, terminal_matrix(d_.p));
   }
   Vec solve(const Vec& b) const { return lu_.solve(b); }
 
  private:
-  static int bandwidth(const Discretisation& d, const std::vector<Vec8>& z, bool lower) {
-    int width = 0;
-    d.entries(z, [&](int i, int j, double) { width = std::max(width, lower ? i - j : j - i); });
-    return width;
-  }
-
   const Discretisation& d_;
-  BandLu lu_;
+  AbdLu::Rows4 initial_;  ///< the rows of x_0 - x0
+  std::vector<Mat8> A_, B_;
+  AbdLu lu_;
 };
 
 Vec pack(const std::vector<Vec8>& z) {
@@ -152,10 +148,8 @@ double scaled(const Vec& dz, const Vec& z) {
 /// of the damping factor, as shooting's Newton).
 class Newton {
  public:
-  /// The Jacobian's band, the same at every iterate, is found once, at `z`.
-  Newton(const Discretisation& d, const BvpSettings& settings, StopCondition* stop,
-         const std::vector<Vec8>& z)
-      : d_(d), settings_(settings), stop_(stop), lu_(d, z) {}
+  Newton(const Discretisation& d, const BvpSettings& settings, StopCondition* stop)
+      : d_(d), settings_(settings), stop_(stop), lu_(d) {}
 
   BvpResult run(std::vector<Vec8> guess) {
     BvpResult out;
@@ -229,7 +223,7 @@ class Newton {
   const Discretisation& d_;
   BvpSettings settings_;
   StopCondition* stop_;
-  BandJacobian lu_;
+  BlockJacobian lu_;
 };
 
 void require_matching(const Problem& p, const std::vector<double>& t, const std::vector<Vec8>& z) {
@@ -484,7 +478,7 @@ BvpResult solve_bvp_collocation(const Problem& p, const std::vector<double>& t,
   require_matching(p, t, guess);
   guess.front().head<4>() = p.x0();
   const Discretisation d(p, t);
-  Newton newton(d, settings, stop, guess);
+  Newton newton(d, settings, stop);
   return newton.run(std::move(guess));
 }
 

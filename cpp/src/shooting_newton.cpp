@@ -131,7 +131,7 @@ class Newton {
     // secant updates correct them and no CVODES pass is needed until a step fails with them.
     if (approximate_G.size() == guess.size()) {
       G_ = approximate_G;
-      if (lu_.factorize(sys_.jacobian(G_, guess, current_.ends))) {
+      if (lu_.factorize(sys_, G_, guess, current_.ends)) {
         fresh_ = false;
         return std::nullopt;
       }
@@ -166,7 +166,7 @@ class Newton {
       return false;
     }
     G_ = std::move(prop.G);
-    if (!lu_.factorize(sys_.jacobian(G_, z, prop.ends))) {
+    if (!lu_.factorize(sys_, G_, z, prop.ends)) {
       failure_ = fail(Status::SingularJacobian, "the Newton matrix is singular" + where);
       return false;
     }
@@ -311,7 +311,7 @@ class Newton {
     // sensitivity pass, so slow contraction is cheaper than a fresh Jacobian.
     secant_update(old_nodes, dT, trial);
     current_ = std::move(trial.prop);
-    if (!lu_.factorize(sys_.jacobian(G_, trial.nodes, current_.ends))) {
+    if (!lu_.factorize(sys_, G_, trial.nodes, current_.ends)) {
       if (!refresh_jacobian(trial.S, trial.nodes, it)) return failure_;
     } else {
       fresh_ = false;

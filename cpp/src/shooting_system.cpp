@@ -117,7 +117,16 @@ void ShootingSystem::add_time_terms(std::vector<Eigen::Triplet<double>>& trips,
   for (int j = 0; j < 4; ++j) trips.emplace_back(col_T, j, gradient[4 + j]);
 }
 
-bool NewtonMatrix::factorize(const SpMat& J) {
+bool NewtonMatrix::factorize(const ShootingSystem& sys, const std::vector<Mat8>& G,
+                             const std::vector<Vec8>& nodes, const std::vector<Vec8>& ends) {
+  blocks_ = !sys.free_T();
+  if (blocks_) {
+    AbdLu::Rows4 initial = AbdLu::Rows4::Zero();
+    initial.leftCols<4>().setIdentity();
+    minus_identity_.resize(G.size(), -Mat8::Identity());
+    return abd_.factorize(initial, G, minus_identity_, terminal_matrix(sys.problem()));
+  }
+  const SpMat J = sys.jacobian(G, nodes, ends);
   if (!analysed_) {
     lu_.analyzePattern(J);
     analysed_ = true;
@@ -127,8 +136,21 @@ bool NewtonMatrix::factorize(const SpMat& J) {
 }
 
 bool NewtonMatrix::correction(const Vec& F, Vec& out) {
-  out = -lu_.solve(F);
-  return lu_.info() == Eigen::Success && out.allFinite();
+  if (!blocks_) {
+    out = -lu_.solve(F);
+    return lu_.info() == Eigen::Success && out.allFinite();
+  }
+  // F's rows: 8 per segment but the last, then the 4 end conditions. The block system's: 4
+  // for x_0, 8 per segment (the last one's defect w_N - phi(z_N-1) is zero), then the 4.
+  const Eigen::Index n = static_cast<Eigen::Index>(minus_identity_.size());
+  Vec b = Vec::Zero(8 * n + 8);
+  b.segment(4, 8 * (n - 1)) = -F.head(8 * (n - 1));
+  b.tail<4>() = -F.tail<4>();
+  const Vec w = abd_.solve(b);
+  out.resize(F.size());
+  out.head<4>() = w.segment<4>(4);
+  out.tail(8 * (n - 1)) = w.segment(8, 8 * (n - 1));
+  return out.allFinite();
 }
 
 LqSolution lq_solution(const Problem& p, const std::vector<double>& t) {
@@ -159,8 +181,7 @@ LqSolution lq_solution(const Problem& p, const std::vector<double>& t) {
   }
   NewtonMatrix lu;
   Vec dS;
-  if (!lu.factorize(sys.jacobian(G, nodes, ends)) ||
-      !lu.correction(sys.residual(nodes, ends), dS)) {
+  if (!lu.factorize(sys, G, nodes, ends) || !lu.correction(sys.residual(nodes, ends), dS)) {
     throw Error("the linear-quadratic guess is singular");
   }
   return {sys.unpack(sys.pack(nodes) + dS, p.x0()), std::move(G)};

@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "abd_lu.hpp"
 #include "ballbeam/integrator.hpp"
 #include "ballbeam/problem.hpp"
 #include "ballbeam/types.hpp"
@@ -62,6 +63,7 @@ class ShootingSystem {
 
   int size() const { return 8 * n_seg_ - 4 + (free_T_ ? 1 : 0); }
   int segments() const { return n_seg_; }
+  const Problem& problem() const { return problem_; }
   bool free_T() const { return free_T_; }
   /// The node times at the unknowns S (those of the mesh when T is fixed).
   std::vector<double> times(const Vec& S) const;
@@ -102,14 +104,24 @@ class ShootingSystem {
   std::vector<double> tau_;  ///< node fractions of T, when T is free
 };
 
-/// A sparse LU whose pattern analysis is done once per system.
+/**
+ * The Newton matrix's LU. With T fixed it is almost block diagonal once the end of the last
+ * segment is an unknown w_N too: rows [C] (x_0 fixed), [G_k  -I] per segment, [E] (the end
+ * conditions on w_N), solved by abd_lu.hpp in a tenth of the instructions SparseLU took on
+ * 14 segments, a fifth on 4 (docs/design-shooting.md). A free T adds a dense column and row;
+ * that system keeps a sparse LU whose pattern analysis is done once.
+ */
 class NewtonMatrix {
  public:
-  bool factorize(const SpMat& J);
+  bool factorize(const ShootingSystem& sys, const std::vector<Mat8>& G,
+                 const std::vector<Vec8>& nodes, const std::vector<Vec8>& ends);
   /// -J^{-1} F; false when the result is not finite (a numerically singular matrix).
   bool correction(const Vec& F, Vec& out);
 
  private:
+  bool blocks_ = false;  ///< the last factorisation was the block one
+  AbdLu abd_;
+  std::vector<Mat8> minus_identity_;
   Eigen::SparseLU<SpMat, Eigen::COLAMDOrdering<int>> lu_;
   bool analysed_ = false;
 };

@@ -30,11 +30,12 @@ bb::Problem hard() {
                      bb::Vec4(10.0, 1.0, 10.0, 1.0), 0.1);
 }
 
-/// A long shooting solve: from x0 = (-6, 0, 1, 0) of the paper's problem neither the LQ guess,
-/// the collocation seed nor the finer meshes converge, and the continuation in x0 stalls
-/// after about 7 s.
+/// A long shooting solve: from x0 = (6, 0, -0.75, 0) of the paper's problem (costates near
+/// 1e6) the collocation seed needs a continuation in x0 and a graded mesh of 6228 intervals,
+/// shooting 1038 segments: about 1.5 s in a Release build. (The map's unsolvable
+/// (-6, 0, 1, 0), used before, now fails within about 0.1 s.)
 bb::Problem slow_for_shooting() {
-  return bb::Problem(0.7143, 9.81, 6.0, bb::Vec4(-6.0, 0.0, 1.0, 0.0), bb::Vec4::Zero(),
+  return bb::Problem(0.7143, 9.81, 6.0, bb::Vec4(6.0, 0.0, -0.75, 0.0), bb::Vec4::Zero(),
                      bb::Vec4::Ones(), 1.0);
 }
 

@@ -12,12 +12,12 @@
  *     z_{k+1/2} = (z_k + z_{k+1}) / 2 + h_k / 8 (F_k - F_{k+1})
  *     E z_N - e = 0  (terminal_residual: x(T) = xf, or transversality)  (4)
  *
- * The Jacobian is exact (from dF/dz, hamiltonian_jacobian) and almost block diagonal; Eigen's
- * SparseLU factorises it. Unlike shooting, no unstable mode can grow between two mesh points,
- * so Newton converges from a poor start (COLNEW's: x linear from x0 to xf, costates zero),
- * where shooting's linear-quadratic guess cannot even be integrated. The damping is
- * Deuflhard's natural monotonicity test, as in shooting (its norm relative to max(|z|, 1)).
- * Its solution, accurate to O(h^4), starts multiple shooting, which gives the answer to the
+ * The Jacobian is exact (from dF/dz, hamiltonian_jacobian) and almost block diagonal; a block
+ * LU with partial pivoting factorises it (cpp/src/abd_lu.hpp). Unlike shooting, no unstable mode
+ * can grow between two mesh points, so Newton converges from a poor start (COLNEW's: x linear from
+ * x0 to xf, costates zero), where shooting's linear-quadratic guess cannot even be integrated. The
+ * damping is Deuflhard's natural monotonicity test, as in shooting (its norm relative to max(|z|,
+ * 1)). Its solution, accurate to O(h^4), starts multiple shooting, which gives the answer to the
  * solve's tolerance, and the Jacobi test (docs/design-shooting.md).
  */
 #ifndef BALLBEAM_BVP_COLLOCATION_HPP
@@ -55,7 +55,7 @@ Eigen::VectorXd bvp_residual(const Problem& problem, const std::vector<double>& 
                              const std::vector<Vec8>& z);
 
 /// Its exact Jacobian with respect to [z_0, ..., z_N], dense (for tests; the solver
-/// assembles the same blocks into a sparse matrix).
+/// factorises the same blocks).
 Eigen::MatrixXd bvp_jacobian(const Problem& problem, const std::vector<double>& t,
                              const std::vector<Vec8>& z);
 

@@ -10,7 +10,8 @@
  *     x-part of phi_{N-1}(z_{N-1}) - xf = 0        (terminal state)
  *
  * Their Jacobian is block bidiagonal with the sensitivity matrices G_k = d phi_k / d z_k
- * from CVODES's forward sensitivities; it is factorised by a sparse LU. The Newton method is
+ * from CVODES's forward sensitivities; it is factorised by a block LU (a sparse LU when T is
+ * free). The Newton method is
  * damped with Deuflhard's natural monotonicity test (the simplified Newton correction must
  * shrink), which is affine invariant and so insensitive to the very different scales of x
  * and lambda.
