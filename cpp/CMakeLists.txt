@@ -27,7 +27,11 @@ add_library(ballbeam_core STATIC
 )
 target_include_directories(ballbeam_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_features(ballbeam_core PUBLIC cxx_std_17)
-target_compile_definitions(ballbeam_core PUBLIC BALLBEAM_VERSION="${PROJECT_VERSION}")
+# Products of 8 x 8 blocks coefficient-wise, not by Eigen's GEMM kernel (which counts 8 as
+# large): 4-7 % fewer instructions in a solve (docs/design-shooting.md, "The design", item 8).
+# Public, so that every translation unit built against the core agrees.
+target_compile_definitions(ballbeam_core PUBLIC BALLBEAM_VERSION="${PROJECT_VERSION}"
+  EIGEN_CACHEFRIENDLY_PRODUCT_THRESHOLD=16)
 target_compile_options(ballbeam_core PRIVATE
   $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic>)
 target_link_libraries(ballbeam_core
