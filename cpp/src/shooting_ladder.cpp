@@ -36,6 +36,12 @@ constexpr int kSeedRefinement = 2;
 /// converged in at most 10 over issue 24's map, bench_broad.py's and bench.py's cases (3-4 on
 /// most), and the first seed at x0 = (6, 0, -0.75, 0) took 43-59 iterations, 1.5 s, to stall.
 constexpr int kSeedIterations = 15;
+/// Newton from the first seed also stops when a correction grows to this many times the first
+/// one: at x0 = (+-6, 0, -+0.75, 0) the corrections grew from 31 to 335 by the third iteration
+/// and to 1.5e4 by the fifteenth, five CVODES passes on 1038 segments (1.5 s in all, 0.9 s
+/// now). Over the other 153 problems of the map, the broad list and bench.py's cases no
+/// iteration count or answer changed (at 4 times, neither).
+constexpr double kSeedCorrectionGrowth = 10.0;
 /// The LQ guess's probe goes before the collocation seed where the terms its linearisation
 /// neglects stay within this fraction of the linear one along it (lq_nonlinearity). Measured
 /// on 156 problems (issue 24's map, tools/bench_broad.py's and tools/bench.py's cases; C++
@@ -184,8 +190,10 @@ NewtonOutcome from_collocation(const Problem& problem, const ShootingOptions& op
     }
     const ShootingSystem sys(problem, seed.node_times);
     NewtonSettings settings = newton_settings(options);
-    if (refinement < kSeedRefinement)
+    if (refinement < kSeedRefinement) {
       settings.max_iter = std::min(settings.max_iter, kSeedIterations);
+      settings.max_correction_growth = kSeedCorrectionGrowth;
+    }
     result = newton(sys, flows, problem.x0(), seed.nodes, settings, stop, {});
     out.iterations += result.iterations;
     if (options.verbose) {

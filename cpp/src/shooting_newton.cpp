@@ -67,6 +67,13 @@ class Newton {
       }
       scale_ = S_.cwiseAbs().cwiseMax(1.0);
       norm_dx_ = scaled_norm(dx_, scale_);
+      if (it == 1) first_norm_dx_ = norm_dx_;
+      if (settings_.max_correction_growth > 0.0 &&
+          norm_dx_ > settings_.max_correction_growth * first_norm_dx_) {
+        return fail(Status::LineSearchFailure,
+                    "the Newton corrections grew " + format_number(norm_dx_ / first_norm_dx_) +
+                        "-fold in " + std::to_string(it) + " iterations");
+      }
       predict_damping();
       Trial trial;
       const Step step = damped_step(it, trial);
@@ -360,6 +367,7 @@ class Newton {
   Vec S_, F_, dx_, scale_;
   Propagation current_;  ///< the residual pass at S_
   double norm_dx_ = 0.0;
+  double first_norm_dx_ = 0.0;
   double lambda_ = 1.0;
   bool fresh_ = true;
   int small_steps_ = 0;

@@ -51,6 +51,9 @@ struct NewtonSettings {
   /// CVODES pass; the LQ guess's probe before the collocation seed does not (on far states
   /// such passes along spinning trajectories were two thirds of a solve).
   bool retry_fresh = true;
+  /// The iteration is given up when a Newton correction exceeds this many times the first one
+  /// (0: never): the iterates are leaving the guess's neighbourhood.
+  double max_correction_growth = 0.0;
 };
 
 /// The Newton method on the system `sys` with x(0) = x0 from `guess`. `approximate_G`: blocks

@@ -112,6 +112,9 @@ TEST(BvpCollocation, ReachesAFarStateByContinuationInX0WhereTheStraightLineFails
   const bb::Solution sol = bb::solve_shooting(p);
   ASSERT_TRUE(sol.converged()) << sol.message;
   EXPECT_TRUE(sol.second_order.minimum);
+  // Newton from that seed is given up once its corrections have grown tenfold (3 iterations,
+  // where it took the 15 allowed before), then converges from the finer seed (12): measured 15.
+  EXPECT_LE(sol.iterations, 20) << sol.message;
   // COLNEW's digits as printed (JSON of colnew_peer.py), relative to max(|z|, 1); ours agreed
   // to 1.3e-12 at tol 1e-10.
   const bb::Vec8 colnew = (bb::Vec8() << 6.0, 0.0, -0.75, 0.0, 75001.05490586167, 91010.71847512375,
