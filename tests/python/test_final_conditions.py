@@ -43,19 +43,21 @@ def free_time() -> Solution:
 # -- the paper's case is unchanged ----------------------------------------------------------
 
 
-#: How far collocation's answers (and the hybrid's, seeded by them) may move from the reference
-#: by rounding, relative to max(|v|, 1): since the collocation's Jacobian and Hessian became
-#: dense blocks and Ipopt starts from the LQ guess's multipliers, MUMPS orders and factors its
-#: KKT matrix differently and Ipopt's first iterate differs (measured: 1.9e-15 in the
-#: collocation's z(0), 3.4e-15 in the hybrid's x4), far below the solve's tol of 1e-10.
+#: How far the answers may move from the reference by rounding, relative to max(|v|, 1): since
+#: the collocation's Jacobian and Hessian became dense blocks and Ipopt starts from the LQ
+#: guess's multipliers, MUMPS orders and factors its KKT matrix differently and Ipopt's first
+#: iterate differs (measured: 1.9e-15 in the collocation's z(0), 3.4e-15 in the hybrid's x4);
+#: since shooting's Newton matrix is factorised by the block LU (abd_lu.hpp) instead of
+#: SparseLU, its corrections round differently (measured: 8.9e-16 in z(0), 7.4e-15 in x4). All
+#: far below the solve's tol of 1e-10.
 ROUNDING = 1e-13
 
 
 @pytest.mark.parametrize("method", ["shooting", "collocation", "hybrid"])
 def test_the_papers_case_is_unchanged(method: str) -> None:
     # Written by the build of 83f0c35, before the final conditions existed (float.hex): z(0),
-    # J and, as "x_last", the last state component x4 on the whole output grid. Shooting's
-    # are unchanged bit for bit; collocation's and the hybrid's to ROUNDING.
+    # J and, as "x_last", the last state component x4 on the whole output grid, unchanged to
+    # ROUNDING.
     reference = json.loads((DATA / "paper_bits_83f0c35.json").read_text())[method]
     solution = solve(Problem(), method=method)
     pairs = {
@@ -64,12 +66,9 @@ def test_the_papers_case_is_unchanged(method: str) -> None:
         "x_last": (solution.x[-1], reference["x_last"]),
     }
     for name, (values, bits) in pairs.items():
-        if method == "shooting":
-            assert [float(v).hex() for v in values] == bits, name
-        else:
-            expected = np.array([float.fromhex(v) for v in bits])
-            scale = np.maximum(np.abs(expected), 1.0)
-            assert np.max(np.abs(np.asarray(values) - expected) / scale) <= ROUNDING, name
+        expected = np.array([float.fromhex(v) for v in bits])
+        scale = np.maximum(np.abs(expected), 1.0)
+        assert np.max(np.abs(np.asarray(values) - expected) / scale) <= ROUNDING, name
 
 
 # -- free final components ----------------------------------------------------------------
