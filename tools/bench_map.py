@@ -12,7 +12,8 @@ skipped with a message when it is not built) from its own straight-line start. E
 converged point is timed ``--repeats`` times (medians); a failure is timed once.
 
 Equal achieved accuracy, as ``tools/bench.py`` compares: a reference per point is our solve
-at tol 1e-13 (1e-12 where that does not converge); COLNEW runs at tol 1e-6, 1e-8 and 1e-10,
+at tol 1e-13 (1e-12, then 1e-11, where that does not converge); COLNEW runs at tol 1e-6, 1e-8
+and 1e-10,
 and its fastest run within 1e-10 of the reference (relative to max(|z|, 1), the norm our
 ``tol`` is defined in) counts. A point
 where COLNEW's z(0) is more than 1e-3 from ours is another extremal; one nearer, but not within
@@ -48,6 +49,8 @@ COLNEW_TOLS = (1e-6, 1e-8, 1e-10)
 OTHER = 1e-3
 #: Achieved accuracy both solvers must meet, relative to max(|z|, 1).
 TARGET = 1e-10
+#: Tolerances of the reference solve, tightest first: the first that converges is the reference.
+REFERENCE_TOLS = (1e-13, 1e-12, 1e-11)
 
 #: Runs in COLNEW's venv: the peer module's make_problem and solve over every problem (given as
 #: the keyword arguments of ``bb.Problem``, every field present), one JSON record per tol.
@@ -88,7 +91,7 @@ def _ours(x01: float, x03: float, repeats: int) -> dict:
 
 def ours_record(problem: bb.Problem, repeats: int) -> dict:
     """The default solve of ``problem`` timed ``repeats`` times (once if it fails), with its
-    error in z(0) against our solve at tol 1e-13 (1e-12 where that does not converge)."""
+    error in z(0) against our solve at the tightest of REFERENCE_TOLS that converges."""
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -99,9 +102,13 @@ def ours_record(problem: bb.Problem, repeats: int) -> dict:
     record = {"status": solution.status.value}
     record.update(time_s=statistics.median(times), converged=solution.converged)
     if solution.converged:
-        reference = bb.solve(problem, tol=1e-13)
-        if not reference.converged:  # 1e-13 can be out of reach where |z| is ~1e4
-            reference = bb.solve(problem, tol=1e-12)
+        # The tightest tol that converges: where |z| reaches 1e4-1e6 Newton's corrections stall
+        # at a rounding floor of about 1e-12 (relative), so 1e-13 and even 1e-12 can be out of
+        # reach; 1e-11 is still ten times tighter than the comparison's TARGET.
+        for tol in REFERENCE_TOLS:
+            reference = bb.solve(problem, tol=tol)
+            if reference.converged:
+                break
         scale = np.maximum(np.abs(reference.z0), 1.0)
         record.update(cost=solution.cost, z0=solution.z0.tolist(), method=solution.method)
         record.update(minimum=solution.minimum)
@@ -298,7 +305,8 @@ def render(data: dict) -> str:
         "The map of issue 24: x0 = (x0_1, 0, x0_3, 0), the paper's other settings; ours at "
         f"tol 1e-10 (default method), COLNEW at tol {', '.join(map(str, COLNEW_TOLS))}, each "
         f"point timed {data['repeats']} times (medians), compared at equal achieved accuracy "
-        f"({TARGET:g} relative, against our solve at tol 1e-13)."
+        f"({TARGET:g} relative, against our solve at tol 1e-13, or 1e-12 or 1e-11 where the "
+        "tighter one does not converge)."
     )
     lines, _ = _summary(data)
     return intro + "\n\n" + "\n".join(lines)
