@@ -17,6 +17,12 @@ namespace {
 using namespace ballbeam::sundials;  // Cvodes, check, flag_name, guarded, view
 
 constexpr int kNz = 8;
+/// Each restart's first step, as a fraction of the span. CVODES's own estimate (cvHin) costs
+/// evaluations of F and of the sensitivities at every segment's restart; after a small first
+/// step CVODES grows the next one by up to 10^4 at once. Measured (callgrind): 4-5 % fewer
+/// instructions on the paper's case, `large_x0_weights` and `hard`, 10 % on `long_horizon`;
+/// 1e-3 to 1e-6 differ by under 1 %.
+constexpr double kFirstStepFraction = 1e-4;
 
 // The callbacks below never let an exception escape into C: guarded() stores it and returns
 // -1 (unrecoverable), and Integrator::integrate rethrows it once CVODES has returned.
@@ -86,6 +92,7 @@ void restart(const Cvodes& cv, const SegmentRequest& req) {
     check(CVodeSetQuadErrCon(mem, req.cost ? SUNTRUE : SUNFALSE), "CVodeSetQuadErrCon");
   }
   check(CVodeSetStopTime(mem, req.t1), "CVodeSetStopTime");
+  check(CVodeSetInitStep(mem, kFirstStepFraction * (req.t1 - req.t0)), "CVodeSetInitStep");
 }
 
 /// Add the counters of the last integration to `stats`; returns its steps.

@@ -95,6 +95,8 @@ TEST(Result, OfAFailedSolveHasNoTrajectoryAndNanNumbers) {
   bb::ShootingOptions options;
   options.max_iter = 1;
   options.continuation = false;
+  // A mesh of the user's: no collocation seed, from which one iteration can converge.
+  options.segments = 4;
   const bb::Result r = bb::make_result(bb::solve_shooting(bb::Problem{}, options));
   EXPECT_FALSE(r.converged());
   EXPECT_TRUE(r.t.empty() && r.z.empty() && r.u.empty() && r.hamiltonian.empty());

@@ -15,17 +15,23 @@ namespace bb = ballbeam;
 namespace {
 
 /// The paper's problem from x0 = (-3, 0, -1, 0): shooting from the LQ guess on the automatic
-/// mesh of 4 segments converges (in 48 iterations) to an extremal with J = 138.136, a saddle;
+/// mesh of 4 segments converged (in 48 iterations) to an extremal with J = 138.136, a saddle;
 /// collocation, the hybrid and COLNEW find J = 18.5558527 (issue 24).
 bb::Problem far_state() {
   return bb::Problem(0.7143, 9.81, 6.0, bb::Vec4(-3.0, 0.0, -1.0, 0.0), bb::Vec4::Zero(),
                      bb::Vec4::Ones(), 1.0);
 }
 
-/// The LQ guess alone, on that mesh with all its iterations: a user's mesh takes no seed.
-bb::ShootingOptions lq_guess_only() {
+/// A start on 4 segments near that saddle: its nodes to 3 digits (at t = 0, 1.5, 3, 4.5, from
+/// the LQ guess's 48 iterations on the automatic mesh before the CVODES passes' first step was
+/// set, after which that path went on to the minimum). A user's start takes no seed.
+bb::ShootingOptions near_saddle() {
   bb::ShootingOptions o;
-  o.segments = 4;
+  o.initial_nodes = {
+      (bb::Vec8() << -3.0, 0.0, -1.0, 0.0, 47.2, 45.7, -105.0, -33.4).finished(),
+      (bb::Vec8() << -0.78, 2.24, -0.299, 2.10, 3.97, 4.57, -3.63, 6.21).finished(),
+      (bb::Vec8() << 0.678, -0.464, 0.140, -0.438, 0.723, -0.978, 3.13, -0.486).finished(),
+      (bb::Vec8() << 0.0207, -0.121, -0.0547, 0.0855, -0.101, 0.112, -1.07, -0.0944).finished()};
   return o;
 }
 
@@ -41,7 +47,7 @@ TEST(SecondOrder, ThePapersOptimumIsAMinimum) {
 }
 
 TEST(SecondOrder, ShootingsSaddleAtAFarStateIsRejectedWithItsConjugatePoints) {
-  const bb::Solution sol = bb::solve_shooting(far_state(), lq_guess_only());
+  const bb::Solution sol = bb::solve_shooting(far_state(), near_saddle());
   ASSERT_EQ(sol.status, bb::Status::NotAMinimum) << sol.message;
   // The rejected extremal is kept on the raw solution; its J is the issue's 138.1361496088
   // (10 digits; tol 1e-10 leaves J good to about 1e-9 relative).
@@ -59,7 +65,7 @@ TEST(SecondOrder, ShootingsSaddleAtAFarStateIsRejectedWithItsConjugatePoints) {
 }
 
 TEST(SecondOrder, AfterASaddleTheSolveReportsTheMinimumFromTheCollocationSeed) {
-  const bb::Result r = bb::solve(far_state(), bb::Method::Shooting, lq_guess_only(), {});
+  const bb::Result r = bb::solve(far_state(), bb::Method::Shooting, near_saddle(), {});
   ASSERT_TRUE(r.converged()) << r.message;
   // Shooting from the collocation seed finds it (the hybrid would be the next resort).
   EXPECT_EQ(r.method, bb::Method::Shooting);
@@ -77,7 +83,7 @@ TEST(SecondOrder, AfterASaddleTheSolveReportsTheMinimumFromTheCollocationSeed) {
 }
 
 TEST(SecondOrder, ARejectedExtremalIsNotAnAnswerInAResult) {
-  const bb::Result r = bb::make_result(bb::solve_shooting(far_state(), lq_guess_only()));
+  const bb::Result r = bb::make_result(bb::solve_shooting(far_state(), near_saddle()));
   EXPECT_EQ(r.status, bb::Status::NotAMinimum);
   EXPECT_TRUE(std::isnan(r.cost));
   EXPECT_TRUE(r.z.empty());

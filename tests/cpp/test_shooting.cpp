@@ -191,6 +191,8 @@ TEST(Shooting, IterationLimitIsReportedNotHidden) {
   bb::ShootingOptions o;
   o.max_iter = 1;
   o.continuation = false;
+  // A mesh of the user's: no collocation seed, from which one iteration can converge.
+  o.segments = 4;
   const bb::Solution sol = bb::solve_shooting(bb::Problem{}, o);
   EXPECT_FALSE(sol.converged());
   EXPECT_EQ(sol.status, bb::Status::MaxIterations);

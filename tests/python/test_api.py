@@ -466,7 +466,7 @@ def test_solve_honours_segments_and_output_points() -> None:
 
 
 def test_solve_reports_non_convergence_without_raising() -> None:
-    solution = solve(max_iter=1, continuation=False)
+    solution = solve(max_iter=1, continuation=False, segments=4)
     assert solution.converged is False
     assert solution.status is not Status.converged
     assert isinstance(solution.status, Status)
@@ -598,7 +598,7 @@ def test_write_output_rejects_unknown_suffix(paper: Solution, tmp_path: Path) ->
 
 
 def test_failed_solution_serialises(tmp_path: Path) -> None:
-    failed = solve(max_iter=1, continuation=False)
+    failed = solve(max_iter=1, continuation=False, segments=4)
     for name in ("failed.json", "failed.csv", "failed.npz"):
         write_output(failed, tmp_path / name)
     document = json.loads((tmp_path / "failed.json").read_text(encoding="utf-8"))

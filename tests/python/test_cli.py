@@ -183,7 +183,7 @@ def test_non_convergence_exits_1_and_prints_the_result(
 ) -> None:
     # One Newton iteration per mesh and no continuation: the paper's case needs about 14.
     # (With continuation, 17 short steps of 1 iteration each reach it.)
-    code, out, _ = run(capsys, "solve", "--max-iter", "1", "--no-continuation")
+    code, out, _ = run(capsys, "solve", "--max-iter", "1", "--no-continuation", "--segments", "4")
     assert code == 1
     status = summary_field(out, "status")
     assert status != "converged"
@@ -191,7 +191,9 @@ def test_non_convergence_exits_1_and_prints_the_result(
 
 
 def test_non_convergence_json(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "solve", "--max-iter", "1", "--no-continuation", "--json")
+    code, out, _ = run(
+        capsys, "solve", "--max-iter", "1", "--no-continuation", "--segments", "4", "--json"
+    )
     assert code == 1
     document = json.loads(out)
     assert SUMMARY_KEYS <= set(document)
@@ -358,7 +360,15 @@ def test_output_written_when_not_converged(
 ) -> None:
     target = tmp_path / "failed.json"
     code, _, _ = run(
-        capsys, "solve", "--max-iter", "1", "--no-continuation", "--output", str(target)
+        capsys,
+        "solve",
+        "--max-iter",
+        "1",
+        "--no-continuation",
+        "--segments",
+        "4",
+        "--output",
+        str(target),
     )
     assert code == 1
     assert json.loads(target.read_text(encoding="utf-8"))["converged"] is False
@@ -379,7 +389,7 @@ def test_module_entry_point() -> None:
     ("argv", "code", "message"),
     [
         (["solve", "--x0", "-1.5,0.4,0.1,-0.2", "--T", "-1"], 2, "T must be a finite number"),
-        (["solve", "--max-iter", "1", "--no-continuation"], 1, ""),
+        (["solve", "--max-iter", "1", "--no-continuation", "--segments", "4"], 1, ""),
         (["solve", "--what"], 2, "unrecognized arguments"),
     ],
 )

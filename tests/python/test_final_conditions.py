@@ -51,13 +51,18 @@ def free_time() -> Solution:
 #: SparseLU, its corrections round differently (measured: 8.9e-16 in z(0), 7.4e-15 in x4). All
 #: far below the solve's tol of 1e-10.
 ROUNDING = 1e-13
+#: The hybrid's polish is shooting's Newton from the collocation, which stops wherever its
+#: correction first falls below tol: since each CVODES restart's first step is set, its
+#: Jacobians differ in their last digits and it stops at another iterate (measured: 1.3e-12 in
+#: z(0)). Still a tenth of tol.
+POLISHED = 1e-11
 
 
 @pytest.mark.parametrize("method", ["shooting", "collocation", "hybrid"])
 def test_the_papers_case_is_unchanged(method: str) -> None:
     # Written by the build of 83f0c35, before the final conditions existed (float.hex): z(0),
     # J and, as "x_last", the last state component x4 on the whole output grid, unchanged to
-    # ROUNDING.
+    # ROUNDING (the hybrid's to POLISHED).
     reference = json.loads((DATA / "paper_bits_83f0c35.json").read_text())[method]
     solution = solve(Problem(), method=method)
     pairs = {
@@ -68,7 +73,8 @@ def test_the_papers_case_is_unchanged(method: str) -> None:
     for name, (values, bits) in pairs.items():
         expected = np.array([float.fromhex(v) for v in bits])
         scale = np.maximum(np.abs(expected), 1.0)
-        assert np.max(np.abs(np.asarray(values) - expected) / scale) <= ROUNDING, name
+        bound = POLISHED if method == "hybrid" else ROUNDING
+        assert np.max(np.abs(np.asarray(values) - expected) / scale) <= bound, name
 
 
 # -- free final components ----------------------------------------------------------------

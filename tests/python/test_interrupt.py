@@ -42,8 +42,10 @@ from ballbeam_cpp.cli import main
 HARD = Problem(T=20.0, x0=(-3.0, 0.5, 0.3, -0.5), Q=(10.0, 1.0, 10.0, 1.0), R=0.1)
 
 #: Solves of at least ~1 s to interrupt, and what they are made of (measured as above):
-#: shooting with R = 0.01 and T = 45 on a mesh of 1942 segments from the LQ guess, 1.2 s (47
-#: Newton iterations; on its own mesh, from the collocation seed, it takes 0.1 s, and the
+#: shooting with R = 0.01 and T = 80 on a mesh of 3452 segments from the LQ guess, 1.3-1.6 s
+#: (44-65 Newton iterations; with T = 45 on 1942 segments, 1.2 s before the block LU, it took
+#: 0.75-0.8 s, too close to the 0.4 s of CPU two workers spend before DELAY_S; on its own mesh,
+#: from the collocation seed, it takes 0.1 s, and the
 #: T = 20 case 0.02 s); collocation with mesh refinement from 3200 intervals to tol 1e-10,
 #: 1.8-2.0 s in 10 Ipopt solves of at most 3472 intervals (a poll per Ipopt iteration, the
 #: longest step being one solve's set-up, well below 0.2 s; from 400 intervals it took 0.55 s
@@ -52,7 +54,7 @@ HARD = Problem(T=20.0, x0=(-3.0, 0.5, 0.3, -0.5), Q=(10.0, 1.0, 10.0, 1.0), R=0.
 #: seed fails and it goes on from the LQ guess (on its own coarse mesh of 1136 intervals it
 #: takes 0.4 s since the dense blocks).
 LONG: dict[str, tuple[Problem, dict[str, Any]]] = {
-    "shooting": (HARD.replace(R=0.01, T=45.0), {"segments": 1942}),
+    "shooting": (HARD.replace(R=0.01, T=80.0), {"segments": 3452}),
     "collocation": (HARD, {"intervals": 3200, "mesh_tol": 1e-10}),
     "hybrid": (HARD.replace(R=0.01, T=45.0), {"intervals": 4000}),
 }

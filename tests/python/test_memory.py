@@ -39,8 +39,8 @@ def _solves(count: int) -> None:
         kind = i % 10
         if kind < 7:  # converged shooting
             assert solve(problem).converged
-        elif kind < 9:  # failed shooting: one Newton iteration, no continuation
-            assert not solve(problem, max_iter=1, continuation=False).converged
+        elif kind < 9:  # failed shooting: one Newton iteration on a mesh of 4, no continuation
+            assert not solve(problem, max_iter=1, continuation=False, segments=4).converged
         else:  # collocation on a small mesh
             solve(problem, "collocation", intervals=20)
 

@@ -123,7 +123,7 @@ def test_a_copy_pickles_again(solution: Solution) -> None:
 # collocation whose bound |r| <= 1 excludes x0 (r = 2), which Ipopt reports infeasible; the
 # hybrid on a horizon too short for the ball to come to rest, again with one iteration.
 FAILURES = {
-    "shooting": (Problem(), {"max_iter": 1, "continuation": False}),
+    "shooting": (Problem(), {"max_iter": 1, "continuation": False, "segments": 4}),
     "collocation": (Problem(r_max=1.0), {"intervals": 20}),
     "hybrid": (Problem(T=1.0), {"max_iter": 1, "continuation": False}),
 }

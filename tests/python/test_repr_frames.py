@@ -151,7 +151,7 @@ def test_html_without_matplotlib_has_no_figure(
 
 
 def test_failed_solution_shows_its_status_without_a_figure() -> None:
-    failed = solve(Problem(), max_iter=1, continuation=False)
+    failed = solve(Problem(), max_iter=1, continuation=False, segments=4)
     assert failed.status == "max_iterations" and failed.t.size == 0
     markup = Markup(failed._repr_html_())
     assert "max_iterations" in markup.text and "nan" in markup.cells

@@ -1,7 +1,7 @@
 """The second-order (Jacobi) test: an extremal that is not a minimum is never the answer.
 
 At x0 = (-3, 0, -1, 0) of the paper's problem (and its mirror image) shooting from the LQ guess
-converges to an extremal with J = 138.136, a saddle of J; collocation, the hybrid and COLNEW
+converged to an extremal with J = 138.136, a saddle of J; collocation, the hybrid and COLNEW
 find the minimum J = 18.5558527 (issue 24). The Jacobi test in the core integrates the
 linearised state/costate system backward from T; here an independent forward computation
 (scipy's DOP853 on the variational equation, with the core's dF/dz) checks it through the
@@ -60,12 +60,30 @@ def _forward_conjugate_times(problem: Problem, node_times: Array, nodes: Array) 
     return times
 
 
+#: A start on 4 segments near the saddle at FAR_STATES[0]: its nodes at t = 0, 1.5, 3, 4.5 to 3
+#: digits, one node a row (from the LQ guess's 48 iterations on the automatic mesh, before the
+#: CVODES passes' first step was set, after which that path went on to the minimum). At the
+#: mirror state the saddle is the mirror image, -z (F and J are odd and even in z).
+NEAR_SADDLE = np.array(
+    [
+        [-3.0, 0.0, -1.0, 0.0, 47.2, 45.7, -105.0, -33.4],
+        [-0.78, 2.24, -0.299, 2.10, 3.97, 4.57, -3.63, 6.21],
+        [0.678, -0.464, 0.140, -0.438, 0.723, -0.978, 3.13, -0.486],
+        [0.0207, -0.121, -0.0547, 0.0855, -0.101, 0.112, -1.07, -0.0944],
+    ]
+)
+
+
+def _near_saddle(x0: tuple[float, ...]) -> Array:
+    """NEAR_SADDLE for FAR_STATES[0], its mirror image for FAR_STATES[1]."""
+    return NEAR_SADDLE if x0 == FAR_STATES[0] else -NEAR_SADDLE
+
+
 def _shooting(problem: Problem) -> _core.ShootingResult:
-    """Shooting alone from the LQ guess on the automatic mesh of 4 segments with all its
-    iterations (a user's mesh takes no collocation seed), without the search for a minimum
-    that solve() adds: at FAR_STATES it converges to the saddle, in 48 iterations."""
+    """Shooting alone from near the saddle (a user's start takes no collocation seed), without
+    the search for a minimum that solve() adds: it converges to the saddle."""
     options = _core.ShootingOptions()
-    options.segments = 4
+    options.initial_nodes = list(_near_saddle(tuple(problem.x0)))
     return _core.solve_shooting(problem.to_core(), options)
 
 
@@ -116,8 +134,8 @@ def test_the_default_solve_gives_the_minimum_at_far_states(x0: tuple[float, ...]
     assert solution.minimum is True
     assert solution.method == "shooting" and "from a collocation" in solution.message
     assert solution.cost == pytest.approx(FAR_MINIMUM, abs=5e-8)
-    # On the mesh where the LQ guess reaches the saddle, the solve says so and goes on.
-    after_saddle = solve(problem, segments=4)
+    # From a start near the saddle shooting reaches it; the solve says so and goes on.
+    after_saddle = solve(problem, initial_guess=_near_saddle(x0))
     assert after_saddle.converged and after_saddle.minimum is True, after_saddle.message
     assert "not a minimum" in after_saddle.message and "138.136" in after_saddle.message
     assert after_saddle.cost == pytest.approx(FAR_MINIMUM, abs=5e-8)
