@@ -28,6 +28,7 @@
 #include <array>
 #include <cmath>
 #include <cstddef>
+#include <utility>
 #include <vector>
 
 #include "ballbeam/types.hpp"
@@ -102,17 +103,28 @@ class AbdLu {
 
   /// Eight steps of elimination with partial pivoting on w's first eight columns.
   static bool eliminate(Window& w, std::array<int, 8>& pivot) {
-    for (int j = 0; j < 8; ++j) {
-      Eigen::Index p = 0;
-      const double size = w.col(j).tail(12 - j).cwiseAbs().maxCoeff(&p);
-      if (!(size > 0.0) || !std::isfinite(size)) return false;
-      p += j;
-      pivot[static_cast<std::size_t>(j)] = static_cast<int>(p);
-      if (p != j) w.row(j).swap(w.row(p));
-      w.col(j).tail(11 - j) /= w(j, j);
-      w.bottomRightCorner(11 - j, 15 - j).noalias() -=
-          w.col(j).tail(11 - j) * w.row(j).tail(15 - j);
-    }
+    return eliminate_steps(w, pivot, std::make_integer_sequence<int, 8>{});
+  }
+  template <int... J>
+  static bool eliminate_steps(Window& w, std::array<int, 8>& pivot,
+                              std::integer_sequence<int, J...> /*steps*/) {
+    return (eliminate_step<J>(w, pivot) && ...);
+  }
+
+  /// Step J of the elimination, on fixed-size blocks: the window's sizes are known at compile
+  /// time, so Eigen unrolls and vectorises the rank-one update (dynamic-size blocks of a
+  /// fixed-size matrix were 10 % of `large_x0_weights`'s instructions, in the seed).
+  template <int J>
+  static bool eliminate_step(Window& w, std::array<int, 8>& pivot) {
+    Eigen::Index p = 0;
+    const double size = w.col(J).template tail<12 - J>().cwiseAbs().maxCoeff(&p);
+    if (!(size > 0.0) || !std::isfinite(size)) return false;
+    p += J;
+    pivot[static_cast<std::size_t>(J)] = static_cast<int>(p);
+    if (p != J) w.row(J).swap(w.row(p));
+    w.col(J).template tail<11 - J>() /= w(J, J);
+    w.template bottomRightCorner<11 - J, 15 - J>().noalias() -=
+        w.col(J).template tail<11 - J>() * w.row(J).template tail<15 - J>();
     return true;
   }
 
