@@ -28,13 +28,21 @@ constexpr long kMaxSteps = 100000;
 constexpr double kBlowup = 1e10;
 /// The bisection locating a conjugate point stops at this fraction of T.
 constexpr double kLocateTol = 1e-9;
+/// The screening pass: a test at kScreenTol with its own floor (kScreenFloor, the same
+/// hundredfold margin over the tolerance as kJacobiFloor's). Its answer stands when it finds a
+/// minimum with every sample after the first trusted one trusted; anything else (a sign
+/// change, a sample below its floor) is decided by the test at the caller's tolerance.
+constexpr double kScreenTol = 1e-7;
+constexpr double kScreenFloor = 100.0 * kScreenTol;
 
 // odeint copies the stepper into its controller, std::array work space and all, before the
 // work space is first written; GCC takes the copy for a use of uninitialised values (as in
-// flow.cpp).
+// flow.cpp). Kept out of line so that the warning, if any, is raised here and nowhere else.
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+[[gnu::noinline]]
 #endif
 auto make_stepper(double tol) {
   return odeint::make_controlled(tol, tol, odeint::runge_kutta_fehlberg78<State>());
@@ -68,13 +76,14 @@ struct BackwardRhs {
 struct Sample {
   double det = 0.0;
   double sigma_min = 0.0;
-  bool trusted() const { return sigma_min > kJacobiFloor; }
+  double floor = kJacobiFloor;
+  bool trusted() const { return sigma_min > floor; }
   int sign() const { return det > 0.0 ? 1 : -1; }
 };
 
 /// Replace Y by the orthonormal Q of Y = Q R with diag(R) > 0 (same span, same sign of
-/// det X) and sample it.
-Sample normalise(State& y) {
+/// det X) and sample it, trusting it above `floor`.
+Sample normalise(State& y, double floor) {
   auto Y = basis_of(y);
   const Eigen::HouseholderQR<Basis> qr(Y);
   Basis Q = qr.householderQ() * Basis::Identity();
@@ -86,8 +95,8 @@ Sample normalise(State& y) {
   const double det = X.determinant();
   // X's singular values are at most 1 (Q is orthonormal), so |det| <= sigma_min: a
   // determinant above the floor already trusts the sample, and the SVD is needed only below.
-  if (std::abs(det) > kJacobiFloor) return {det, std::abs(det)};
-  return {det, Eigen::JacobiSVD<Mat4>(X).singularValues()(3)};
+  if (std::abs(det) > floor) return {det, std::abs(det), floor};
+  return {det, Eigen::JacobiSVD<Mat4>(X).singularValues()(3), floor};
 }
 
 /// The terminal Lagrangian subspace: (0, e_i) for a fixed component, (e_i, 2 S_i e_i) for a
@@ -109,7 +118,8 @@ Basis terminal_basis(const Problem& p) {
 /// sign bookkeeping of the test.
 class Marcher {
  public:
-  Marcher(const Problem& problem, double tol) : problem_(problem), stepper_(make_stepper(tol)) {}
+  Marcher(const Problem& problem, double tol, double floor)
+      : problem_(problem), stepper_(make_stepper(tol)), floor_(floor) {}
 
   /// Integrate y from s0 to s1 > s0 (reversed time), normalising y after every accepted step
   /// and passing its sample to observe(s, sample); false, with failure() set, when the
@@ -130,7 +140,7 @@ class Marcher {
         return fail("the extremal diverged", s);
       }
       dt_ = dt;
-      observe(s, normalise(y));
+      observe(s, normalise(y, floor_));
     }
     return true;
   }
@@ -165,27 +175,30 @@ class Marcher {
 
   Problem problem_;
   Stepper stepper_;
+  double floor_;
   double dt_ = 1e-2;
   std::string failure_;
 };
 
-}  // namespace
-
-SecondOrderCheck check_second_order(const Problem& p, const std::vector<double>& node_times,
-                                    const std::vector<Vec8>& nodes, const Vec8& zT, double tol) {
+/// The test at one tolerance and floor; `gaps` counts the samples below the floor after the
+/// first trusted one (and a last sample below it).
+SecondOrderCheck run_test(const Problem& p, const std::vector<double>& node_times,
+                          const std::vector<Vec8>& nodes, const Vec8& zT, double tol, double floor,
+                          int& gaps) {
   const std::size_t n = nodes.size();
-  if (n == 0 || node_times.size() != n + 1) {
-    throw InvalidArgument("check_second_order: node_times must have one entry more than nodes");
-  }
   SecondOrderCheck check;
-  Marcher marcher(p, tol);
+  Marcher marcher(p, tol, floor);
+  gaps = 0;
   State y{};
   basis_of(y) = terminal_basis(p);
   int reference = 0;  // the sign of det X_Q at the first trusted sample, 0 before it
   double s_trusted = 0.0;
   State y_trusted{};
   const auto observe = [&](double s, Sample sample) {
-    if (!sample.trusted()) return;
+    if (!sample.trusted()) {
+      gaps += reference != 0;
+      return;
+    }
     if (reference == 0) {
       reference = sample.sign();
     } else if (sample.sign() != reference * (check.conjugate_times.size() % 2 ? -1 : 1)) {
@@ -205,13 +218,31 @@ SecondOrderCheck check_second_order(const Problem& p, const std::vector<double>&
     }
   }
   check.checked = true;
-  const Sample last = normalise(y);
-  if (reference == 0 || !last.trusted()) check.conjugate_times.push_back(0.0);
+  const Sample last = normalise(y, floor);
+  if (reference == 0 || !last.trusted()) {
+    check.conjugate_times.push_back(0.0);
+    ++gaps;
+  }
   const Mat4 X0 = basis_of(y).topRows<4>();
   check.margin = Eigen::JacobiSVD<Mat4>(X0).singularValues()(3);
   check.minimum = check.conjugate_times.empty();
   check.message = describe(check);
   return check;
+}
+
+}  // namespace
+
+SecondOrderCheck check_second_order(const Problem& p, const std::vector<double>& node_times,
+                                    const std::vector<Vec8>& nodes, const Vec8& zT, double tol) {
+  if (nodes.empty() || node_times.size() != nodes.size() + 1) {
+    throw InvalidArgument("check_second_order: node_times must have one entry more than nodes");
+  }
+  int gaps = 0;
+  if (tol < kScreenTol) {
+    SecondOrderCheck screen = run_test(p, node_times, nodes, zT, kScreenTol, kScreenFloor, gaps);
+    if (screen.minimum && gaps == 0) return screen;
+  }
+  return run_test(p, node_times, nodes, zT, tol, kJacobiFloor, gaps);
 }
 
 std::string describe(const SecondOrderCheck& check) {

@@ -36,6 +36,13 @@
  * the end, where X(T) = 0 for a fixed component, X_Q starts singular (its smallest singular
  * value grows like (T - t)^7 for the fixed-end problem), so the reference sign is that of
  * the first trusted sample; no conjugate point can lie that close to T.
+ *
+ * The test is screened: it runs first at 1e-7 with a floor of 1e-5 (the same hundredfold
+ * margin), and that answer stands when it finds a minimum with every sample after the first
+ * trusted one above its floor; a sign change, a sample below the floor or a failed
+ * integration is decided by the test at the caller's tolerance (docs/design-shooting.md,
+ * item 11). On the 150 problems of the benchmarks both give the same outcome, 6 of them
+ * (margins below 1e-5) at the second stage; the screen is half the cost.
  */
 #ifndef BALLBEAM_SECOND_ORDER_HPP
 #define BALLBEAM_SECOND_ORDER_HPP
@@ -71,7 +78,8 @@ struct SecondOrderCheck {
  * @param node_times t_0 = 0 < ... < t_N = T
  * @param nodes      z(t_k), k = 0..N-1
  * @param zT         z(T)
- * @param tol        integration tolerance of the linearised system (rtol and atol)
+ * @param tol        integration tolerance of the linearised system (rtol and atol) of the
+ *                   test that decides; below 1e-7 the screen runs first
  * @return `checked` false with a message when the integration fails (a diverging base
  *         trajectory); never throws for an algorithmic failure.
  * @throws InvalidArgument when the nodes and times do not match.
