@@ -18,8 +18,9 @@ constexpr int kStallIterations = 5;
 constexpr double kMinDamping = 1e-8;
 /// Step budget of the Newton iterations' integrations per segment: kStepBudgetFactor times
 /// what the initial guess needed, at least kMinStepBudget (the guess's own pass may take
-/// kFirstPassSteps). Residuals are integrated at one tolerance throughout, so a trial that
-/// needs several times the guess's steps is spinning up, not merely more accurate.
+/// kFirstPassSteps). The guess is integrated at the solve's tolerance and trials at most at it
+/// (kInexactFactor), so a trial that needs several times the guess's steps is spinning up,
+/// not merely more accurate.
 constexpr long kStepBudgetFactor = 4;
 constexpr long kMinStepBudget = 1000;
 constexpr long kFirstPassSteps = 10000;
@@ -33,16 +34,27 @@ constexpr long kLqFirstPassSteps = 2000;
 constexpr double kResidualFactor = 20.0;
 /// A secant-updated Jacobian whose line search damps below this is replaced by a fresh one.
 constexpr double kSecantDamping = 0.25;
+/// Inexact residuals: a trial's residual pass is integrated at kInexactFactor times the
+/// simplified correction it is expected to give (scaled, as the corrections), at most
+/// kLooseResidualTol and at least the solve's integration tolerance, which the last
+/// iterations reach by themselves; convergence is declared only on a trial integrated within
+/// kConvergedTolFactor times that tolerance. Far from the solution RKF78 then takes about 4
+/// times fewer steps: 17 % fewer instructions on the paper's case, 10 % on `long_horizon`
+/// (docs/design-shooting.md, item 10).
+constexpr double kInexactFactor = 1e-6;
+constexpr double kLooseResidualTol = 1e-7;
+constexpr double kConvergedTolFactor = 10.0;
 
 /**
  * Damped Newton method on one mesh with the natural monotonicity test (Deuflhard, "Newton
  * Methods for Nonlinear Problems", 2004, Sec. 3.3: the error-oriented global Newton method
  * NLEQ-ERR).
  *
- * Residual passes run on the RKF78 flow at the solve's integration tolerance; they cost tens
- * of microseconds. CVODES's sensitivity passes cost about fifty times as much, so they are
- * taken rarely and at the looser `jacobian_tol` (an error of relative size e in the Jacobian
- * only slows the contraction by about e): between them each block G_k is corrected by the
+ * Residual passes run on the RKF78 flow, the guess's at the solve's integration tolerance and
+ * each trial's at a tolerance set by the correction it is expected to give (kInexactFactor);
+ * they cost tens of microseconds. CVODES's sensitivity passes cost about fifty times as much, so
+ * they are taken rarely and at the looser `jacobian_tol` (an error of relative size e in the
+ * Jacobian only slows the contraction by about e): between them each block G_k is corrected by the
  * secant (Broyden) rank-one update from the accepted step, which keeps the block sparsity (as
  * in multiple-shooting codes since Bock's MUSCOD), and a fresh pass is taken only when an
  * updated Jacobian fails the monotonicity test or contracts slowly.
@@ -96,6 +108,7 @@ class Newton {
     Propagation prop;
     Vec dx_bar;  ///< simplified correction at the trial point
     double norm_bar = 0.0;
+    double tol = 0.0;  ///< integration tolerance of its residual pass
   };
   enum class Step { Accepted, RetryFresh, Failed };
 
@@ -122,6 +135,7 @@ class Newton {
     // guess's, which brings its linearised blocks, kLqFirstPassSteps): an LQ guess far from
     // the nonlinear solution can drive the beam into ever faster spinning.
     flows_.residual.set_max_steps(approximate_G.empty() ? kFirstPassSteps : kLqFirstPassSteps);
+    set_residual_tol(base_tol_);
     if (!residual_at(S_, guess, current_)) {
       if (current_.stopped) return stopped(0);
       out_.guess_survived = current_.survived;
@@ -196,6 +210,10 @@ class Newton {
     while (true) {
       trial.S = S_ + lambda_ * dx_;
       trial.nodes = sys_.unpack(trial.S, x0_);
+      const double expected = std::max(theta_, 1.0 - lambda_) * norm_dx_;
+      trial.tol =
+          std::clamp(kInexactFactor * expected, base_tol_, std::max(base_tol_, kLooseResidualTol));
+      set_residual_tol(trial.tol);
       const bool integrated = residual_at(trial.S, trial.nodes, trial.prop);
       if (trial.prop.stopped) {
         failure_ = stopped(it);
@@ -276,7 +294,7 @@ class Newton {
     const bool small_correction =
         trial.norm_bar <= tol ||
         (fresh_ && theta <= 0.5 && theta / (1.0 - theta) * trial.norm_bar <= 0.1 * tol);
-    return lambda_ == 1.0 && small_correction &&
+    return lambda_ == 1.0 && small_correction && trial.tol <= kConvergedTolFactor * base_tol_ &&
            scaled_norm(F_, scale_) <= kResidualFactor * std::max(tol, trial.norm_bar);
   }
 
@@ -326,7 +344,13 @@ class Newton {
     prev_norm_ = norm_dx_;
     prev_bar_ = trial.dx_bar;
     prev_bar_norm_ = trial.norm_bar;
+    theta_ = trial.norm_bar / norm_dx_;
     return std::nullopt;
+  }
+
+  void set_residual_tol(double tol) {
+    if (tol != residual_tol_) flows_.residual.set_tolerances(tol, tol);
+    residual_tol_ = tol;
   }
 
   /// Secant update of each block: G_k dz_k must reproduce the observed change of phi_k, less
@@ -369,6 +393,11 @@ class Newton {
   double norm_dx_ = 0.0;
   double first_norm_dx_ = 0.0;
   double lambda_ = 1.0;
+  /// The solve's integration tolerance, the residual flow's current one, and the contraction
+  /// of the last accepted step (which predicts the next simplified correction).
+  const double base_tol_ = integration_tol_for(settings_.tol);
+  double residual_tol_ = 0.0;
+  double theta_ = 1.0;
   bool fresh_ = true;
   int small_steps_ = 0;
   double prev_norm_ = 0.0, prev_bar_norm_ = 0.0;
