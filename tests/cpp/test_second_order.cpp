@@ -46,6 +46,33 @@ TEST(SecondOrder, ThePapersOptimumIsAMinimum) {
   EXPECT_GT(sol.second_order.margin, bb::kJacobiFloor);
 }
 
+TEST(SecondOrder, TheScreenedTestAgreesWithTheTestAtItsTolerance) {
+  const bb::Solution sol = bb::solve_shooting(bb::Problem{});
+  ASSERT_TRUE(sol.converged()) << sol.message;
+  // Decided by the screen at 1e-7 (the paper's margin is far above its floor of 1e-5).
+  const bb::SecondOrderCheck screened = sol.second_order;
+  const bb::SecondOrderCheck full =
+      bb::check_second_order(sol.problem, sol.node_times, sol.nodes, sol.z.back(), 1e-11);
+  ASSERT_TRUE(full.minimum) << full.message;
+  EXPECT_GT(screened.margin, 1e-5);
+  // The margins agreed to 2.2e-7 relative over the 150 benchmark problems; 1e-5 leaves a
+  // factor of 45 while catching a test that integrates the wrong system.
+  EXPECT_NEAR(screened.margin, full.margin, 1e-5 * full.margin);
+}
+
+TEST(SecondOrder, AMinimumBelowTheScreensFloorIsDecidedAtTheFullTolerance) {
+  // x0 = (5, 0, -0.75, 0) of the 13 x 9 map: a minimum whose X_Q at t = 0 has its smallest
+  // singular value at 2.8e-6, below the screen's floor (1e-5) and above kJacobiFloor. The
+  // screen alone would report t = 0 as conjugate; the test at 1e-10 finds the minimum.
+  const bb::Problem p(0.7143, 9.81, 6.0, bb::Vec4(5.0, 0.0, -0.75, 0.0), bb::Vec4::Zero(),
+                      bb::Vec4::Ones(), 1.0);
+  const bb::Solution sol = bb::solve_shooting(p);
+  ASSERT_TRUE(sol.converged()) << sol.message;
+  EXPECT_TRUE(sol.second_order.minimum) << sol.second_order.message;
+  EXPECT_LT(sol.second_order.margin, 1e-5);
+  EXPECT_GT(sol.second_order.margin, bb::kJacobiFloor);
+}
+
 TEST(SecondOrder, ShootingsSaddleAtAFarStateIsRejectedWithItsConjugatePoints) {
   const bb::Solution sol = bb::solve_shooting(far_state(), near_saddle());
   ASSERT_EQ(sol.status, bb::Status::NotAMinimum) << sol.message;
