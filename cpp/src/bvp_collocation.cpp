@@ -251,6 +251,10 @@ constexpr int kGradedMax = 4000;
 /// shooting, whose Newton then needs a few iterations.
 constexpr double kCoarseTol = 1e-3;
 constexpr double kGradedTol = 1e-8;
+/// The seed's shooting mesh: segments of up to kMaxGrowthFactor times the growth asked for,
+/// when that keeps their number near kFewSegments (seed_intervals_per_segment).
+constexpr int kFewSegments = 24;
+constexpr double kMaxGrowthFactor = 2.0;
 /// Where Newton fails on the graded mesh from the coarse solution, the coarse mesh is refined
 /// (settled_coarse) until the total growth along its solution changes by at most kSettled, each
 /// refinement solved to kStepTol, and the graded mesh placed again from that.
@@ -336,6 +340,23 @@ BvpResult coarse_by_continuation(const Problem& p, int n, const BvpSettings& fin
                    std::to_string(n) + " intervals";
   }
   return last;
+}
+
+/// Graded intervals per shooting segment of the seed: growth_per_segment's worth of growth
+/// (each interval adds graded_growth), or more when that makes more than kFewSegments
+/// segments, up to kMaxGrowthFactor times as much. A segment is a CVODES restart of the
+/// sensitivity pass, the bulk of a far state's solve: x0 = (5, 0, -0.75, 0) of the map had 131
+/// segments (14 % fewer instructions with 66), box 19 of the broad list 50 (14 % with 25),
+/// `large_x0_weights` 26 (5 % with 19); no problem of the map, the broad list or bench.py's
+/// cases took longer or changed its answer (docs/design-shooting.md, item 13). The finer seed
+/// (refinement > 1) keeps growth_per_segment: at x0 = (6, 0, -0.75, 0) it took 25 iterations on
+/// 519 segments and a third more instructions than its 14 on 1038.
+int seed_intervals_per_segment(int intervals, double growth_per_segment, double graded_growth,
+                               int refinement) {
+  const int base = std::max(1, static_cast<int>(growth_per_segment / graded_growth));
+  if (refinement > 1 || intervals / base <= kFewSegments) return base;
+  const int most = std::max(base, static_cast<int>(kMaxGrowthFactor * base));
+  return std::clamp((intervals + kFewSegments - 1) / kFewSegments, base, most);
 }
 
 /// The largest |Re(eigenvalue)| of dF/dz at z: the local growth rate of the linearised flow.
@@ -518,7 +539,10 @@ ShootingSeed collocation_seed(const Problem& p, double growth_per_segment,
   }
   // Shooting nodes among the graded mesh points: a segment ends before Phi has grown by
   // growth_per_segment over it (each interval adds graded_growth) or it exceeds the length.
-  const int per_segment = std::max(1, static_cast<int>(growth_per_segment / graded_growth));
+  // Beyond kFewSegments segments, each takes more growth, up to kMaxGrowthFactor times
+  // growth_per_segment, so that the mesh stays near kFewSegments.
+  const int per_segment =
+      seed_intervals_per_segment(n1, growth_per_segment, graded_growth, refinement);
   std::size_t start = 0;
   seed.node_times.push_back(0.0);
   seed.nodes.push_back(graded.z[0]);
